@@ -8,8 +8,10 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-#[test]
-fn the_c_example_host_drives_a_real_service() {
+/// Builds the C host library (debug: Rust's precondition checks are on, so
+/// undefined behaviour such as a NULL slice pointer aborts) and compiles
+/// `source` against it with the checked-in header; returns the executable.
+fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let target = root.join("target").join("c-host-test");
     // A target directory of its own, so that this build never waits for the
@@ -23,18 +25,42 @@ fn the_c_example_host_drives_a_real_service() {
         .expect("cargo runs");
     assert!(built.success(), "building the C host library failed");
     let lib = target.join("debug").join("libmrldm_host.a");
-    let exe = target.join("c-host");
+    let exe = target.join(name);
     let cc = Command::new("cc")
-        .args(["-O1", "-Wall", "-Werror", "-I"])
+        .args(["-O1", "-Wall", "-Werror"])
+        .args(extra_flags)
+        .arg("-I")
         .arg(root.join("host-c/include"))
-        .arg(root.join("examples/c-host/main.c"))
+        .arg(root.join(source))
         .arg(&lib)
         .args(["-lpthread", "-ldl", "-lm", "-o"])
         .arg(&exe)
         .output()
         .expect("a C compiler (cc) is installed");
     assert!(cc.status.success(), "cc failed:\n{}", String::from_utf8_lossy(&cc.stderr));
+    exe
+}
 
+#[test]
+fn null_arrays_of_length_zero_and_bad_pointers_from_c() {
+    // The C side under UBSan, the Rust side with its debug precondition checks.
+    let exe = compile_against_kit(
+        "host-c/tests/edge_cases.c",
+        "c-edge-cases",
+        &["-fsanitize=undefined", "-fno-sanitize-recover=all"],
+    );
+    let mut service = common::Served::start("cedge");
+    let out = Command::new(&exe).arg(&service.prefix).output().unwrap();
+    let status = service.stop();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("0 failures"), "{text}");
+    assert!(status.success(), "mrldm serve exited with {status}");
+}
+
+#[test]
+fn the_c_example_host_drives_a_real_service() {
+    let exe = compile_against_kit("examples/c-host/main.c", "c-host", &[]);
     let mut service = common::Served::start("chost");
     let prefix = service.prefix.clone();
     let started = Instant::now();

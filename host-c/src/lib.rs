@@ -127,7 +127,11 @@ pub unsafe extern "C" fn mrldm_step(
         return MRLDM_INVALID;
     }
     // SAFETY: checked non-null; the caller provides `agent_count` agents.
-    let (h, a) = unsafe { (&*header, std::slice::from_raw_parts(agents, agent_count as usize)) };
+    // `from_raw_parts` needs a non-null pointer even for no agents, and C
+    // callers pass NULL for an empty array: take the empty slice instead.
+    let h = unsafe { &*header };
+    let a =
+        if agent_count == 0 { &[][..] } else { unsafe { std::slice::from_raw_parts(agents, agent_count as usize) } };
     match host.client.step(h, a, deadline) {
         Ok(r) => {
             let n = r.agents().len();
@@ -135,10 +139,13 @@ pub unsafe extern "C" fn mrldm_step(
                 set_error(Some(host), format!("mrldm_step: {n} commands, room for {command_capacity}"));
                 return MRLDM_INVALID;
             }
-            // SAFETY: checked non-null and large enough.
+            // SAFETY: checked non-null and large enough; no copy of zero
+            // commands, for which `commands` may be NULL.
             unsafe {
                 *response = *r.header();
-                std::ptr::copy_nonoverlapping(r.agents().as_ptr(), commands, n);
+                if n > 0 {
+                    std::ptr::copy_nonoverlapping(r.agents().as_ptr(), commands, n);
+                }
                 *command_count = n as u32;
             }
             MRLDM_OK

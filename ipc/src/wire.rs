@@ -30,6 +30,9 @@ pub mod agent_flags {
     /// The agent is merging: on a ramp wanting the main lane, or changing
     /// lanes into it.
     pub const MERGING: u32 = 1 << 1;
+    /// Every bit this protocol version defines; an agent with any other bit
+    /// set is refused ([`super::agent_status::INVALID_FLAGS`]).
+    pub const KNOWN: u32 = CONTROLLED | MERGING;
 }
 
 /// Decisions ([`AgentCommand::decision`]).
@@ -66,6 +69,34 @@ pub mod agent_status {
     pub const UNKNOWN_PROFILE: u32 = 6;
     /// Length or width not positive.
     pub const INVALID_SIZE: u32 = 7;
+    /// The id is [`super::RESERVED_ID`], which means "no agent" on the wire.
+    pub const RESERVED_ID: u32 = 8;
+    /// A flag bit this protocol does not define is set, or `reserved` is not 0.
+    pub const INVALID_FLAGS: u32 = 9;
+    /// `MERGING` is set on a vehicle in a main lane: lane changes between main
+    /// lanes are not modelled. The agent is served as a plain car-follower
+    /// (IDM), occupies every lane it overlaps, and gets no lag.
+    pub const MAIN_LANE_MERGE: u32 = 10;
+    /// Number of agent status codes (one past the largest).
+    pub const COUNT: usize = 11;
+
+    /// The name of a status code, as logs and tools print it.
+    pub fn name(code: u32) -> &'static str {
+        const NAMES: [&str; COUNT] = [
+            "ok",
+            "fallback",
+            "non_finite",
+            "negative_speed",
+            "duplicate_id",
+            "unknown_lane",
+            "unknown_profile",
+            "invalid_size",
+            "reserved_id",
+            "invalid_flags",
+            "main_lane_merge",
+        ];
+        NAMES.get(code as usize).copied().unwrap_or("unknown")
+    }
 }
 
 /// Snapshot statuses ([`ResponseHeader::status`]), a bit set; 0 is OK.
@@ -88,6 +119,10 @@ pub mod snapshot_status {
     pub const PROTOCOL_MISMATCH: u32 = 1 << 4;
     /// At least one agent had a non-OK status (`invalid_agents` counts them).
     pub const AGENT_FAULTS: u32 = 1 << 5;
+
+    /// The names of the bits, lowest first, as logs and tools print them.
+    pub const NAMES: [&str; 6] =
+        ["time_backwards", "repeated_sequence", "over_capacity", "invalid_header", "protocol_mismatch", "agent_faults"];
 }
 
 /// One lane of the road description.
@@ -221,6 +256,9 @@ pub struct AgentCommand {
 
 /// `merger_id` when the agent lags no merger.
 pub const NO_MERGER: u64 = u64::MAX;
+
+/// The one agent id a host may not use: it is [`NO_MERGER`] on the wire.
+pub const RESERVED_ID: u64 = NO_MERGER;
 
 // Layout checks: the sizes and offsets ipc/README.md documents. A change
 // here is a protocol change: bump PROTOCOL_VERSION and the README.

@@ -27,8 +27,9 @@ use crate::model::game::Game;
 /// and four two-column lag vertices.
 pub const MAX_EQUILIBRIA: usize = 64;
 
-/// Relative tolerance for ties between payoffs (scaled by the game's largest
-/// absolute payoff, at least 1).
+/// Relative tolerance for ties between payoffs. Each player's comparisons
+/// are scaled by that player's own largest |payoff|, so that a player whose
+/// payoffs are 1e-300 (or 1e300) is compared on its own scale, not the other's.
 pub const TIE_TOL: f64 = 1e-12;
 
 /// Two equilibria closer than this in every probability are one.
@@ -85,10 +86,21 @@ impl Equilibria {
     }
 }
 
-/// The tie tolerance of a game: [`TIE_TOL`] times its largest |payoff| (>= 1).
-fn tolerance(game: &Game) -> f64 {
-    let scale = game.p.iter().chain(game.q.iter()).flatten().fold(1.0_f64, |m, x| m.max(x.abs()));
-    TIE_TOL * scale
+/// The tie tolerances of a game's two players.
+#[derive(Debug, Clone, Copy)]
+struct Tolerance {
+    /// For comparisons of the merger's payoffs.
+    merger: f64,
+    /// For comparisons of the lag's payoffs.
+    lag: f64,
+}
+
+/// [`TIE_TOL`] times each player's largest |payoff|. No floor: payoffs of
+/// 1e-300 still have their differences of 1e-300 compared (an all-zero
+/// player compares exactly, where only equal values tie anyway).
+fn tolerance(game: &Game) -> Tolerance {
+    let scale = |m: &[[f64; 4]; 2]| m.iter().flatten().fold(0.0_f64, |acc, x| acc.max(x.abs()));
+    Tolerance { merger: TIE_TOL * scale(&game.p), lag: TIE_TOL * scale(&game.q) }
 }
 
 /// Expected payoffs `(merger, lag)` of a profile.
@@ -113,7 +125,7 @@ pub fn equilibria(game: &Game) -> Equilibria {
     if !game.is_finite() {
         return out;
     }
-    let eps = tolerance(game);
+    let Tolerance { merger: eps_p, lag: eps_q } = tolerance(game);
     let (change, keep) = (0, 1);
     let slope: [f64; 4] = core::array::from_fn(|f| game.q[change][f] - game.q[keep][f]);
     // The merger's gain from changing lanes against each lag column.
@@ -128,7 +140,7 @@ pub fn equilibria(game: &Game) -> Equilibria {
     for f in 0..4 {
         for g in (f + 1)..4 {
             let den = slope[f] - slope[g];
-            if den.abs() <= eps {
+            if den.abs() <= eps_q {
                 continue;
             }
             let p = (game.q[keep][g] - game.q[keep][f]) / den;
@@ -145,17 +157,17 @@ pub fn equilibria(game: &Game) -> Equilibria {
     for &p in &cands[..n] {
         let value: [f64; 4] = core::array::from_fn(|f| game.q[keep][f] + p * slope[f]);
         let best = value.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let on_envelope: [bool; 4] = core::array::from_fn(|f| value[f] >= best - eps);
+        let on_envelope: [bool; 4] = core::array::from_fn(|f| value[f] >= best - eps_q);
         let merger = [p, 1.0 - p];
         // The merger's support is optimal when the lag's mix gives changing a
         // gain >= 0 (pure change), <= 0 (pure keep) or = 0 (mixed).
         let gain_ok = |g: f64| {
             if p == 1.0 {
-                g >= -eps
+                g >= -eps_p
             } else if p == 0.0 {
-                g <= eps
+                g <= eps_p
             } else {
-                g.abs() <= eps
+                g.abs() <= eps_p
             }
         };
         for f in 0..4 {
@@ -173,9 +185,9 @@ pub fn equilibria(game: &Game) -> Equilibria {
                 if !on_envelope[g] {
                     continue;
                 }
-                let (hi, lo) = if gain[f] > eps && gain[g] < -eps {
+                let (hi, lo) = if gain[f] > eps_p && gain[g] < -eps_p {
                     (f, g)
-                } else if gain[g] > eps && gain[f] < -eps {
+                } else if gain[g] > eps_p && gain[f] < -eps_p {
                     (g, f)
                 } else {
                     continue;
@@ -191,17 +203,21 @@ pub fn equilibria(game: &Game) -> Equilibria {
     out
 }
 
-/// True when no player gains more than `tol` from a pure deviation and both
-/// strategies are probability vectors.
+/// True when both strategies are probability vectors (to `tol`) and no
+/// player gains from a pure deviation more than `tol` times that player's
+/// own largest |payoff| (at least 1e-300 of it), so that games whose players
+/// differ in scale by many orders of magnitude are judged fairly.
 pub fn is_equilibrium(game: &Game, e: &Equilibrium, tol: f64) -> bool {
     let simplex =
         |v: &[f64]| v.iter().all(|&x| (-tol..=1.0 + tol).contains(&x)) && (v.iter().sum::<f64>() - 1.0).abs() <= tol;
     if !simplex(&e.p) || !simplex(&e.q) {
         return false;
     }
+    let scale = tolerance(game);
+    let (tol_p, tol_q) = (tol * (scale.merger / TIE_TOL).max(1e-300), tol * (scale.lag / TIE_TOL).max(1e-300));
     let (pe, qe) = expected_payoffs(game, e);
-    let lag_dev = (0..4).all(|f| e.p[0] * game.q[0][f] + e.p[1] * game.q[1][f] <= qe + tol);
-    let merger_dev = (0..2).all(|s| (0..4).map(|f| e.q[f] * game.p[s][f]).sum::<f64>() <= pe + tol);
+    let lag_dev = (0..4).all(|f| e.p[0] * game.q[0][f] + e.p[1] * game.q[1][f] <= qe + tol_q);
+    let merger_dev = (0..2).all(|s| (0..4).map(|f| e.q[f] * game.p[s][f]).sum::<f64>() <= pe + tol_p);
     lag_dev && merger_dev
 }
 
@@ -216,14 +232,16 @@ pub fn is_equilibrium(game: &Game, e: &Equilibrium, tol: f64) -> bool {
 ///
 /// Returns 0 for an empty list.
 pub fn select(game: &Game, eqs: &[Equilibrium], previous: Option<&Equilibrium>) -> usize {
-    let eps = tolerance(game) * 1e3;
+    let tol = tolerance(game);
+    let eps = Tolerance { merger: tol.merger * 1e3, lag: tol.lag * 1e3 };
     let pay: ArrayVec<(f64, f64), MAX_EQUILIBRIA> =
         eqs.iter().take(MAX_EQUILIBRIA).map(|e| expected_payoffs(game, e)).collect();
     let eqs = &eqs[..pay.len()];
     let pay = &pay[..];
     let dominated = |i: usize| {
         let (pi, qi) = pay[i];
-        pay.iter().any(|&(pj, qj)| pj >= pi - eps && qj >= qi - eps && (pj > pi + eps || qj > qi + eps))
+        pay.iter()
+            .any(|&(pj, qj)| pj >= pi - eps.merger && qj >= qi - eps.lag && (pj > pi + eps.merger || qj > qi + eps.lag))
     };
     let mut best: Option<usize> = None;
     for i in 0..eqs.len() {
@@ -242,7 +260,14 @@ pub fn select(game: &Game, eqs: &[Equilibrium], previous: Option<&Equilibrium>) 
 }
 
 /// Rules 2 and 3 of [`select`]: is candidate `i` strictly preferred to `b`?
-fn better(i: usize, b: usize, eqs: &[Equilibrium], pay: &[(f64, f64)], prev: Option<&Equilibrium>, eps: f64) -> bool {
+fn better(
+    i: usize,
+    b: usize,
+    eqs: &[Equilibrium],
+    pay: &[(f64, f64)],
+    prev: Option<&Equilibrium>,
+    eps: Tolerance,
+) -> bool {
     if let Some(prev) = prev {
         let (di, db) = (eqs[i].distance(prev), eqs[b].distance(prev));
         if (di - db).abs() > SAME_PROFILE_TOL {
@@ -250,10 +275,10 @@ fn better(i: usize, b: usize, eqs: &[Equilibrium], pay: &[(f64, f64)], prev: Opt
         }
     }
     let ((pi, qi), (pb, qb)) = (pay[i], pay[b]);
-    if (qi - qb).abs() > eps {
+    if (qi - qb).abs() > eps.lag {
         return qi > qb;
     }
-    pi > pb + eps
+    pi > pb + eps.merger
 }
 
 #[cfg(test)]
@@ -325,6 +350,29 @@ mod tests {
     }
 
     #[test]
+    fn players_on_very_different_scales_are_each_compared_on_their_own() {
+        // The lag's best column against the merger's only sensible row must
+        // win, however large or small the merger's payoffs are.
+        let g = game([[1e-300, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1e300]], [[1.0, 2.0, 3.0, 4.0], [4.0, 3.0, 2.0, 1.0]]);
+        let eqs = check_all(&g);
+        // Against keep (p = 0) the lag's columns are worth 4, 3, 2, 1: only
+        // column 0 is a best reply there (the shared tolerance let all four
+        // through). At p = 1/2 every column is worth 2.5, and the merger is
+        // indifferent against columns 0 to 2 on its own scale: those three
+        // mixed profiles are equilibria too.
+        let expected = [
+            Equilibrium { p: [0.0, 1.0], q: [1.0, 0.0, 0.0, 0.0] },
+            Equilibrium { p: [0.5, 0.5], q: [1.0, 0.0, 0.0, 0.0] },
+            Equilibrium { p: [0.5, 0.5], q: [0.0, 1.0, 0.0, 0.0] },
+            Equilibrium { p: [0.5, 0.5], q: [0.0, 0.0, 1.0, 0.0] },
+        ];
+        assert_eq!(eqs.as_slice(), &expected[..]);
+        let tiny =
+            game([[3e-300, 1e-300, 0.0, 0.0], [0.0, 2e-300, 0.0, 0.0]], [[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]]);
+        check_all(&tiny);
+    }
+
+    #[test]
     fn non_finite_game_gives_none() {
         let mut g = game([[0.0; 4]; 2], [[0.0; 4]; 2]);
         g.q[1][2] = f64::NAN;
@@ -357,6 +405,20 @@ mod tests {
                 let eqs = check_all(&g);
                 let i = select(&g, eqs.as_slice(), None);
                 prop_assert!(i < eqs.len());
+            }
+
+            // Each player's payoffs on its own scale, many orders of magnitude
+            // apart: only true equilibria, and the selection is one of them.
+            #[test]
+            fn players_of_very_different_scales_have_only_true_equilibria(
+                p in matrix(-1.0..1.0f64),
+                q in matrix(-1.0..1.0f64),
+                (ep, eq) in (-300i32..300, -300i32..300),
+            ) {
+                let scale = |m: [[f64; 4]; 2], e: i32| m.map(|row| row.map(|x| x * 10f64.powi(e)));
+                let g = game(scale(p, ep), scale(q, eq));
+                let eqs = check_all(&g);
+                prop_assert!(select(&g, eqs.as_slice(), None) < eqs.len());
             }
 
             // Every pure equilibrium found by brute force is among the extreme ones.

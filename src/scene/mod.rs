@@ -1,18 +1,15 @@
 //! A snapshot seen as a road: which lane each vehicle occupies, who follows
 //! whom, which main-lane vehicle lags which merger.
 //!
-//! One sort per step of (lane, s) entries, then linear scans and binary
-//! searches; the buffers are reused, so after warm-up a step allocates
-//! nothing. Pure: no I/O, no clock.
+//! Two sorts per step (vehicles by lane and front, lag candidates by lane
+//! and rear), then linear scans and binary searches: O(n log n) in the
+//! number of vehicles, however many of them merge. The buffers are reused,
+//! so after warm-up a step allocates nothing. Pure: no I/O, no clock.
 
 use mrldm_ipc::{agent_flags, lane_kind, AgentState, Lane, MAX_LANES};
 
 /// No agent.
 pub const NONE: u32 = u32::MAX;
-
-/// A vehicle whose front is more than this ahead of a merger's front cannot
-/// have its rear behind it (longer than any road vehicle), m.
-const LAG_SEARCH_AHEAD_M: f64 = 40.0;
 
 /// The relations of one agent this step (indices into the snapshot).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,7 +20,7 @@ pub struct Relations {
     /// For a lag: the merger it lags.
     pub merger: u32,
     /// For a lag: the vehicle ahead in its lane other than its merger (the
-    /// game's "leader", NOTES item 8).
+    /// game's "leader", docs/MODEL.md section 2).
     pub game_leader: u32,
 }
 
@@ -38,20 +35,36 @@ struct Entry {
     /// Sort key: lane slot, then s, then agent index.
     key: u128,
     lane_slot: u32,
-    s: f64,
     agent: u32,
     /// The agent's own lane (false: it only overlaps this lane laterally).
     own: bool,
 }
 
+/// A sort key of (lane slot, position, agent index): the position's bits
+/// made order-preserving, so that one integer compare sorts.
+fn sort_key(lane_slot: usize, s: f64, agent: usize) -> u128 {
+    let bits = s.to_bits();
+    let s_key = if bits >> 63 == 0 { bits | (1 << 63) } else { !bits };
+    ((lane_slot as u128) << 96) | (u128::from(s_key) << 32) | agent as u128
+}
+
 impl Entry {
     fn new(lane_slot: usize, s: f64, agent: usize, own: bool) -> Self {
-        // Order-preserving bits of the float, so that one integer compare sorts.
-        let bits = s.to_bits();
-        let s_key = if bits >> 63 == 0 { bits | (1 << 63) } else { !bits };
-        let key = ((lane_slot as u128) << 96) | (u128::from(s_key) << 32) | agent as u128;
-        Self { key, lane_slot: lane_slot as u32, s, agent: agent as u32, own }
+        Self { key: sort_key(lane_slot, s, agent), lane_slot: lane_slot as u32, agent: agent as u32, own }
     }
+}
+
+/// A possible lag: a vehicle in its own lane that is not merging.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    /// Sort key: lane slot, then rear position, then agent index.
+    key: u128,
+    /// Rear bumper position, m.
+    rear: f64,
+    /// Sort key of its front (lane slot, front position, agent index): the
+    /// nearest lag behind a merger has the largest.
+    front_key: u128,
+    agent: u32,
 }
 
 /// Reusable neighbour search over a snapshot.
@@ -63,6 +76,13 @@ pub struct Scene {
     relations: Vec<Relations>,
     /// Lane slot of each agent, or `NONE` when it is not on the road.
     slot: Vec<u32>,
+    /// Lag candidates sorted by (lane, rear).
+    candidates: Vec<Candidate>,
+    /// Start of each lane slot's run in `candidates`, plus one end marker.
+    candidate_start: [usize; MAX_LANES + 1],
+    /// For each candidate, the one with the largest front among it and
+    /// those before it in its lane's run (a prefix maximum).
+    nearest: Vec<u32>,
 }
 
 /// The road of a snapshot: its valid lanes.
@@ -84,27 +104,21 @@ impl Road<'_> {
         (d - lane.center_d_m).abs() < 0.5 * (lane.width_m + width)
     }
 
-    /// The main lane a merger in lane `slot` merges into.
+    /// The main lane a merger in lane `slot` merges into: the target of a
+    /// ramp; none for a main lane (lane changes between main lanes are not
+    /// modelled, so a vehicle merging from a main lane gets no lag).
     pub fn target_of(&self, slot: usize) -> Option<usize> {
         let lane = &self.lanes[slot];
         match lane.kind {
             lane_kind::RAMP => self.slot_of(lane.merges_into),
-            _ => Some(slot),
+            _ => None,
         }
     }
 
-    /// Where the ramp feeding main lane `slot` ends (or the merger's own ramp).
-    pub fn ramp_end_for(&self, merger_slot: usize) -> f64 {
-        let lane = &self.lanes[merger_slot];
-        if lane.kind == lane_kind::RAMP {
-            return lane.end_s_m;
-        }
-        let id = lane.id;
-        self.lanes
-            .iter()
-            .filter(|l| l.kind == lane_kind::RAMP && l.merges_into == id)
-            .map(|l| l.end_s_m)
-            .fold(f64::INFINITY, f64::min)
+    /// Where ramp `slot` ends, m; `None` when the lane is not a ramp.
+    pub fn ramp_end(&self, slot: usize) -> Option<f64> {
+        let lane = &self.lanes[slot];
+        (lane.kind == lane_kind::RAMP).then_some(lane.end_s_m)
     }
 }
 
@@ -116,6 +130,9 @@ impl Scene {
             lane_start: [0; MAX_LANES + 1],
             relations: Vec::with_capacity(capacity),
             slot: Vec::with_capacity(capacity),
+            candidates: Vec::with_capacity(capacity),
+            candidate_start: [0; MAX_LANES + 1],
+            nearest: Vec::with_capacity(capacity),
         }
     }
 
@@ -125,14 +142,19 @@ impl Scene {
         self.entries.clear();
         self.relations.clear();
         self.slot.clear();
+        self.candidates.clear();
         for (i, a) in agents.iter().enumerate() {
             self.relations.push(Relations::default());
             let slot = if on_road(i) { road.slot_of(a.lane) } else { None };
             self.slot.push(slot.map_or(NONE, |s| s as u32));
             let Some(slot) = slot else { continue };
             self.entries.push(Entry::new(slot, a.s_m, i, true));
-            // A merging vehicle also occupies every other lane it overlaps.
-            if a.flags & agent_flags::MERGING != 0 {
+            if a.flags & agent_flags::MERGING == 0 {
+                let rear = a.s_m - a.length_m;
+                let (key, front_key) = (sort_key(slot, rear, i), sort_key(slot, a.s_m, i));
+                self.candidates.push(Candidate { key, rear, front_key, agent: i as u32 });
+            } else {
+                // A merging vehicle also occupies every other lane it overlaps.
                 for other in 0..road.lanes.len() {
                     if other != slot && road.overlaps(other, a.d_m, a.width_m) {
                         self.entries.push(Entry::new(other, a.s_m, i, false));
@@ -141,13 +163,7 @@ impl Scene {
             }
         }
         self.entries.sort_unstable_by_key(|e| e.key);
-        let mut k = 0;
-        for lane in 0..=MAX_LANES {
-            while k < self.entries.len() && (self.entries[k].lane_slot as usize) < lane {
-                k += 1;
-            }
-            self.lane_start[lane] = k;
-        }
+        run_starts(&mut self.lane_start, self.entries.len(), |k| self.entries[k].key);
 
         // Car-following leaders: the next entry ahead in the own lane.
         for (k, e) in self.entries.iter().enumerate() {
@@ -160,33 +176,7 @@ impl Scene {
             }
         }
 
-        // Lags: for each merger, the main-lane vehicle of its target lane
-        // nearest behind it whose rear has not passed the merger's front.
-        for (m, a) in agents.iter().enumerate() {
-            let slot = self.slot[m];
-            if slot == NONE || a.flags & agent_flags::MERGING == 0 {
-                continue;
-            }
-            let Some(target) = road.target_of(slot as usize) else { continue };
-            let run = &self.entries[self.lane_start[target]..self.lane_start[target + 1]];
-            // Candidates: fronts up to the longest vehicle ahead of the merger's front.
-            let upto = run.partition_point(|e| e.s <= a.s_m + LAG_SEARCH_AHEAD_M);
-            let lag = run[..upto].iter().rev().find(|e| {
-                e.own && e.agent as usize != m && {
-                    let l = &agents[e.agent as usize];
-                    l.s_m - l.length_m <= a.s_m && l.flags & agent_flags::MERGING == 0
-                }
-            });
-            let Some(lag) = lag else { continue };
-            let rel = &mut self.relations[lag.agent as usize];
-            let nearer = rel.merger == NONE || {
-                let current = &agents[rel.merger as usize];
-                (a.s_m - agents[lag.agent as usize].s_m).abs() < (current.s_m - agents[lag.agent as usize].s_m).abs()
-            };
-            if nearer {
-                rel.merger = m as u32;
-            }
-        }
+        self.find_lags(road, agents);
 
         // Game leaders: the next vehicle ahead of each lag, its merger skipped.
         for k in 0..self.entries.len() {
@@ -202,6 +192,49 @@ impl Scene {
         }
     }
 
+    /// Lags: for each merger, the vehicle of its target lane nearest behind
+    /// it (largest front) whose rear has not passed the merger's front, and
+    /// that is not merging itself. A lag claimed by several mergers lags the
+    /// nearest (the first in snapshot order on a tie). No limit on vehicle
+    /// length: candidates are sorted by rear and carry a prefix maximum of
+    /// their fronts, so each merger costs one binary search.
+    fn find_lags(&mut self, road: &Road<'_>, agents: &[AgentState]) {
+        self.candidates.sort_unstable_by_key(|c| c.key);
+        run_starts(&mut self.candidate_start, self.candidates.len(), |k| self.candidates[k].key);
+        self.nearest.clear();
+        for lane in 0..MAX_LANES {
+            let (start, end) = (self.candidate_start[lane], self.candidate_start[lane + 1]);
+            for k in start..end {
+                let best = match self.nearest.last() {
+                    Some(&b) if k > start && self.candidates[b as usize].front_key > self.candidates[k].front_key => b,
+                    _ => k as u32,
+                };
+                self.nearest.push(best);
+            }
+        }
+        for (m, a) in agents.iter().enumerate() {
+            let slot = self.slot[m];
+            if slot == NONE || a.flags & agent_flags::MERGING == 0 {
+                continue;
+            }
+            let Some(target) = road.target_of(slot as usize) else { continue };
+            let (start, end) = (self.candidate_start[target], self.candidate_start[target + 1]);
+            let behind = self.candidates[start..end].partition_point(|c| c.rear <= a.s_m);
+            if behind == 0 {
+                continue;
+            }
+            let lag = self.candidates[self.nearest[start + behind - 1] as usize].agent as usize;
+            let rel = &mut self.relations[lag];
+            let nearer = rel.merger == NONE || {
+                let current = &agents[rel.merger as usize];
+                (a.s_m - agents[lag].s_m).abs() < (current.s_m - agents[lag].s_m).abs()
+            };
+            if nearer {
+                rel.merger = m as u32;
+            }
+        }
+    }
+
     /// The relations of agent `i` (after [`Scene::build`]).
     pub fn relations(&self, i: usize) -> Relations {
         self.relations[i]
@@ -211,6 +244,18 @@ impl Scene {
     pub fn slot(&self, i: usize) -> Option<usize> {
         let s = self.slot[i];
         (s != NONE).then_some(s as usize)
+    }
+}
+
+/// Fills `start[lane]` with the index of the first of `len` sorted items
+/// whose key (lane slot in the top 32 bits) is in `lane` or later.
+fn run_starts(start: &mut [usize; MAX_LANES + 1], len: usize, key: impl Fn(usize) -> u128) {
+    let mut k = 0;
+    for (lane, at) in start.iter_mut().enumerate() {
+        while k < len && ((key(k) >> 96) as usize) < lane {
+            k += 1;
+        }
+        *at = k;
     }
 }
 
@@ -300,5 +345,82 @@ mod tests {
         agents[0].s_m = 25.5; // rear at 20.5, past the merger's front
         scene.build(&road, &agents, |_| true);
         assert_eq!(scene.relations(0).merger, NONE);
+    }
+
+    /// The lag rule written out directly, quadratic: for each merger the
+    /// non-merging vehicle of its target lane with the largest (front, index)
+    /// among those whose rear has not passed the merger's front; a lag
+    /// claimed twice lags the nearer merger (the first on a tie).
+    fn lags_by_brute_force(road: &Road<'_>, agents: &[AgentState]) -> Vec<u32> {
+        let mut merger = vec![NONE; agents.len()];
+        for (m, a) in agents.iter().enumerate() {
+            let Some(slot) = road.slot_of(a.lane) else { continue };
+            if a.flags & agent_flags::MERGING == 0 {
+                continue;
+            }
+            let Some(target) = road.target_of(slot) else { continue };
+            let lag = (0..agents.len())
+                .filter(|&j| {
+                    let l = &agents[j];
+                    road.slot_of(l.lane) == Some(target)
+                        && l.flags & agent_flags::MERGING == 0
+                        && l.s_m - l.length_m <= a.s_m
+                })
+                .max_by(|&x, &y| agents[x].s_m.total_cmp(&agents[y].s_m).then(x.cmp(&y)));
+            let Some(lag) = lag else { continue };
+            let nearer = merger[lag] == NONE || {
+                let current = &agents[merger[lag] as usize];
+                (a.s_m - agents[lag].s_m).abs() < (current.s_m - agents[lag].s_m).abs()
+            };
+            if nearer {
+                merger[lag] = m as u32;
+            }
+        }
+        merger
+    }
+
+    mod props {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn arb_agent() -> impl Strategy<Value = AgentState> {
+            // Few distinct positions and lengths, so ties and overlaps happen.
+            (0..3i32, 0..40u32, 1..30u32, prop::bool::weighted(0.4), 0..3u32).prop_map(|(lane, s, len, merging, dd)| {
+                let lane = if lane == 2 { 9 } else { lane };
+                let d = match lane {
+                    0 => 0.0,
+                    1 => 3.5,
+                    _ => -3.5 + dd as f64,
+                };
+                AgentState {
+                    lane,
+                    flags: if merging { agent_flags::MERGING } else { 0 },
+                    s_m: s as f64 * 5.0,
+                    d_m: d,
+                    length_m: len as f64 * 2.0,
+                    width_m: 1.9,
+                    v_mps: 20.0,
+                    ..Default::default()
+                }
+            })
+        }
+
+        proptest! {
+            #[test]
+            fn lag_search_matches_the_rule(agents in prop::collection::vec(arb_agent(), 0..40)) {
+                let lanes = lanes();
+                let road = Road { lanes: &lanes };
+                let mut agents = agents;
+                for (k, a) in agents.iter_mut().enumerate() {
+                    a.id = k as u64;
+                }
+                let mut scene = Scene::with_capacity(4);
+                scene.build(&road, &agents, |_| true);
+                let expected = lags_by_brute_force(&road, &agents);
+                for (i, e) in expected.iter().enumerate() {
+                    prop_assert_eq!(scene.relations(i).merger, *e, "agent {}", i);
+                }
+            }
+        }
     }
 }

@@ -65,20 +65,6 @@ impl RateLimit {
     }
 }
 
-/// Names of the agent status codes, for logs.
-const STATUS_NAMES: [&str; AGENT_STATUS_CODES] = [
-    "ok",
-    "fallback",
-    "non_finite",
-    "negative_speed",
-    "duplicate_id",
-    "unknown_lane",
-    "unknown_profile",
-    "invalid_size",
-];
-const SNAPSHOT_NAMES: [&str; 6] =
-    ["time_backwards", "repeated_sequence", "over_capacity", "invalid_header", "protocol_mismatch", "agent_faults"];
-
 /// Fault counters and their rate-limited logging.
 #[derive(Default)]
 struct FaultLog {
@@ -106,7 +92,7 @@ impl FaultLog {
         if !any || (!force && self.last_logged.is_some_and(|t| t.elapsed() < FAULT_LOG_INTERVAL)) {
             return;
         }
-        let snapshot: Vec<&str> = SNAPSHOT_NAMES
+        let snapshot: Vec<&str> = snapshot_status::NAMES
             .iter()
             .enumerate()
             .filter(|(i, _)| self.pending.snapshot & (1 << i) != 0)
@@ -114,7 +100,7 @@ impl FaultLog {
             .collect();
         let agents: Vec<String> = (1..AGENT_STATUS_CODES)
             .filter(|&i| self.pending.agents[i] > 0)
-            .map(|i| format!("{}={}", STATUS_NAMES[i], self.pending.agents[i]))
+            .map(|i| format!("{}={}", agent_status::name(i as u32), self.pending.agents[i]))
             .collect();
         warn!(snapshot = %snapshot.join(","), agents = %agents.join(","), "bad input answered with fallbacks");
         self.pending = StepFaults::default();

@@ -1,12 +1,30 @@
 //! One service step, without any transport: validate a snapshot, build the
 //! scene, run MR-LDM + MR-IDM for every lag and IDM for everyone else, and
 //! fill the response. The same code serves live hosts, tests and replays.
+//!
+//! A step runs in four phases, and only the last changes what the service
+//! remembers:
+//!
+//! 1. **validate**: the header (session, sequence, time, dt, road) decides
+//!    whether the snapshot *advances*; each agent gets its status, and the
+//!    state it had, if any, is looked up (nothing is registered);
+//! 2. **scene**: leaders, lags and mergers among the valid agents;
+//! 3. **decide**: every controlled agent's command, computed from copies of
+//!    its remembered state; the new state of each lag is kept aside;
+//! 4. **commit**, on an advancing snapshot only: the session, sequence and
+//!    time references move on, agents absent from the snapshot are
+//!    forgotten, new ids are registered and the lags' new state is stored.
+//!
+//! A snapshot that does not advance (a repeated sequence, time going
+//! backwards, a bad header) therefore leaves no trace, and the remembered
+//! agents never outnumber the capacity: ids are registered only on an
+//! advancing step, after the absent ones were forgotten.
 
-use rustc_hash::FxHashMap;
+use rustc_hash::{FxHashMap, FxHashSet};
 
 use mrldm_ipc::{
     agent_flags, agent_status, decision, lane_kind, snapshot_status, AgentCommand, AgentState, Lane, ResponseHeader,
-    SnapshotHeader, MAX_LANES, NO_MERGER, PROTOCOL_VERSION,
+    SnapshotHeader, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
 use crate::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
@@ -15,7 +33,16 @@ use crate::profile::{Profile, ProfileError};
 use crate::scene::{Road, Scene, NONE};
 
 /// Number of distinct agent status codes.
-pub const AGENT_STATUS_CODES: usize = 8;
+pub const AGENT_STATUS_CODES: usize = agent_status::COUNT;
+
+/// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
+/// glitch, and taking it as the session's time would hold every later snapshot.
+pub const MAX_TIME_S: f64 = 1e9;
+
+/// Largest accepted forward jump of `time_s` from the previous advancing
+/// snapshot, s. A larger jump is refused as a bad header (and not taken as
+/// the session's time), so one bad value cannot hold the rest of a session.
+pub const MAX_TIME_JUMP_S: f64 = 3600.0;
 
 /// What one step saw go wrong, for logging and statistics.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -37,12 +64,42 @@ struct Prepared {
 /// The state the service keeps for one agent id between steps.
 #[derive(Debug, Clone)]
 struct AgentSlot {
-    /// The step counter when this id was last seen.
+    /// The commit stamp when this id was last present.
     seen: u64,
     decision: LagDecision,
     execution: ExecutionState,
     /// The merger this agent lagged last step, or `NO_MERGER`.
     merger: u64,
+}
+
+/// What the commit does to one agent's remembered state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Change {
+    /// Leave it as it is (not a lag, or not served by the model this step).
+    Keep,
+    /// It lags no merger now: its interaction, if any, ends.
+    EndInteraction,
+    /// It is a lag: store entry `k` of the lag updates.
+    Lag(u32),
+}
+
+/// The new state of one lag, stored at the commit.
+#[derive(Debug, Clone)]
+struct LagUpdate {
+    decision: LagDecision,
+    execution: ExecutionState,
+    merger: u64,
+}
+
+/// What the header check decided.
+struct HeaderCheck {
+    /// Snapshot status bits so far.
+    bits: u32,
+    /// Whether this snapshot advances decisions and is committed.
+    advance: bool,
+    /// The valid lanes.
+    lanes: [Lane; MAX_LANES],
+    lane_count: usize,
 }
 
 /// The service's logic and per-agent memory.
@@ -51,21 +108,30 @@ pub struct Stepper {
     capacity: usize,
     seed: u64,
     profiles: Vec<Prepared>,
-    /// Per-agent state, in a slab addressed through `index`.
+    /// Per-agent state, in a slab addressed through `index`; never longer
+    /// than `capacity`.
     slots: Vec<AgentSlot>,
     /// Agent id -> slot.
     index: FxHashMap<u64, u32>,
     /// Slots free for reuse.
     free: Vec<u32>,
-    /// This step's slot of each agent (`NONE` for a duplicate id).
+    // Scratch of one step (reused; cleared at its start).
+    /// Each agent's remembered slot, `NONE` when it has none yet.
     slot_of: Vec<u32>,
+    /// Whether each agent claims its id (the first valid occurrence).
+    claims: Vec<bool>,
+    /// Ids seen so far in this snapshot.
+    ids: FxHashSet<u64>,
+    change: Vec<Change>,
+    updates: Vec<LagUpdate>,
     scene: Scene,
     status: Vec<u32>,
     commands: Vec<AgentCommand>,
+    // Committed references of the session.
     session: Option<u64>,
-    last_sequence: u64,
-    last_time_s: f64,
-    step_counter: u64,
+    last_sequence: Option<u64>,
+    last_time_s: Option<f64>,
+    commits: u64,
 }
 
 /// The comfortable "safe stop" fallback: brake at `b` unless standing.
@@ -90,11 +156,21 @@ fn kin(a: &AgentState) -> Kinematics {
     Kinematics { s: a.s_m, d: a.d_m, v: a.v_mps }
 }
 
-fn lane_is_valid(l: &Lane) -> bool {
-    l.center_d_m.is_finite()
-        && l.width_m.is_finite()
-        && l.width_m > 0.0
-        && (l.kind == lane_kind::MAIN || (l.kind == lane_kind::RAMP && l.end_s_m.is_finite()))
+/// A lane's own fields are sound (its ramp target is checked against the
+/// whole road afterwards).
+fn lane_is_sound(l: &Lane) -> bool {
+    let geometry = l.center_d_m.is_finite() && l.width_m.is_finite() && l.width_m > 0.0 && l.reserved == 0;
+    let kind = match l.kind {
+        lane_kind::MAIN => l.merges_into == -1,
+        lane_kind::RAMP => l.end_s_m.is_finite() && l.merges_into != l.id,
+        _ => false,
+    };
+    geometry && kind
+}
+
+/// Agents the model serves (others are invisible to everyone).
+fn on_road(status: u32) -> bool {
+    matches!(status, agent_status::OK | agent_status::UNKNOWN_PROFILE | agent_status::MAIN_LANE_MERGE)
 }
 
 impl Stepper {
@@ -118,17 +194,21 @@ impl Stepper {
             capacity,
             seed,
             profiles: prepared,
-            slots: Vec::with_capacity(2 * capacity),
-            index: FxHashMap::with_capacity_and_hasher(2 * capacity, Default::default()),
-            free: Vec::with_capacity(2 * capacity),
+            slots: Vec::with_capacity(capacity),
+            index: FxHashMap::with_capacity_and_hasher(capacity, Default::default()),
+            free: Vec::with_capacity(capacity),
             slot_of: Vec::with_capacity(capacity),
+            claims: Vec::with_capacity(capacity),
+            ids: FxHashSet::with_capacity_and_hasher(capacity, Default::default()),
+            change: Vec::with_capacity(capacity),
+            updates: Vec::with_capacity(capacity),
             scene: Scene::with_capacity(capacity),
             status: Vec::with_capacity(capacity),
             commands: Vec::with_capacity(capacity),
             session: None,
-            last_sequence: 0,
-            last_time_s: f64::NEG_INFINITY,
-            step_counter: 0,
+            last_sequence: None,
+            last_time_s: None,
+            commits: 0,
         })
     }
 
@@ -137,9 +217,15 @@ impl Stepper {
         self.capacity
     }
 
-    /// Agents the service currently keeps state for.
+    /// Agents the service currently keeps state for (at most the capacity).
     pub fn tracked_agents(&self) -> usize {
         self.index.len()
+    }
+
+    /// Per-agent state slots allocated so far (at most the capacity, whatever
+    /// the snapshots were).
+    pub fn allocated_slots(&self) -> usize {
+        self.slots.len()
     }
 
     /// An OK response header to `header`, with no commands yet.
@@ -194,128 +280,152 @@ impl Stepper {
             faults.snapshot = response.status;
             return (response, &self.commands, faults);
         }
-        self.step_counter += 1;
-        let mut status_bits = 0;
-
-        // A new session is a new host run: forget everything.
-        if self.session != Some(header.session) {
-            self.session = Some(header.session);
-            self.slots.clear();
-            self.index.clear();
-            self.free.clear();
-            self.last_sequence = header.sequence.wrapping_sub(1);
-            self.last_time_s = f64::NEG_INFINITY;
-        }
-        let n = agents.len().min(self.capacity);
         if agents.len() > self.capacity {
-            status_bits |= snapshot_status::OVER_CAPACITY;
             response.dropped_agents = (agents.len() - self.capacity) as u32;
         }
-        let agents = &agents[..n];
+        let agents = &agents[..agents.len().min(self.capacity)];
 
-        // The road: the valid lanes, first of each id.
+        // 1. Validate: the header, then each agent.
+        let mut check = self.check_header(header);
+        if response.dropped_agents > 0 {
+            check.bits |= snapshot_status::OVER_CAPACITY;
+        }
+        let road = Road { lanes: &check.lanes[..check.lane_count] };
+        self.validate_agents(header.session, &road, agents, &mut faults);
+
+        // 2. The scene, among the agents the model serves.
+        let status = &self.status;
+        self.scene.build(&road, agents, |i| on_road(status[i]));
+
+        // 3. Decide, from copies of the remembered state.
+        self.decide(header.dt_s, check.advance, &road, agents, &mut faults);
+
+        // 4. Commit, only when the snapshot advances.
+        if check.advance {
+            self.commit(header, agents);
+        }
+
+        response.invalid_agents = faults.agents[1..].iter().sum();
+        if response.invalid_agents > 0 {
+            check.bits |= snapshot_status::AGENT_FAULTS;
+        }
+        response.status = check.bits;
+        response.agent_count = self.commands.len() as u32;
+        faults.snapshot = check.bits;
+        (response, &self.commands, faults)
+    }
+
+    /// Phase 1a: the header. Compares with the committed references of the
+    /// same session (a new session has none), reads nothing else, writes
+    /// nothing.
+    fn check_header(&self, header: &SnapshotHeader) -> HeaderCheck {
+        let mut bits = 0;
+        let same_session = self.session == Some(header.session);
+        let (last_sequence, last_time_s) =
+            if same_session { (self.last_sequence, self.last_time_s) } else { (None, None) };
+
+        // The road: the sound lanes, first of each id; ramps must merge into
+        // a main lane of the road.
         let mut lanes = [Lane::default(); MAX_LANES];
         let mut lane_count = 0;
         let declared = header.lane_count as usize;
-        if declared > MAX_LANES {
-            status_bits |= snapshot_status::INVALID_HEADER;
+        if declared == 0 || declared > MAX_LANES {
+            bits |= snapshot_status::INVALID_HEADER;
         }
         for l in &header.lanes[..declared.min(MAX_LANES)] {
-            if lane_is_valid(l) && !lanes[..lane_count].iter().any(|x| x.id == l.id) {
+            if lane_is_sound(l) && !lanes[..lane_count].iter().any(|x| x.id == l.id) {
                 lanes[lane_count] = *l;
                 lane_count += 1;
             } else {
-                status_bits |= snapshot_status::INVALID_HEADER;
+                bits |= snapshot_status::INVALID_HEADER;
             }
         }
-        let road = Road { lanes: &lanes[..lane_count] };
-
-        // Advance decision windows only on a sound, new, later snapshot.
-        let dt_ok = header.dt_s.is_finite() && header.dt_s > 0.0 && header.time_s.is_finite();
-        if !dt_ok {
-            status_bits |= snapshot_status::INVALID_HEADER;
-        }
-        if header.sequence <= self.last_sequence {
-            status_bits |= snapshot_status::REPEATED_SEQUENCE;
-        } else {
-            self.last_sequence = header.sequence;
-            if dt_ok && header.time_s < self.last_time_s {
-                status_bits |= snapshot_status::TIME_BACKWARDS;
+        let sound = lanes;
+        let merges_into_main =
+            |l: &Lane| sound[..lane_count].iter().any(|m| m.id == l.merges_into && m.kind == lane_kind::MAIN);
+        let mut kept = 0;
+        for &l in &sound[..lane_count] {
+            if l.kind == lane_kind::RAMP && !merges_into_main(&l) {
+                bits |= snapshot_status::INVALID_HEADER;
+                continue;
             }
+            lanes[kept] = l;
+            kept += 1;
         }
-        let advance = dt_ok
-            && status_bits
-                & (snapshot_status::REPEATED_SEQUENCE
-                    | snapshot_status::TIME_BACKWARDS
-                    | snapshot_status::INVALID_HEADER)
-                == 0;
-        if advance {
-            self.last_time_s = header.time_s;
-        }
+        let lane_count = kept;
 
-        // Validate agents; register each id once.
+        let dt_ok = header.dt_s.is_finite() && header.dt_s > 0.0;
+        let time_ok = header.time_s.is_finite()
+            && header.time_s.abs() <= MAX_TIME_S
+            && last_time_s.is_none_or(|t| header.time_s - t <= MAX_TIME_JUMP_S);
+        if !dt_ok || !time_ok {
+            bits |= snapshot_status::INVALID_HEADER;
+        }
+        if last_sequence.is_some_and(|last| header.sequence <= last) {
+            bits |= snapshot_status::REPEATED_SEQUENCE;
+        } else if time_ok && last_time_s.is_some_and(|t| header.time_s < t) {
+            bits |= snapshot_status::TIME_BACKWARDS;
+        }
+        let held =
+            snapshot_status::REPEATED_SEQUENCE | snapshot_status::TIME_BACKWARDS | snapshot_status::INVALID_HEADER;
+        HeaderCheck { bits, advance: bits & held == 0, lanes, lane_count }
+    }
+
+    /// Phase 1b: each agent's status, which agent claims each id, and the
+    /// remembered slot of each claimed id (looked up, never created).
+    fn validate_agents(&mut self, session: u64, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
+        let remembered = self.session == Some(session);
         self.status.clear();
         self.slot_of.clear();
+        self.claims.clear();
+        self.ids.clear();
         for a in agents {
-            let known = self.index.get(&a.id).copied();
-            let duplicate = known.is_some_and(|k| self.slots[k as usize].seen == self.step_counter);
             let finite = [a.s_m, a.d_m, a.v_mps, a.a_mps2, a.length_m, a.width_m].iter().all(|x| x.is_finite());
+            let reserved = a.id == RESERVED_ID;
+            // The first occurrence of an id claims it, valid or not.
+            let claims = !reserved && self.ids.insert(a.id);
+            let lane = road.slot_of(a.lane);
             let status = if !finite {
                 agent_status::NON_FINITE
             } else if a.v_mps < 0.0 {
                 agent_status::NEGATIVE_SPEED
             } else if a.length_m <= 0.0 || a.width_m <= 0.0 {
                 agent_status::INVALID_SIZE
-            } else if duplicate {
+            } else if reserved {
+                agent_status::RESERVED_ID
+            } else if a.flags & !agent_flags::KNOWN != 0 || a.reserved != 0 {
+                agent_status::INVALID_FLAGS
+            } else if !claims {
                 agent_status::DUPLICATE_ID
-            } else if road.slot_of(a.lane).is_none() {
+            } else if lane.is_none() {
                 agent_status::UNKNOWN_LANE
+            } else if a.flags & agent_flags::MERGING != 0 && road.ramp_end(lane.unwrap_or(0)).is_none() {
+                agent_status::MAIN_LANE_MERGE
             } else if a.profile as usize >= self.profiles.len() {
                 agent_status::UNKNOWN_PROFILE
             } else {
                 agent_status::OK
             };
-            let slot = if duplicate {
-                NONE
-            } else {
-                let k = match known {
-                    Some(k) => k,
-                    None => {
-                        let fresh = AgentSlot {
-                            seen: 0,
-                            decision: LagDecision::new(self.seed, a.id),
-                            execution: ExecutionState::default(),
-                            merger: NO_MERGER,
-                        };
-                        let k = match self.free.pop() {
-                            Some(k) => {
-                                self.slots[k as usize] = fresh;
-                                k
-                            }
-                            None => {
-                                self.slots.push(fresh);
-                                (self.slots.len() - 1) as u32
-                            }
-                        };
-                        self.index.insert(a.id, k);
-                        k
-                    }
-                };
-                self.slots[k as usize].seen = self.step_counter;
-                k
-            };
-            self.slot_of.push(slot);
+            let slot = if claims && remembered { self.index.get(&a.id).copied().unwrap_or(NONE) } else { NONE };
             faults.agents[status as usize] += 1;
             self.status.push(status);
+            self.slot_of.push(slot);
+            self.claims.push(claims);
         }
-        let status = &self.status;
-        let on_road = |i: usize| matches!(status[i], agent_status::OK | agent_status::UNKNOWN_PROFILE);
-        self.scene.build(&road, agents, on_road);
+    }
 
+    /// Phase 3: one command per controlled agent, in snapshot order. Reads
+    /// the remembered state through copies; the new state of each lag goes
+    /// to `updates`, what happens to everyone else's to `change`.
+    fn decide(&mut self, dt_s: f64, advance: bool, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
+        self.change.clear();
+        self.updates.clear();
         for (i, a) in agents.iter().enumerate() {
+            self.change.push(Change::Keep);
             if a.flags & agent_flags::CONTROLLED == 0 {
                 continue;
             }
+            let status = self.status[i];
             let profile =
                 &self.profiles[if (a.profile as usize) < self.profiles.len() { a.profile as usize } else { 0 }];
             let idm = &profile.executor.mr_idm.idm;
@@ -324,50 +434,48 @@ impl Stepper {
                 accel_mps2: 0.0,
                 probabilities: [0.0; 4],
                 decision: decision::NONE,
-                status: self.status[i],
+                status,
                 merger_id: NO_MERGER,
             };
-            if !on_road(i) {
+            let lane = self.scene.slot(i);
+            let (true, Some(lane)) = (on_road(status), lane) else {
                 cmd.accel_mps2 = fallback_accel(idm, a.v_mps);
                 self.commands.push(cmd);
                 continue;
-            }
+            };
             let rel = self.scene.relations(i);
             let gap = |j: u32| {
                 let l = &agents[j as usize];
                 LeaderGap { gap_m: l.s_m - l.length_m - a.s_m, v_mps: l.v_mps }
             };
             let leader = (rel.leader != NONE).then(|| gap(rel.leader));
-            // On the road, so not a duplicate: it has a slot.
-            let slot = &mut self.slots[self.slot_of[i] as usize];
-
-            if rel.merger == NONE || a.flags & agent_flags::MERGING != 0 {
-                if slot.merger != NO_MERGER {
-                    slot.merger = NO_MERGER;
-                    slot.decision.reset();
-                    slot.execution.reset();
+            let following = idm.acceleration(a.v_mps, leader.map(|l| (l.gap_m, l.v_mps)));
+            let remembered = (self.slot_of[i] != NONE).then(|| &self.slots[self.slot_of[i] as usize]);
+            let merger_slot = if rel.merger == NONE { None } else { self.scene.slot(rel.merger as usize) };
+            let (Some(merger_slot), false) = (merger_slot, a.flags & agent_flags::MERGING != 0) else {
+                // Not a lag: car-following; a controlled merger also stops
+                // before the end of its ramp.
+                let ramp_stop = road.ramp_end(lane).map(|end| idm.acceleration(a.v_mps, Some((end - a.s_m, 0.0))));
+                cmd.accel_mps2 = ramp_stop.map_or(following, |r| following.min(r));
+                if remembered.is_some_and(|r| r.merger != NO_MERGER) {
+                    self.change[i] = Change::EndInteraction;
                 }
-                let mut accel = idm.acceleration(a.v_mps, leader.map(|l| (l.gap_m, l.v_mps)));
-                // A controlled merger must not run past the end of its ramp.
-                if let Some(slot_i) = self.scene.slot(i) {
-                    let lane = &road.lanes[slot_i];
-                    if lane.kind == lane_kind::RAMP {
-                        accel = accel.min(idm.acceleration(a.v_mps, Some((lane.end_s_m - a.s_m, 0.0))));
-                    }
-                }
-                cmd.accel_mps2 = accel;
                 self.commands.push(cmd);
                 continue;
-            }
+            };
 
             let m = &agents[rel.merger as usize];
-            if slot.merger != m.id {
-                slot.merger = m.id;
-                slot.decision.reset();
-                slot.execution.reset();
-            }
-            let merger_slot = self.scene.slot(rel.merger as usize).expect("mergers are on the road");
-            let ramp_end_s = road.ramp_end_for(merger_slot);
+            // The remembered interaction goes on only with the same merger.
+            let (mut lag_decision, mut execution) = match remembered {
+                Some(r) if r.merger == m.id => (r.decision.clone(), r.execution),
+                Some(r) => {
+                    let mut d = r.decision.clone();
+                    d.reset();
+                    (d, ExecutionState::default())
+                }
+                None => (LagDecision::new(self.seed, a.id), ExecutionState::default()),
+            };
+            let ramp_end_s = road.ramp_end(merger_slot).unwrap_or(f64::INFINITY);
             let game_leader = (rel.game_leader != NONE).then(|| &agents[rel.game_leader as usize]);
             let state = GameState { lag: kin(a), merger: kin(m), leader: game_leader.map(kin), ramp_end_s };
             let input = FollowingInput {
@@ -383,57 +491,112 @@ impl Stepper {
             };
             cmd.merger_id = m.id;
             let decided = if advance {
-                slot.decision
-                    .step(&profile.model, &state, &profile.spacing, header.dt_s)
+                lag_decision
+                    .step(&profile.model, &state, &profile.spacing, dt_s)
                     .ok()
                     .map(|d| (d.action, d.probabilities))
             } else {
                 // Held, not advanced: the decision in force, fresh probabilities.
-                let held = slot.decision.held().unwrap_or(LagAction::DoNothing);
+                let held = lag_decision.held().unwrap_or(LagAction::DoNothing);
                 Some((held, profile.model.respond(&state, &profile.spacing, None).1))
             };
             match decided {
                 Some((action, probabilities)) => {
                     cmd.decision = decision_code(action);
                     cmd.probabilities = probabilities;
-                    cmd.accel_mps2 = if advance {
-                        profile.executor.acceleration(&mut slot.execution, action, &input)
-                    } else {
-                        let mut scratch = slot.execution;
-                        profile.executor.acceleration(&mut scratch, action, &input)
-                    };
+                    cmd.accel_mps2 = profile.executor.acceleration(&mut execution, action, &input);
+                    if advance {
+                        self.change[i] = Change::Lag(self.updates.len() as u32);
+                        self.updates.push(LagUpdate { decision: lag_decision, execution, merger: m.id });
+                    }
                 }
                 None => {
                     // Counted once, under the status it ends with.
                     faults.agents[cmd.status as usize] -= 1;
                     cmd.status = agent_status::FALLBACK;
                     faults.agents[agent_status::FALLBACK as usize] += 1;
-                    cmd.accel_mps2 = idm.acceleration(a.v_mps, leader.map(|l| (l.gap_m, l.v_mps)));
+                    cmd.accel_mps2 = following;
                 }
             }
             self.commands.push(cmd);
         }
+    }
 
-        // Forget agents that left (only on real steps).
-        if advance && self.index.len() > n {
-            let now = self.step_counter;
+    /// Phase 4, on an advancing snapshot: the session's references move on,
+    /// absent agents are forgotten, then new ids are registered and the
+    /// changes of phase 3 stored. Forgetting first keeps the slots within
+    /// the capacity.
+    fn commit(&mut self, header: &SnapshotHeader, agents: &[AgentState]) {
+        if self.session != Some(header.session) {
+            self.session = Some(header.session);
+            self.slots.clear();
+            self.index.clear();
+            self.free.clear();
+        }
+        self.last_sequence = Some(header.sequence);
+        self.last_time_s = Some(header.time_s);
+        self.commits += 1;
+        let stamp = self.commits;
+        let mut present = 0;
+        for &k in &self.slot_of {
+            if k != NONE {
+                self.slots[k as usize].seen = stamp;
+                present += 1;
+            }
+        }
+        if self.index.len() > present {
             let (slots, free) = (&self.slots, &mut self.free);
             self.index.retain(|_, k| {
-                let keep = slots[*k as usize].seen == now;
+                let keep = slots[*k as usize].seen == stamp;
                 if !keep {
                     free.push(*k);
                 }
                 keep
             });
         }
-        response.invalid_agents = faults.agents[1..].iter().sum();
-        if response.invalid_agents > 0 {
-            status_bits |= snapshot_status::AGENT_FAULTS;
+        for (i, a) in agents.iter().enumerate() {
+            if !self.claims[i] {
+                continue;
+            }
+            let k = match self.slot_of[i] {
+                NONE => {
+                    let fresh = AgentSlot {
+                        seen: stamp,
+                        decision: LagDecision::new(self.seed, a.id),
+                        execution: ExecutionState::default(),
+                        merger: NO_MERGER,
+                    };
+                    let k = match self.free.pop() {
+                        Some(k) => {
+                            self.slots[k as usize] = fresh;
+                            k
+                        }
+                        None => {
+                            self.slots.push(fresh);
+                            (self.slots.len() - 1) as u32
+                        }
+                    };
+                    self.index.insert(a.id, k);
+                    k
+                }
+                k => k,
+            };
+            let slot = &mut self.slots[k as usize];
+            match self.change[i] {
+                Change::Keep => {}
+                Change::EndInteraction => {
+                    slot.merger = NO_MERGER;
+                    slot.decision.reset();
+                    slot.execution.reset();
+                }
+                Change::Lag(u) => {
+                    let u = &self.updates[u as usize];
+                    slot.decision.clone_from(&u.decision);
+                    slot.execution = u.execution;
+                    slot.merger = u.merger;
+                }
+            }
         }
-        response.status = status_bits;
-        response.agent_count = self.commands.len() as u32;
-        faults.snapshot = status_bits;
-        (response, &self.commands, faults)
     }
 }
 
@@ -599,5 +762,254 @@ mod tests {
             out
         };
         assert_eq!(run(), run());
+    }
+
+    /// A lag (id 1) behind a merger (id 3), stepped `k` times from sequence
+    /// `first`; returns each answer's (status, lag decision, lag accel bits).
+    fn run_from(
+        first: u64,
+        steps: u64,
+        mut edit: impl FnMut(u64, &mut SnapshotHeader, &mut Vec<AgentState>),
+    ) -> Vec<(u32, u32, u64)> {
+        let mut st = stepper();
+        let mut out = Vec::new();
+        let mut a = scene();
+        for k in 0..steps {
+            let mut h = road();
+            h.sequence = first + k;
+            h.time_s = k as f64 * 0.1;
+            for x in a.iter_mut() {
+                x.s_m += x.v_mps * 0.1;
+            }
+            let mut agents = a.clone();
+            edit(k, &mut h, &mut agents);
+            let (rh, cmds, _) = st.step(&h, &agents);
+            let lag = cmds.iter().find(|c| c.id == 1).map_or((0, 0), |c| (c.decision, c.accel_mps2.to_bits()));
+            out.push((rh.status, lag.0, lag.1));
+        }
+        out
+    }
+
+    #[test]
+    fn a_session_may_start_at_sequence_zero() {
+        let answers = run_from(0, 30, |_, _, _| {});
+        assert!(answers.iter().all(|a| a.0 == snapshot_status::OK), "{answers:?}");
+        assert!(answers.iter().all(|a| a.1 != decision::NONE), "the lag decides from the first step");
+        // The same run numbered from 1 gives the same answers.
+        assert_eq!(answers, run_from(1, 30, |_, _, _| {}));
+        // And the state advances: one agent gone is forgotten.
+        let mut st = stepper();
+        let (mut h, mut a) = (road(), scene());
+        h.sequence = 0;
+        st.step(&h, &a);
+        a.pop();
+        h.sequence = 1;
+        h.time_s = 0.1;
+        st.step(&h, &a);
+        assert_eq!(st.tracked_agents(), 3);
+    }
+
+    #[test]
+    fn held_snapshots_register_no_id_and_memory_stays_within_capacity() {
+        let c = ServiceConfig::default();
+        let mut st = Stepper::new(64, &c.profiles, 1).unwrap();
+        let mut h = road();
+        let mut next_id = 100;
+        let mut fresh = |n: usize| -> Vec<AgentState> {
+            (0..n)
+                .map(|k| {
+                    next_id += 1;
+                    agent(next_id, 0, k as f64 * 10.0, 20.0, agent_flags::CONTROLLED)
+                })
+                .collect()
+        };
+        // dt = 0, then repeated sequences, then time going backwards.
+        for k in 0..300 {
+            h.dt_s = 0.0;
+            h.sequence = k + 1;
+            let (rh, _, _) = st.step(&h, &fresh(64));
+            assert_eq!(rh.status, snapshot_status::INVALID_HEADER);
+        }
+        assert_eq!((st.tracked_agents(), st.allocated_slots()), (0, 0), "nothing registered on held snapshots");
+        h.dt_s = 0.1;
+        h.sequence = 1;
+        h.time_s = 5.0;
+        assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::OK);
+        for _ in 0..300 {
+            assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::REPEATED_SEQUENCE);
+        }
+        h.sequence = 2;
+        h.time_s = 1.0;
+        assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::TIME_BACKWARDS);
+        assert_eq!(st.tracked_agents(), 64);
+        // Advancing steps of fresh ids only: the slots never exceed the capacity.
+        for k in 0..50 {
+            h.sequence = 3 + k;
+            h.time_s = 6.0 + k as f64;
+            assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::OK);
+            assert!(st.allocated_slots() <= 64 && st.tracked_agents() == 64);
+        }
+        // Over capacity: the dropped agents are not remembered either.
+        h.sequence = 100;
+        h.time_s = 100.0;
+        let (rh, _, _) = st.step(&h, &fresh(1000));
+        assert_eq!(rh.status, snapshot_status::OVER_CAPACITY);
+        assert!(st.allocated_slots() <= 64 && st.tracked_agents() == 64);
+    }
+
+    #[test]
+    fn a_held_snapshot_changes_no_state() {
+        let reference = run_from(1, 60, |_, _, _| {});
+        type Hold = fn(&mut SnapshotHeader);
+        let holds: [(Hold, u32); 3] = [
+            (|h| h.sequence -= 1, snapshot_status::REPEATED_SEQUENCE),
+            (|h| h.time_s = -10.0, snapshot_status::TIME_BACKWARDS),
+            (|h| h.dt_s = 0.0, snapshot_status::INVALID_HEADER),
+        ];
+        for (hold, status) in holds {
+            // Sequence numbers leave room for an extra snapshot at step 10.
+            let answers = run_from(1, 61, |k, h, agents| {
+                if k == 10 {
+                    hold(h);
+                    h.sequence = if status == snapshot_status::REPEATED_SEQUENCE { 10 } else { 11 };
+                    // The lag's merger is missing from the held snapshot.
+                    agents.retain(|a| a.id != 3);
+                    // Fresh ids in it must not be remembered.
+                    agents.push(agent(77, 0, -200.0, 20.0, agent_flags::CONTROLLED));
+                } else if k > 10 {
+                    h.sequence -= 1;
+                    h.time_s -= 0.1;
+                }
+            });
+            assert_eq!(answers[10].0, status);
+            let without_hold: Vec<_> = answers.iter().enumerate().filter(|(k, _)| *k != 10).map(|(_, a)| *a).collect();
+            assert_eq!(without_hold, reference, "a held snapshot ({status}) changed later answers");
+        }
+    }
+
+    #[test]
+    fn a_held_first_snapshot_does_not_start_the_session() {
+        let mut st = stepper();
+        let (mut h, a) = (road(), scene());
+        h.dt_s = f64::NAN;
+        h.sequence = 5;
+        assert_eq!(st.step(&h, &a).0.status, snapshot_status::INVALID_HEADER);
+        // The corrected retry of the same sequence is accepted.
+        h.dt_s = 0.1;
+        assert_eq!(st.step(&h, &a).0.status, snapshot_status::OK);
+    }
+
+    #[test]
+    fn a_time_glitch_does_not_hold_the_session() {
+        for glitch in [1e300, 1e10, 5000.0, f64::MAX] {
+            let answers = run_from(1, 20, |k, h, _| {
+                if k == 5 {
+                    h.time_s = glitch;
+                }
+            });
+            assert_eq!(answers[5].0, snapshot_status::INVALID_HEADER, "time {glitch}");
+            assert!(answers[6..].iter().all(|a| a.0 == snapshot_status::OK), "time {glitch}: {answers:?}");
+        }
+        // A plausible jump forward is accepted.
+        let answers = run_from(1, 5, |k, h, _| h.time_s += if k >= 2 { 1000.0 } else { 0.0 });
+        assert!(answers.iter().all(|a| a.0 == snapshot_status::OK));
+    }
+
+    #[test]
+    fn a_main_lane_merge_gets_its_status_and_no_lag() {
+        let mut h = road();
+        h.lanes[2] = Lane::main(1, 3.5, 3.5);
+        h.lane_count = 3;
+        let agents = [
+            agent(1, 0, 0.0, 25.0, agent_flags::CONTROLLED),
+            // Changing from main lane 1 into main lane 0, half way across.
+            AgentState { d_m: 1.7, ..agent(2, 1, 30.0, 22.0, agent_flags::CONTROLLED | agent_flags::MERGING) },
+            agent(5, 1, -10.0, 25.0, agent_flags::CONTROLLED),
+        ];
+        let mut st = stepper();
+        let alone = idm_alone(&st, 25.0);
+        for k in 0..5 {
+            h.sequence = k + 1;
+            h.time_s = k as f64 * 0.1;
+            let (rh, cmds, _) = st.step(&h, &agents);
+            assert_eq!(rh.status, snapshot_status::AGENT_FAULTS);
+            assert_eq!(cmds[1].status, agent_status::MAIN_LANE_MERGE);
+            assert!(cmds[1].accel_mps2.is_finite() && cmds[1].decision == decision::NONE);
+            // The follower in either lane is served (OK), with no lag decision.
+            for c in [&cmds[0], &cmds[2]] {
+                assert_eq!((c.status, c.decision, c.merger_id), (agent_status::OK, decision::NONE, NO_MERGER));
+            }
+            // The main-lane merger overlaps lane 0: the lag there follows it.
+            assert!(cmds[0].accel_mps2 < alone, "it is seen in the lane it enters");
+        }
+    }
+
+    fn idm_alone(st: &Stepper, v: f64) -> f64 {
+        st.profiles[0].executor.mr_idm.idm.acceleration(v, None)
+    }
+
+    #[test]
+    fn reserved_ids_unknown_flags_and_reserved_fields_are_refused() {
+        type Inject = fn(&mut AgentState);
+        let cases: [(Inject, u32); 4] = [
+            (|a| a.id = RESERVED_ID, agent_status::RESERVED_ID),
+            (|a| a.flags |= 1 << 7, agent_status::INVALID_FLAGS),
+            (|a| a.flags |= 1 << 31, agent_status::INVALID_FLAGS),
+            (|a| a.reserved = 1, agent_status::INVALID_FLAGS),
+        ];
+        for (inject, expected) in cases {
+            let mut st = stepper();
+            let mut a = scene();
+            inject(&mut a[2]); // the merger
+            a[2].flags |= agent_flags::CONTROLLED;
+            let (rh, cmds, _) = st.step(&road(), &a);
+            assert_eq!(rh.invalid_agents, 1);
+            let refused = cmds.iter().find(|c| c.status != agent_status::OK).unwrap();
+            assert_eq!(refused.status, expected);
+            assert!(refused.accel_mps2.is_finite());
+            // An invalid merger is invisible: no lag reports it.
+            assert!(cmds.iter().all(|c| c.merger_id == NO_MERGER));
+        }
+    }
+
+    #[test]
+    fn a_long_vehicle_alongside_a_merger_is_its_lag() {
+        // A 60 m road train whose front is 50 m ahead of the merger's front
+        // and whose rear is still behind it.
+        let mut a = scene();
+        a[0] = AgentState { length_m: 60.0, s_m: 80.0, ..a[0] };
+        a[1].s_m = 200.0;
+        let mut st = stepper();
+        let (_, cmds, _) = st.step(&road(), &a);
+        assert_eq!(cmds[0].merger_id, 3);
+        assert_ne!(cmds[0].decision, decision::NONE);
+    }
+
+    #[test]
+    fn bad_road_descriptions_are_flagged_and_their_lanes_ignored() {
+        type Edit = fn(&mut SnapshotHeader);
+        let cases: [Edit; 8] = [
+            |h| h.lane_count = 0,
+            |h| h.lane_count = 9,
+            |h| h.lanes[1].merges_into = 42, // no such lane
+            |h| h.lanes[1].merges_into = 10, // itself
+            |h| h.lanes[0].merges_into = 10, // set on a main lane
+            |h| h.lanes[1].kind = 7,         // unknown kind
+            |h| h.lanes[0].reserved = 3,     // reserved field
+            |h| {
+                // A ramp merging into another ramp.
+                h.lanes[2] = Lane::ramp(11, 0, -7.0, 3.5, 300.0);
+                h.lanes[1].merges_into = 11;
+                h.lane_count = 3;
+            },
+        ];
+        for (k, edit) in cases.iter().enumerate() {
+            let mut h = road();
+            edit(&mut h);
+            let mut st = stepper();
+            let (rh, cmds, _) = st.step(&h, &scene());
+            assert!(rh.status & snapshot_status::INVALID_HEADER != 0, "case {k}: {}", rh.status);
+            assert!(cmds.iter().all(|c| c.accel_mps2.is_finite()), "case {k}");
+        }
     }
 }
