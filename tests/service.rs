@@ -33,8 +33,13 @@ impl Rig {
 
     /// Starts `mrldm serve` (event wait mode: tests share two cores).
     fn serve(&mut self, extra: &[&str]) -> usize {
+        self.serve_waiting("event", extra)
+    }
+
+    /// Starts `mrldm serve` with wait mode `mode`.
+    fn serve_waiting(&mut self, mode: &str, extra: &[&str]) -> usize {
         let child = Command::new(BIN)
-            .args(["serve", "--prefix", &self.prefix, "--wait-mode", "event"])
+            .args(["serve", "--prefix", &self.prefix, "--wait-mode", mode])
             .args(extra)
             .env("RUST_LOG", "info")
             .stdout(Stdio::null())
@@ -81,8 +86,13 @@ impl Rig {
 
     /// Starts `mrldm mock-host` with a summary file.
     fn host(&mut self, summary: &Path, extra: &[&str]) -> usize {
+        self.host_waiting("event", summary, extra)
+    }
+
+    /// Starts the mock host with wait mode `mode` and a generous deadline.
+    fn host_waiting(&mut self, mode: &str, summary: &Path, extra: &[&str]) -> usize {
         let child = Command::new(BIN)
-            .args(["mock-host", "--prefix", &self.prefix, "--wait-mode", "event", "--deadline-us", "200000"])
+            .args(["mock-host", "--prefix", &self.prefix, "--wait-mode", mode, "--deadline-us", "200000"])
             .arg("--summary")
             .arg(summary)
             .args(extra)
@@ -428,7 +438,7 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
     assert!(std::fs::read_to_string(&csv).unwrap().lines().count() > 300);
 
     // One changed acceleration is found, with its step, agent and field.
-    let (header, mut records) = record::read(&file).unwrap();
+    let record::Recording { header, mut records, .. } = record::read(&file).unwrap();
     let (step, agent) = (records.len() / 2, records[records.len() / 2].commands[0].id);
     records[step].commands[0].accel_mps2 += 1e-9;
     let tampered = rig.path("tampered.bin");
@@ -441,6 +451,18 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
         "{err}"
     );
 
+    // A missing step (as a lossy recording has) is named as a gap, not as a
+    // divergence.
+    let mut gapped = records.clone();
+    gapped[step].commands[0].accel_mps2 -= 1e-9;
+    gapped.drain(100..103);
+    let with_gap = rig.path("gap.bin");
+    record::write(&with_gap, &header, &gapped).unwrap();
+    let o = replay(&with_gap);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("steps 100 to 102 (3 steps) are missing") && err.contains("100 steps before it"), "{err}");
+
     // Truncated and foreign files get a clear error, not a panic.
     let bytes = std::fs::read(&file).unwrap();
     let truncated = rig.path("truncated.bin");
@@ -452,4 +474,35 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
     let o = replay(&foreign);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("not an mrldm recording") && !err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
+    // The service and the host both spinning, and a third process burning a
+    // core: the recorder's thread has to fight for CPU.
+    let mut rig = Rig::new("recordload");
+    let hog = Command::new("sh").args(["-c", "while :; do :; done"]).spawn().expect("sh runs");
+    rig.children.push(hog);
+    rig.logs.push(Default::default());
+    let file = rig.path("loaded.bin");
+    let serve = rig.serve_waiting("spin", &["--record", file.to_str().unwrap(), "--capacity", "64"]);
+    let host = rig.host_waiting("spin", &rig.path("s.json"), &["--steps", "10000", "--agents", "60"]);
+    assert!(rig.wait(host, Duration::from_secs(240)).success());
+    rig.signal(serve, "-TERM");
+    assert!(rig.wait(serve, Duration::from_secs(60)).success());
+    rig.wait_for_log(serve, "recording finished", Duration::from_secs(5));
+    let log = rig.log(serve);
+    let answered: u64 = log
+        .lines()
+        .find(|l| l.contains("stopping"))
+        .and_then(|l| l.split("steps=").nth(1))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no step count in:\n{log}"));
+    assert!(answered >= 9_000, "the service answered {answered} of 10000 steps:\n{log}");
+    assert!(log.contains(&format!("recording finished written={answered} dropped=0")), "{log}");
+    let o = Command::new(BIN).arg("replay").arg(&file).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains(&format!("{answered} steps replayed, all responses identical")), "{out}");
 }

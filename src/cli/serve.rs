@@ -6,6 +6,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context, Result};
 use clap::Args;
 
+use mrldm::service::record::RecordMode;
 use mrldm::service::{server, ServiceConfig};
 
 #[derive(Debug, Args)]
@@ -32,6 +33,14 @@ pub struct ServeArgs {
     /// Record every snapshot and response to FILE (replay with `mrldm replay FILE`).
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
+    /// With --record: drop (and count) steps when the writer falls behind
+    /// instead of waiting for it. Default: lose nothing.
+    #[arg(long, requires = "record")]
+    record_lossy: bool,
+    /// With --record: memory for steps waiting for the disk, MiB, before the
+    /// service waits for the writer (or, lossy, drops steps).
+    #[arg(long, requires = "record", value_name = "MIB", default_value_t = 256)]
+    record_buffer_mib: usize,
 }
 
 /// Reads the configuration with the command line's overrides applied.
@@ -57,6 +66,9 @@ pub fn load_config(args: &ServeArgs) -> Result<ServiceConfig> {
     let mut config = ServiceConfig::from_toml(&toml::to_string(&table)?).with_context(|| format!("in {what}"))?;
     config.echo = args.echo;
     config.record = args.record.clone();
+    let budget_bytes = args.record_buffer_mib.saturating_mul(1 << 20);
+    config.record_mode =
+        if args.record_lossy { RecordMode::Lossy { budget_bytes } } else { RecordMode::Lossless { budget_bytes } };
     Ok(config)
 }
 

@@ -100,6 +100,8 @@ pub struct ServiceConfig {
     pub echo: bool,
     /// Record every answered step to this file (`mrldm serve --record`).
     pub record: Option<std::path::PathBuf>,
+    /// What the recorder does when its writer falls behind.
+    pub record_mode: crate::service::record::RecordMode,
     /// The configuration's text, as recorded in a recording's header.
     pub text: String,
 }
@@ -180,6 +182,7 @@ impl ServiceConfig {
             profiles,
             echo: false,
             record: None,
+            record_mode: Default::default(),
             text: text.to_string(),
         })
     }

@@ -1,24 +1,39 @@
 //! Session recording and replay: every answered snapshot and its response,
-//! written by a thread of its own (the step never waits for the disk), read
-//! back to re-run the service logic bit for bit.
+//! written by a thread of its own, read back to re-run the service logic bit
+//! for bit.
 //!
-//! File: a bincode [`RecordHeader`], then [`Record`]s until the end.
+//! By default a recording loses nothing: when the writer falls behind, the
+//! pool of buffers grows up to a memory budget, and past it the service
+//! waits for the writer (backpressure: the step's latency grows, and the
+//! waits are counted and reported). A lossy mode drops steps instead of
+//! waiting, and counts them. Each step carries its index, so a replay names
+//! exactly which steps a lossy recording is missing.
+//!
+//! File: a bincode [`RecordHeader`], then [`Entry`]s: one [`Entry::Step`]
+//! per answered snapshot, and an [`Entry::End`] when the service stopped
+//! cleanly.
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
-use crossbeam_channel::{bounded, Receiver, Sender, TrySendError};
+use crossbeam_channel::{unbounded, Receiver, Sender};
 use serde::{Deserialize, Serialize};
 
 use mrldm_ipc::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
 
+use crate::service::{ServiceConfig, Stepper};
+
 /// Identifies a recording.
 pub const MAGIC: [u8; 8] = *b"MRLDMREC";
-/// Version of the recording format.
-pub const FORMAT_VERSION: u32 = 1;
-/// Records that may wait for the disk before new ones are dropped.
-pub const QUEUE: usize = 4096;
+/// Version of the recording format (2: step indices and an end marker).
+pub const FORMAT_VERSION: u32 = 2;
+/// Memory the buffers of steps waiting for the disk may take before the
+/// service waits for the writer (or, lossy, drops steps), bytes.
+pub const DEFAULT_BUDGET_BYTES: usize = 256 << 20;
+/// Buffers allocated up front (more are added as needed, within the budget).
+const INITIAL_BUFFERS: usize = 64;
 
 /// Largest header or record read back, bytes: a damaged length field fails
 /// cleanly instead of allocating without bound.
@@ -46,11 +61,15 @@ pub struct RecordHeader {
     pub seed: u64,
     /// Whether it ran as the benchmark echo.
     pub echo: bool,
+    /// Whether steps may have been dropped (lossy mode).
+    pub lossy: bool,
 }
 
 /// One answered snapshot.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Record {
+    /// Index of this step among the service's answered snapshots, from 0.
+    pub step: u64,
     /// The snapshot's header.
     pub snapshot: SnapshotHeader,
     /// Its agents.
@@ -61,73 +80,190 @@ pub struct Record {
     pub commands: Vec<AgentCommand>,
 }
 
+/// One entry of a recording after its header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Entry {
+    /// An answered snapshot (boxed: the pool recycles the boxes).
+    Step(Box<Record>),
+    /// The service stopped cleanly after answering `steps` snapshots, of
+    /// which `dropped` were not recorded (lossy mode only).
+    End {
+        /// Snapshots answered.
+        steps: u64,
+        /// Of those, not recorded.
+        dropped: u64,
+    },
+}
+
+/// How the recorder treats a writer that falls behind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecordMode {
+    /// Never drop: grow the buffer pool within the budget, then wait.
+    Lossless {
+        /// The budget, bytes.
+        budget_bytes: usize,
+    },
+    /// Drop (and count) steps when the budget is used up; never wait.
+    Lossy {
+        /// The budget, bytes.
+        budget_bytes: usize,
+    },
+}
+
+impl Default for RecordMode {
+    fn default() -> Self {
+        RecordMode::Lossless { budget_bytes: DEFAULT_BUDGET_BYTES }
+    }
+}
+
 /// Why recording or replaying failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// The file could not be opened, read or written.
-    #[error("{path}: {message}")]
+    #[error("{}: {source}", path.display())]
     Io {
         /// The file.
-        path: String,
+        path: PathBuf,
         /// Why.
-        message: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Encoding a record failed.
+    #[error("{}: encoding: {source}", path.display())]
+    Encode {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: bincode::Error,
     },
     /// Not a recording, another format version, or damaged.
-    #[error("{path}: {message}")]
+    #[error("{}: {message}", path.display())]
     Format {
         /// The file.
-        path: String,
+        path: PathBuf,
         /// What is wrong.
         message: String,
     },
+    /// The recorded configuration cannot be loaded again.
+    #[error("{}: the recorded configuration: {source}", path.display())]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::service::ConfigError,
+    },
+    /// The recorded profiles cannot be prepared.
+    #[error("{}: the recorded profiles: {source}", path.display())]
+    Profile {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::profile::ProfileError,
+    },
 }
 
-/// The service side: hands records to the writer thread without waiting.
+/// What a recorder did, reported when it finishes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecordStats {
+    /// Steps written.
+    pub written: u64,
+    /// Steps dropped (lossy mode only).
+    pub dropped: u64,
+    /// Times the service waited for the writer (lossless mode).
+    pub waits: u64,
+    /// Their total, and the longest.
+    pub waited: Duration,
+    /// The longest single wait.
+    pub longest_wait: Duration,
+    /// Buffers allocated at the peak.
+    pub buffers: usize,
+}
+
+/// The service side: hands records to the writer thread.
 pub struct Recorder {
-    filled: Sender<Record>,
-    free: Receiver<Record>,
-    dropped: u64,
+    filled: Option<Sender<Entry>>,
+    free: Receiver<Box<Record>>,
+    mode: RecordMode,
+    /// Buffers that may exist at once (from the budget and the capacity).
+    max_buffers: usize,
+    capacity: usize,
+    stats: RecordStats,
+    next_step: u64,
     thread: Option<std::thread::JoinHandle<Result<u64, RecordError>>>,
+}
+
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> RecordError + '_ {
+    move |source| RecordError::Io { path: path.to_path_buf(), source }
+}
+
+fn encode_error(path: &Path) -> impl Fn(bincode::Error) -> RecordError + '_ {
+    move |source| RecordError::Encode { path: path.to_path_buf(), source }
+}
+
+fn buffer(capacity: usize) -> Box<Record> {
+    Box::new(Record {
+        agents: Vec::with_capacity(capacity),
+        commands: Vec::with_capacity(capacity),
+        ..Record::default()
+    })
 }
 
 impl Recorder {
     /// Creates `path`, writes the header, and starts the writer thread.
-    /// Buffers for `capacity` agents are allocated up front and recycled.
-    pub fn start(path: &Path, header: RecordHeader, capacity: usize) -> Result<Self, RecordError> {
-        let name = path.display().to_string();
-        let io = |e: std::io::Error| RecordError::Io { path: name.clone(), message: e.to_string() };
-        let mut out = BufWriter::new(File::create(path).map_err(io)?);
-        bincode::Options::serialize_into(codec(), &mut out, &header)
-            .map_err(|e| RecordError::Io { path: name.clone(), message: e.to_string() })?;
-        let (filled_tx, filled_rx) = bounded::<Record>(QUEUE);
-        let (free_tx, free_rx) = bounded::<Record>(QUEUE);
-        for _ in 0..QUEUE.min(64) {
-            let r = Record {
-                agents: Vec::with_capacity(capacity),
-                commands: Vec::with_capacity(capacity),
-                ..Record::default()
-            };
-            let _ = free_tx.try_send(r);
+    /// Buffers for `capacity` agents are allocated up front and recycled;
+    /// more are added, within the mode's budget, when the writer falls behind.
+    pub fn start(
+        path: &Path,
+        mut header: RecordHeader,
+        capacity: usize,
+        mode: RecordMode,
+    ) -> Result<Self, RecordError> {
+        header.lossy = matches!(mode, RecordMode::Lossy { .. });
+        let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
+        bincode::Options::serialize_into(codec(), &mut out, &header).map_err(encode_error(path))?;
+        let (filled_tx, filled_rx) = unbounded::<Entry>();
+        let (free_tx, free_rx) = unbounded::<Box<Record>>();
+        let (RecordMode::Lossless { budget_bytes } | RecordMode::Lossy { budget_bytes }) = mode;
+        let per_buffer = capacity.max(1) * (size_of::<AgentState>() + size_of::<AgentCommand>());
+        let max_buffers = (budget_bytes / per_buffer).max(2);
+        let initial = INITIAL_BUFFERS.min(max_buffers);
+        for _ in 0..initial {
+            let _ = free_tx.send(buffer(capacity));
         }
+        let name = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("mrldm-recorder".into())
             .spawn(move || {
                 let mut written = 0u64;
-                for r in filled_rx {
-                    bincode::Options::serialize_into(codec(), &mut out, &r)
-                        .map_err(|e| RecordError::Io { path: name.clone(), message: e.to_string() })?;
-                    written += 1;
-                    let _ = free_tx.try_send(r);
+                for entry in filled_rx {
+                    bincode::Options::serialize_into(codec(), &mut out, &entry).map_err(encode_error(&name))?;
+                    if let Entry::Step(r) = entry {
+                        written += 1;
+                        let _ = free_tx.send(r);
+                    }
                 }
-                out.flush().map_err(|e| RecordError::Io { path: name.clone(), message: e.to_string() })?;
+                out.flush().map_err(io_error(&name))?;
                 Ok(written)
             })
-            .map_err(|e| RecordError::Io { path: path.display().to_string(), message: e.to_string() })?;
-        Ok(Self { filled: filled_tx, free: free_rx, dropped: 0, thread: Some(thread) })
+            .map_err(io_error(path))?;
+        Ok(Self {
+            filled: Some(filled_tx),
+            free: free_rx,
+            mode,
+            max_buffers,
+            capacity,
+            stats: RecordStats { buffers: initial, ..RecordStats::default() },
+            next_step: 0,
+            thread: Some(thread),
+        })
     }
 
-    /// Queues one answered step; drops (and counts) it when no buffer is free
-    /// or the queue is full. Allocation-free while buffers recycle.
+    /// Queues one answered step. Allocation-free while buffers recycle; when
+    /// none is free it allocates one within the budget, and past the budget
+    /// it waits for the writer (lossless) or drops the step (lossy).
     pub fn record(
         &mut self,
         snapshot: &SnapshotHeader,
@@ -135,52 +271,90 @@ impl Recorder {
         response: &ResponseHeader,
         commands: &[AgentCommand],
     ) {
-        let Ok(mut r) = self.free.try_recv() else {
-            self.dropped += 1;
+        let step = self.next_step;
+        self.next_step += 1;
+        let r = match self.free.try_recv() {
+            Ok(r) => Some(r),
+            Err(_) if self.stats.buffers < self.max_buffers => {
+                self.stats.buffers += 1;
+                Some(buffer(self.capacity))
+            }
+            Err(_) => match self.mode {
+                RecordMode::Lossy { .. } => None,
+                RecordMode::Lossless { .. } => {
+                    let started = Instant::now();
+                    let r = self.free.recv().ok();
+                    let waited = started.elapsed();
+                    self.stats.waits += 1;
+                    self.stats.waited += waited;
+                    self.stats.longest_wait = self.stats.longest_wait.max(waited);
+                    r
+                }
+            },
+        };
+        let (Some(mut r), Some(filled)) = (r, self.filled.as_ref()) else {
+            self.stats.dropped += 1;
             return;
         };
+        r.step = step;
         r.snapshot = *snapshot;
         r.agents.clear();
         r.agents.extend_from_slice(agents);
         r.response = *response;
         r.commands.clear();
         r.commands.extend_from_slice(commands);
-        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.filled.try_send(r) {
-            self.dropped += 1;
+        if filled.send(Entry::Step(r)).is_err() {
+            self.stats.dropped += 1;
         }
     }
 
-    /// Finishes the file; returns (records written, records dropped).
-    pub fn finish(mut self) -> Result<(u64, u64), RecordError> {
-        let (tx, _) = bounded(1);
-        drop(std::mem::replace(&mut self.filled, tx));
-        let written = self.thread.take().map(|t| t.join().unwrap_or(Ok(0))).transpose()?.unwrap_or(0);
-        Ok((written, self.dropped))
+    /// Writes the end marker and finishes the file; returns what happened.
+    pub fn finish(mut self) -> Result<RecordStats, RecordError> {
+        if let Some(filled) = self.filled.take() {
+            let _ = filled.send(Entry::End { steps: self.next_step, dropped: self.stats.dropped });
+        }
+        let written = match self.thread.take() {
+            Some(t) => t.join().unwrap_or(Ok(0))?,
+            None => 0,
+        };
+        Ok(RecordStats { written, ..self.stats })
     }
 }
 
-/// Writes a whole recording at once (for tools and tests; the service
-/// streams through [`Recorder`]).
+/// Writes a whole recording at once, with its end marker (for tools and
+/// tests; the service streams through [`Recorder`]).
 pub fn write(path: &Path, header: &RecordHeader, records: &[Record]) -> Result<(), RecordError> {
-    let name = path.display().to_string();
-    let err = |m: String| RecordError::Io { path: name.clone(), message: m };
-    let mut out = BufWriter::new(File::create(path).map_err(|e| err(e.to_string()))?);
-    bincode::Options::serialize_into(codec(), &mut out, header).map_err(|e| err(e.to_string()))?;
+    let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
+    bincode::Options::serialize_into(codec(), &mut out, header).map_err(encode_error(path))?;
     for r in records {
-        bincode::Options::serialize_into(codec(), &mut out, r).map_err(|e| err(e.to_string()))?;
+        bincode::Options::serialize_into(codec(), &mut out, &Entry::Step(Box::new(r.clone())))
+            .map_err(encode_error(path))?;
     }
-    out.flush().map_err(|e| err(e.to_string()))
+    let end = Entry::End { steps: records.last().map_or(0, |r| r.step + 1), dropped: 0 };
+    bincode::Options::serialize_into(codec(), &mut out, &end).map_err(encode_error(path))?;
+    out.flush().map_err(io_error(path))
 }
 
-/// Reads a recording: its header and all records.
-pub fn read(path: &Path) -> Result<(RecordHeader, Vec<Record>), RecordError> {
-    let name = path.display().to_string();
-    let file = File::open(path).map_err(|e| RecordError::Io { path: name.clone(), message: e.to_string() })?;
+/// A recording read back.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// Its header.
+    pub header: RecordHeader,
+    /// Its steps, in order.
+    pub records: Vec<Record>,
+    /// The end marker's (steps answered, steps dropped), if the service
+    /// stopped cleanly.
+    pub end: Option<(u64, u64)>,
+}
+
+/// Reads a recording: its header, its steps and its end marker.
+pub fn read(path: &Path) -> Result<Recording, RecordError> {
+    let file = File::open(path).map_err(io_error(path))?;
     let len = file.metadata().map(|m| m.len()).unwrap_or(0);
     let mut input = BufReader::new(file);
-    let bad = |m: String| RecordError::Format { path: name.clone(), message: m };
+    let bad = |m: String| RecordError::Format { path: path.to_path_buf(), message: m };
     let header: RecordHeader = bincode::Options::deserialize_from(codec(), &mut input)
-        .map_err(|e| bad(format!("not an mrldm recording ({e})")))?;
+        .map_err(|e| bad(format!("not an mrldm recording of format {FORMAT_VERSION} ({e})")))?;
     if header.magic != MAGIC {
         return Err(bad("not an mrldm recording (bad magic)".into()));
     }
@@ -188,15 +362,246 @@ pub fn read(path: &Path) -> Result<(RecordHeader, Vec<Record>), RecordError> {
         return Err(bad(format!("format version {} (this mrldm reads {FORMAT_VERSION})", header.format_version)));
     }
     let mut records = Vec::new();
+    let mut end = None;
     loop {
         use std::io::Seek;
         let at = input.stream_position().unwrap_or(len);
         if at >= len {
             break;
         }
-        let r: Record = bincode::Options::deserialize_from(codec(), &mut input)
+        if end.is_some() {
+            return Err(bad(format!("data after the end marker (byte {at})")));
+        }
+        let entry: Entry = bincode::Options::deserialize_from(codec(), &mut input)
             .map_err(|e| bad(format!("record {} (byte {at}) is truncated or damaged: {e}", records.len())))?;
-        records.push(r);
+        match entry {
+            Entry::Step(r) => records.push(*r),
+            Entry::End { steps, dropped } => end = Some((steps, dropped)),
+        }
     }
-    Ok((header, records))
+    Ok(Recording { header, records, end })
+}
+
+/// Where a replay stopped, when it did not replay everything identically.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Mismatch {
+    /// A response came out differently: the first differing field.
+    Divergence {
+        /// The step index.
+        step: u64,
+        /// Its snapshot's sequence.
+        sequence: u64,
+        /// The agent, when the field is one of a command.
+        agent: Option<u64>,
+        /// The field.
+        field: &'static str,
+    },
+    /// Steps are missing from the recording (dropped by a lossy recorder):
+    /// the service's state after them is unknown, so the replay stops.
+    Gap {
+        /// The first missing step.
+        from: u64,
+        /// How many are missing.
+        missing: u64,
+    },
+}
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Mismatch::Divergence { step, sequence, agent: Some(agent), field } => {
+                write!(f, "step {step} (sequence {sequence}), agent {agent}: {field} differs")
+            }
+            Mismatch::Divergence { step, sequence, agent: None, field } => {
+                write!(f, "step {step} (sequence {sequence}): the response header differs in {field}")
+            }
+            Mismatch::Gap { from, missing } => write!(
+                f,
+                "steps {from} to {} ({missing} steps) are missing from this lossy recording; \
+                 the service's state after them is unknown, so the replay stops there",
+                from + missing - 1
+            ),
+        }
+    }
+}
+
+/// The outcome of a replay.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// The recording's header.
+    pub header: RecordHeader,
+    /// Steps replayed identically.
+    pub identical: u64,
+    /// Where the replay stopped, if it did not replay everything identically.
+    pub mismatch: Option<Mismatch>,
+    /// The end marker's (steps answered, steps dropped), if present.
+    pub end: Option<(u64, u64)>,
+}
+
+/// The first field where two responses differ (compute time excluded).
+fn header_divergence(a: &ResponseHeader, b: &ResponseHeader) -> Option<&'static str> {
+    let fields: [(&str, bool); 8] = [
+        ("protocol_version", a.protocol_version == b.protocol_version),
+        ("status", a.status == b.status),
+        ("session", a.session == b.session),
+        ("sequence", a.sequence == b.sequence),
+        ("capacity", a.capacity == b.capacity),
+        ("agent_count", a.agent_count == b.agent_count),
+        ("invalid_agents", a.invalid_agents == b.invalid_agents),
+        ("dropped_agents", a.dropped_agents == b.dropped_agents),
+    ];
+    fields.iter().find(|(_, same)| !same).map(|(n, _)| *n)
+}
+
+fn command_divergence(a: &AgentCommand, b: &AgentCommand) -> Option<&'static str> {
+    let same_probs = a.probabilities.iter().zip(&b.probabilities).all(|(x, y)| x.to_bits() == y.to_bits());
+    let fields: [(&str, bool); 6] = [
+        ("id", a.id == b.id),
+        ("accel_mps2", a.accel_mps2.to_bits() == b.accel_mps2.to_bits()),
+        ("probabilities", same_probs),
+        ("decision", a.decision == b.decision),
+        ("status", a.status == b.status),
+        ("merger_id", a.merger_id == b.merger_id),
+    ];
+    fields.iter().find(|(_, same)| !same).map(|(n, _)| *n)
+}
+
+/// Re-runs the service logic on a recording and compares every response
+/// bit for bit (compute time excluded); `each` sees every replayed step.
+pub fn replay(recording: &Recording, path: &Path, mut each: impl FnMut(&Record)) -> Result<Replay, RecordError> {
+    let header = &recording.header;
+    let config = ServiceConfig::from_toml(&header.config_toml)
+        .map_err(|source| RecordError::Config { path: path.to_path_buf(), source })?;
+    let mut stepper = Stepper::new(config.capacity, &config.profiles, header.seed)
+        .map_err(|source| RecordError::Profile { path: path.to_path_buf(), source })?;
+    let mut outcome = Replay { header: header.clone(), identical: 0, mismatch: None, end: recording.end };
+    let mut expected = 0u64;
+    for r in &recording.records {
+        if r.step != expected {
+            outcome.mismatch = Some(Mismatch::Gap { from: expected, missing: r.step.saturating_sub(expected) });
+            return Ok(outcome);
+        }
+        expected += 1;
+        let (h, cmds, _) =
+            if header.echo { stepper.echo(&r.snapshot, &r.agents) } else { stepper.step(&r.snapshot, &r.agents) };
+        let diverged =
+            |agent, field| Mismatch::Divergence { step: r.step, sequence: r.snapshot.sequence, agent, field };
+        if let Some(field) = header_divergence(&h, &r.response) {
+            outcome.mismatch = Some(diverged(None, field));
+            return Ok(outcome);
+        }
+        if cmds.len() != r.commands.len() {
+            outcome.mismatch = Some(diverged(None, "agent_count"));
+            return Ok(outcome);
+        }
+        if let Some((b, field)) =
+            cmds.iter().zip(&r.commands).find_map(|(a, b)| command_divergence(a, b).map(|f| (b, f)))
+        {
+            outcome.mismatch = Some(diverged(Some(b.id), field));
+            return Ok(outcome);
+        }
+        outcome.identical += 1;
+        each(r);
+    }
+    if let Some((steps, dropped)) = recording.end {
+        if steps > expected && dropped > 0 {
+            outcome.mismatch = Some(Mismatch::Gap { from: expected, missing: steps - expected });
+        }
+    }
+    Ok(outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mrldm_ipc::{agent_flags, Lane, PROTOCOL_VERSION};
+
+    fn header() -> RecordHeader {
+        RecordHeader {
+            magic: MAGIC,
+            format_version: FORMAT_VERSION,
+            mrldm_version: "test".into(),
+            iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
+            config_toml: "capacity = 64".into(),
+            seed: 3,
+            echo: false,
+            lossy: false,
+        }
+    }
+
+    /// Records `steps` real service steps of a small scene through a
+    /// recorder in `mode`; returns its statistics and the file.
+    fn record_steps(mode: RecordMode, steps: u64) -> (RecordStats, tempfile::TempPath) {
+        let path = tempfile::NamedTempFile::new().unwrap().into_temp_path();
+        let config = ServiceConfig::from_toml(&header().config_toml).unwrap();
+        let mut stepper = Stepper::new(config.capacity, &config.profiles, 3).unwrap();
+        let mut recorder = Recorder::start(&path, header(), 64, mode).unwrap();
+        let mut h =
+            SnapshotHeader { protocol_version: PROTOCOL_VERSION, lane_count: 1, dt_s: 0.1, ..Default::default() };
+        h.lanes[0] = Lane::main(0, 0.0, 3.5);
+        let mut agents: Vec<AgentState> = (0..64)
+            .map(|k| AgentState {
+                id: k,
+                flags: agent_flags::CONTROLLED,
+                s_m: 10.0 * k as f64,
+                v_mps: 20.0,
+                length_m: 4.5,
+                width_m: 1.8,
+                ..Default::default()
+            })
+            .collect();
+        for k in 0..steps {
+            h.sequence = k;
+            h.time_s = k as f64 * 0.1;
+            agents.iter_mut().for_each(|a| a.s_m += 2.0);
+            let (response, commands, _) = stepper.step(&h, &agents);
+            recorder.record(&h, &agents, &response, commands);
+        }
+        (recorder.finish().unwrap(), path)
+    }
+
+    #[test]
+    fn lossless_waits_for_a_writer_that_falls_behind_and_loses_nothing() {
+        // A budget of two buffers: the writer cannot keep up with a loop that
+        // does nothing but step, so the recorder has to wait for it.
+        let (stats, path) = record_steps(RecordMode::Lossless { budget_bytes: 0 }, 3000);
+        assert_eq!((stats.written, stats.dropped, stats.buffers), (3000, 0, 2));
+        let recording = read(&path).unwrap();
+        assert_eq!(recording.end, Some((3000, 0)));
+        let outcome = replay(&recording, &path, |_| {}).unwrap();
+        assert_eq!((outcome.identical, outcome.mismatch), (3000, None));
+    }
+
+    #[test]
+    fn lossy_drops_are_counted_and_replay_names_the_first_gap() {
+        let (stats, path) = record_steps(RecordMode::Lossy { budget_bytes: 0 }, 3000);
+        assert_eq!(stats.written + stats.dropped, 3000);
+        assert_eq!(stats.waits, 0, "a lossy recorder never waits");
+        let recording = read(&path).unwrap();
+        assert!(recording.header.lossy);
+        assert_eq!(recording.end, Some((3000, stats.dropped)));
+        let outcome = replay(&recording, &path, |_| {}).unwrap();
+        match outcome.mismatch {
+            None => assert_eq!(stats.dropped, 0),
+            Some(Mismatch::Gap { from, missing }) => {
+                let first_missing = (0..)
+                    .zip(&recording.records)
+                    .find(|(k, r)| r.step != *k)
+                    .map_or(recording.records.len() as u64, |(k, _)| k);
+                assert_eq!((from, outcome.identical), (first_missing, first_missing));
+                assert!(missing >= 1);
+            }
+            Some(other) => panic!("a gap, not {other}"),
+        }
+    }
+
+    #[test]
+    fn a_recording_without_its_end_marker_is_read_and_said_to_be_incomplete() {
+        let (_, path) = record_steps(RecordMode::default(), 20);
+        let bytes = std::fs::read(&path).unwrap();
+        let end_len = bincode::Options::serialized_size(codec(), &Entry::End { steps: 20, dropped: 0 }).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - end_len as usize]).unwrap();
+        let recording = read(&path).unwrap();
+        assert_eq!((recording.records.len(), recording.end), (20, None));
+    }
 }

@@ -223,9 +223,10 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     config_toml: config.text.clone(),
                     seed: config.seed,
                     echo: config.echo,
+                    lossy: false,
                 };
-                info!(file = %path.display(), "recording every answered step");
-                Some(crate::service::record::Recorder::start(path, header, config.capacity)?)
+                info!(file = %path.display(), mode = ?config.record_mode, "recording every answered step");
+                Some(crate::service::record::Recorder::start(path, header, config.capacity, config.record_mode)?)
             }
             None => None,
         };
@@ -349,7 +350,15 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
         summary.dead_nodes_cleaned += housekeeping.stop();
         if let Some(r) = recorder.take() {
             match r.finish() {
-                Ok((written, dropped)) => info!(written, dropped, "recording finished"),
+                Ok(st) => info!(
+                    written = st.written,
+                    dropped = st.dropped,
+                    waits = st.waits,
+                    waited_ms = st.waited.as_secs_f64() * 1e3,
+                    longest_wait_us = st.longest_wait.as_secs_f64() * 1e6,
+                    buffers = st.buffers,
+                    "recording finished"
+                ),
                 Err(e) => warn!(error = %e, "recording failed"),
             }
         }
