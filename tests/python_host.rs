@@ -73,3 +73,18 @@ fn the_python_example_host_drives_a_real_service() {
     assert!(field("answered") >= 290 && field("answered") + field("timeouts") == 300, "{text}");
     assert!(field("lag_decisions") > 0, "{text}");
 }
+
+#[test]
+fn a_python_host_sends_more_agents_than_it_announced_and_cleans_up_after_the_service() {
+    let mut service = common::Served::start("pyedge");
+    let out = Command::new(python())
+        .arg(root().join("tests/python/edge_cases.py"))
+        .args([&service.prefix, &service.pid().to_string()])
+        .output()
+        .unwrap();
+    let status = service.wait();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(status.success(), "mrldm serve exited with {status}");
+    assert!(text.contains("no file left under the prefix"), "{text}");
+}

@@ -506,3 +506,116 @@ fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.contains(&format!("{answered} steps replayed, all responses identical")), "{out}");
 }
+
+/// The service's resident memory, kB (Linux).
+fn rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmRSS:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_host_numbering_its_steps_from_zero_gets_decisions() {
+    let mut rig = Rig::new("seqzero");
+    rig.serve(&[]);
+    let options = ClientOptions { max_agents: 8, ..Default::default() };
+    let mut client = HostClient::connect(&rig.prefix, options).unwrap();
+    client.wait_for_service(Duration::from_secs(20)).unwrap();
+    for seq in 0..40 {
+        let (h, a) = road_snapshot(seq);
+        let r = client.step(&h, &a, Instant::now() + Duration::from_secs(2)).unwrap();
+        assert_eq!(r.header().status, mrldm_ipc::snapshot_status::OK, "sequence {seq}");
+        let lag = r.agents()[0];
+        assert_eq!(lag.merger_id, 3);
+        assert_ne!(lag.decision, mrldm_ipc::decision::NONE, "sequence {seq}: the lag never decides");
+    }
+}
+
+#[test]
+fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
+    let mut rig = Rig::new("memheld");
+    let serve = rig.serve(&["--capacity", "1024"]);
+    let pid = rig.children[serve].id();
+    let options = ClientOptions { max_agents: 1024, ..Default::default() };
+    let mut client = HostClient::connect(&rig.prefix, options).unwrap();
+    client.wait_for_service(Duration::from_secs(20)).unwrap();
+    let (road, _) = road_snapshot(1);
+    let mut agents: Vec<AgentState> = (0..1000)
+        .map(|k| AgentState {
+            lane: 0,
+            flags: agent_flags::CONTROLLED,
+            s_m: 10.0 * k as f64,
+            v_mps: 20.0,
+            length_m: 4.5,
+            width_m: 1.8,
+            ..Default::default()
+        })
+        .collect();
+    let mut next_id = 0u64;
+    let mut send = |client: &mut HostClient, h: &SnapshotHeader| {
+        for a in agents.iter_mut() {
+            next_id += 1;
+            a.id = next_id;
+        }
+        client.step(h, &agents, Instant::now() + Duration::from_secs(5)).map(|r| r.header().status).unwrap()
+    };
+    // Warm up with sound steps, then measure.
+    let mut h = road;
+    for seq in 0..20 {
+        h.sequence = seq;
+        h.time_s = seq as f64 * 0.1;
+        send(&mut client, &h);
+    }
+    let before = rss_kb(pid);
+    // 400 x 1000 fresh ids in held snapshots (about 200 MB of per-agent
+    // state if they were registered): dt = 0, then a repeated sequence.
+    h.dt_s = 0.0;
+    for k in 0..200 {
+        h.sequence = 100 + k;
+        assert_eq!(send(&mut client, &h), mrldm_ipc::snapshot_status::INVALID_HEADER);
+    }
+    h.dt_s = 0.1;
+    h.sequence = 19;
+    for _ in 0..200 {
+        assert_eq!(send(&mut client, &h), mrldm_ipc::snapshot_status::REPEATED_SEQUENCE);
+    }
+    let after = rss_kb(pid);
+    assert!(after < before + 20_000, "the service grew from {before} kB to {after} kB");
+    // And a sound step is answered at once.
+    h.sequence = 1000;
+    h.time_s = 100.0;
+    let started = Instant::now();
+    assert_eq!(send(&mut client, &h), mrldm_ipc::snapshot_status::OK);
+    assert!(started.elapsed() < Duration::from_secs(1));
+}
+
+#[test]
+fn a_host_that_outlives_the_service_leaves_no_file_behind() {
+    let mut rig = Rig::new("hostlast");
+    let serve = rig.serve(&[]);
+    let mut client = HostClient::connect(&rig.prefix, ClientOptions::default()).unwrap();
+    client.wait_for_service(Duration::from_secs(20)).unwrap();
+    let (h, a) = road_snapshot(0);
+    client.step(&h, &a, Instant::now() + Duration::from_secs(2)).unwrap();
+    rig.signal(serve, "-TERM");
+    assert!(rig.wait(serve, Duration::from_secs(10)).success());
+    assert!(!rig.shm_files().is_empty(), "the host still holds its files");
+    drop(client);
+    assert_eq!(rig.shm_files(), Vec::<String>::new());
+}
+
+#[test]
+fn two_hosts_on_one_prefix_are_warned_about() {
+    let mut rig = Rig::new("twohosts");
+    let serve = rig.serve(&[]);
+    let options = ClientOptions { max_agents: 8, ..Default::default() };
+    let mut a = HostClient::connect(&rig.prefix, options).unwrap();
+    let mut b = HostClient::connect(&rig.prefix, options).unwrap();
+    a.wait_for_service(Duration::from_secs(20)).unwrap();
+    for seq in 0..6 {
+        let (h, agents) = road_snapshot(seq);
+        let client = if seq % 2 == 0 { &mut a } else { &mut b };
+        let _ = client.step(&h, &agents, Instant::now() + Duration::from_secs(2));
+    }
+    rig.wait_for_log(serve, "several hosts are using this prefix", Duration::from_secs(5));
+}

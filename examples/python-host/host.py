@@ -15,7 +15,11 @@ DT = 0.1
 def main():
     prefix = sys.argv[1] if len(sys.argv) > 1 else "mrldm"
     steps = int(sys.argv[2]) if len(sys.argv) > 2 else 300
-    host = m.Host(prefix, max_agents=8)
+    with m.Host(prefix, max_agents=8) as host:
+        run(host, steps)
+
+
+def run(host, steps):
     header = m.SnapshotHeader(lane_count=2, dt_s=DT)
     header.lanes[0] = m.Lane(id=0, kind=m.LANE_MAIN, merges_into=-1, center_d_m=0.0, width_m=3.5)
     header.lanes[1] = m.Lane(id=10, kind=m.LANE_RAMP, merges_into=0, center_d_m=-3.5, width_m=3.5, end_s_m=400.0)
@@ -24,7 +28,7 @@ def main():
     agents.append(m.AgentState(id=100, lane=10, flags=m.MERGING, s_m=60.0, d_m=-3.5, v_mps=22.0, length_m=4.8, width_m=1.9))
     answered = timeouts = decisions = 0
     for k in range(steps):
-        header.sequence = k + 1
+        header.sequence = k  # a session may start anywhere, 0 included
         header.time_s = k * DT
         try:
             resp, cmds = host.step(header, agents, deadline_s=0.5)
@@ -41,7 +45,7 @@ def main():
             v = max(0.0, a.v_mps + a.a_mps2 * DT)
             a.s_m += 0.5 * (a.v_mps + v) * DT
             a.v_mps = v
-        assert resp.sequence == k + 1 and resp.protocol_version == m.PROTOCOL_VERSION
+        assert resp.sequence == k and resp.protocol_version == m.PROTOCOL_VERSION
     print(f"answered {answered} timeouts {timeouts} lag_decisions {decisions} protocol {m.PROTOCOL_VERSION}")
 
 

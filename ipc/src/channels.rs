@@ -26,8 +26,8 @@ pub const RESPONSE_EVENT: &str = "mrldm/response/ready";
 pub const MAX_PREFIX_LEN: usize = 64;
 
 /// Publishers or subscribers per service: one live peer on each side, and
-/// room for a crashed one whose port is not cleaned up yet.
-const MAX_PORTS: usize = 4;
+/// room for crashed ones whose ports are not cleaned up yet.
+pub const MAX_PORTS: usize = 4;
 /// Snapshots or responses queued per subscriber; the oldest is dropped on
 /// overflow, so a stalled reader never blocks a writer.
 const BUFFER_SIZE: usize = 4;

@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
@@ -66,7 +66,23 @@ impl Response {
     }
 }
 
+/// Releases the prefix's last iceoryx2 file when the host is the last user
+/// of the prefix. It is the last field of [`HostClient`], so it is dropped
+/// after every port and the node.
+struct PrefixRelease(String);
+
+impl Drop for PrefixRelease {
+    fn drop(&mut self) {
+        let _ = channels::release_prefix(&self.0);
+    }
+}
+
 /// A vehicle-dynamics host's connection to `mrldm serve` under one prefix.
+///
+/// Dropping it closes the connection; when no other process uses the prefix
+/// any more (the service stopped first), it also removes the prefix's last
+/// shared-memory file, so a host that outlives the service leaves nothing
+/// behind.
 pub struct HostClient {
     publisher: Publisher<ipc::Service, [AgentState], SnapshotHeader>,
     subscriber: Subscriber<ipc::Service, [AgentCommand], ResponseHeader>,
@@ -76,6 +92,8 @@ pub struct HostClient {
     node: Node<ipc::Service>,
     options: ClientOptions,
     session: u64,
+    /// Must stay the last field (dropped last).
+    _release: PrefixRelease,
 }
 
 fn transport(what: &str) -> impl Fn(String) -> IpcError + '_ {
@@ -97,7 +115,12 @@ impl HostClient {
             .initial_max_slice_len(options.max_agents.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
-            .map_err(|e| transport("creating the snapshot publisher")(format!("{e:?}")))?;
+            .map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                    IpcError::TooManyPeers { prefix: prefix.to_string(), what: "hosts", max: channels::MAX_PORTS }
+                }
+                e => transport("creating the snapshot publisher")(format!("{e:?}")),
+            })?;
         let subscriber = channels
             .response
             .subscriber_builder()
@@ -108,7 +131,17 @@ impl HostClient {
             WaitMode::Event => Some(channels::listener(&channels.response_event)?),
             _ => None,
         };
-        Ok(Self { publisher, subscriber, notifier, listener, channels, node, options, session: new_session() })
+        Ok(Self {
+            publisher,
+            subscriber,
+            notifier,
+            listener,
+            channels,
+            node,
+            options,
+            session: new_session(),
+            _release: PrefixRelease(prefix.to_string()),
+        })
     }
 
     /// This run's session id, sent in every snapshot.

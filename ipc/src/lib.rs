@@ -45,6 +45,20 @@ pub enum IpcError {
     /// Not `spin`, `hybrid` or `event`.
     #[error("invalid wait mode {0:?}: use spin, hybrid or event")]
     InvalidWaitMode(String),
+    /// The prefix already has as many hosts (or services) as its services
+    /// admit: live ones, or crashed ones not cleaned up yet.
+    #[error(
+        "prefix {prefix:?} already has {max} {what} connected (live, or crashed and not cleaned up yet): run one \
+         host per prefix, and clean up after crashed ones with `mrldm clean --prefix {prefix}`"
+    )]
+    TooManyPeers {
+        /// The prefix.
+        prefix: String,
+        /// "hosts" or "services".
+        what: &'static str,
+        /// How many a service admits.
+        max: usize,
+    },
     /// iceoryx2 refused.
     #[error("iceoryx2: {0}")]
     Transport(String),

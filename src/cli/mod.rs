@@ -2,6 +2,7 @@
 
 mod bench;
 mod calibrate;
+mod clean;
 mod demo;
 mod eval;
 mod evaluate;
@@ -56,6 +57,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Calibrate MR-LDM (or the RGLC baseline) on interaction data (bi-level, as in the paper).
     Calibrate(calibrate::CalibrateArgs),
+    /// Remove what crashed processes left under a prefix (dead nodes, the last shared-memory file).
+    Clean(clean::CleanArgs),
     /// Start a service and a mock host on the default merge scene; write the CSV and a space-time plot.
     Demo(demo::DemoArgs),
     /// Inspect the model: usmht values, a game's equilibria, one full decision (JSON on stdin).
@@ -170,6 +173,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Eval(cmd) => eval::run(cmd),
+        Command::Clean(args) => clean::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Report(args) => report::run(args),
         Command::Serve(args) => serve::run(args),

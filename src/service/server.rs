@@ -65,6 +65,28 @@ impl RateLimit {
     }
 }
 
+/// Notices several hosts on one prefix: sessions that alternate (A, B, A)
+/// rather than one replacing the other.
+#[derive(Default)]
+struct SessionWatch {
+    current: Option<u64>,
+    previous: Option<u64>,
+    warning: RateLimit,
+}
+
+impl SessionWatch {
+    /// Sees a snapshot of `session`; true (at most once per interval) when
+    /// an earlier session came back.
+    fn several(&mut self, session: u64) -> bool {
+        if self.current == Some(session) {
+            return false;
+        }
+        let came_back = self.previous == Some(session);
+        self.previous = self.current.replace(session);
+        came_back && self.warning.ready()
+    }
+}
+
 /// Fault counters and their rate-limited logging.
 #[derive(Default)]
 struct FaultLog {
@@ -239,6 +261,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
 
         let mut last_signal_check = Instant::now();
         let mut transport_warning = RateLimit::default();
+        let mut hosts = SessionWatch::default();
         while !stop.load(Ordering::Relaxed) {
             if last_signal_check.elapsed() >= SIGNAL_CHECK_INTERVAL {
                 last_signal_check = Instant::now();
@@ -267,6 +290,13 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
             }
             if let Some(sample) = latest {
                 let started = Instant::now();
+                if hosts.several(sample.user_header().session) {
+                    warn!(
+                        prefix = %config.prefix,
+                        "several hosts are using this prefix: their sessions alternate, and each one resets the \
+                         other's agents; give each host its own prefix"
+                    );
+                }
                 let (mut header, commands, step_faults) = if config.echo {
                     stepper.echo(sample.user_header(), sample.payload())
                 } else {

@@ -1,6 +1,9 @@
 //! A `mrldm serve` child for tests: its own prefix, stopped with SIGTERM and
 //! its shared memory released when dropped, also when a test fails.
 
+// Each test binary uses a part of it.
+#![allow(dead_code)]
+
 use std::process::{Child, Command, ExitStatus, Stdio};
 
 /// A running service under a test's own prefix.
@@ -21,6 +24,27 @@ impl Served {
             .spawn()
             .expect("mrldm serve starts");
         Self { prefix, child: Some(child) }
+    }
+
+    /// The service's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, |c| c.id())
+    }
+
+    /// Waits for a service that was told to stop by someone else.
+    pub fn wait(&mut self) -> ExitStatus {
+        let end = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        let mut child = self.child.take().expect("waited once");
+        loop {
+            if let Some(status) = child.try_wait().expect("the service is our child") {
+                return status;
+            }
+            if std::time::Instant::now() > end {
+                let _ = child.kill();
+                return child.wait().expect("the service is our child");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
     }
 
     /// Stops the service with SIGTERM; returns how it exited.

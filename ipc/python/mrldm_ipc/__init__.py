@@ -4,9 +4,29 @@ The ctypes structures mirror ipc/src/wire.rs field for field (explicit
 ``reserved`` padding included); ``layout()`` lists their sizes and offsets,
 which a Rust test compares with the Rust layout. ``Host`` connects to
 ``mrldm serve`` under a prefix and steps with a deadline.
+
+What a Python host over the ``iceoryx2`` package needs, and ``Host`` does:
+
+- every ctypes class has a ``type_name()`` staticmethod returning the
+  contract's type name (iceoryx2 matches services by it);
+- the snapshot publisher uses the ``PowerOfTwo`` allocation strategy, so a
+  snapshot with more agents than ``max_agents`` is still sent (a ``Static``
+  publisher refuses a larger slice);
+- samples are filled and read with raw copies (``ctypes.memmove`` through
+  ``payload_ptr`` and ``user_header_ptr``), not one Python object per field;
+- the node's signal handling is ``Disabled``: iceoryx2 does not take over
+  SIGINT/SIGTERM, so Python's own ``KeyboardInterrupt`` keeps working;
+- dead nodes of crashed processes are cleaned up on connect (a service admits
+  four hosts, live or dead-but-not-cleaned-up);
+- ``close()`` (or leaving a ``with`` block) drops the ports and the node and,
+  when no other process uses the prefix any more, removes the prefix's last
+  shared-memory file (``/dev/shm/<prefix>_*.global_mgmt``), which iceoryx2
+  keeps for as long as any process might come back.
 """
 
 import ctypes
+import gc
+import glob
 import os
 import time
 
@@ -24,6 +44,31 @@ LANE_MAIN = 0
 LANE_RAMP = 1
 # Decisions.
 DECISIONS = {0: "none", 1: "yield_behind", 2: "yield_ahead", 3: "block", 4: "do_nothing"}
+# Agent statuses (AgentCommand.status); treat any code not listed as not OK.
+AGENT_STATUSES = {
+    0: "ok",
+    1: "fallback",
+    2: "non_finite",
+    3: "negative_speed",
+    4: "duplicate_id",
+    5: "unknown_lane",
+    6: "unknown_profile",
+    7: "invalid_size",
+    8: "reserved_id",
+    9: "invalid_flags",
+    10: "main_lane_merge",
+}
+# Snapshot status bits (ResponseHeader.status).
+SNAPSHOT_STATUS_BITS = {
+    1 << 0: "time_backwards",
+    1 << 1: "repeated_sequence",
+    1 << 2: "over_capacity",
+    1 << 3: "invalid_header",
+    1 << 4: "protocol_mismatch",
+    1 << 5: "agent_faults",
+}
+# The agent id a host may not use (it means "no agent" in merger_id).
+RESERVED_ID = NO_MERGER
 
 
 class Lane(ctypes.Structure):
@@ -140,15 +185,39 @@ def _config(prefix: str):
     return cfg
 
 
+def release_prefix(prefix: str) -> bool:
+    """Removes the prefix's last iceoryx2 file if no node (alive or dead) uses
+    the prefix; returns whether the prefix is now free of files. Call it after
+    every port and node of this process is gone (``Host.close`` does)."""
+    if iox2.Node.list(iox2.ServiceType.Ipc, _config(prefix)):
+        return False
+    for path in glob.glob(f"/dev/shm/{glob.escape(prefix)}_*.global_mgmt"):
+        try:
+            os.remove(path)
+        except FileNotFoundError:
+            pass
+    return True
+
+
 class Timeout(Exception):
     """No response by the deadline: apply your own fallback and carry on."""
 
 
 class Host:
-    """A host's connection to ``mrldm serve`` under ``prefix``."""
+    """A host's connection to ``mrldm serve`` under ``prefix``.
+
+    Use it as a context manager, or call ``close()`` when done.
+    """
 
     def __init__(self, prefix: str, max_agents: int = 1024):
-        self.node = iox2.NodeBuilder.new().config(_config(prefix)).create(iox2.ServiceType.Ipc)
+        self.prefix = prefix
+        self.node = (
+            iox2.NodeBuilder.new()
+            .config(_config(prefix))
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        self.node.try_cleanup_dead_nodes()
 
         def pubsub(name, payload, header):
             return (
@@ -175,33 +244,70 @@ class Host:
 
         self.snapshot = pubsub("mrldm/snapshot", AgentState, SnapshotHeader)
         self.response = pubsub("mrldm/response", AgentCommand, ResponseHeader)
-        self.publisher = self.snapshot.publisher_builder().initial_max_slice_len(max(1, max_agents)).create()
+        self.publisher = (
+            self.snapshot.publisher_builder()
+            .initial_max_slice_len(max(1, max_agents))
+            .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
+            .create()
+        )
         self.subscriber = self.response.subscriber_builder().create()
         self.notifier = event("mrldm/snapshot/ready").notifier_builder().create()
         self.session = int.from_bytes(os.urandom(8), "little")
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        """Closes the connection; removes the prefix's last file when no other
+        process uses the prefix."""
+        if getattr(self, "node", None) is None:
+            return
+        for name in ("notifier", "subscriber", "publisher", "response", "snapshot"):
+            setattr(self, name, None)
+        self.node = None
+        # The iceoryx2 objects hold references to each other: collect them
+        # now, so the node is gone before the prefix is released.
+        gc.collect()
+        release_prefix(self.prefix)
+
+    def service_connected(self) -> bool:
+        """True while a service subscribes to this prefix's snapshots."""
+        return self.snapshot.dynamic_config.number_of_subscribers > 0
+
     def step(self, header: SnapshotHeader, agents, deadline_s: float):
-        """Sends a snapshot; returns (ResponseHeader, [AgentCommand]) or raises Timeout."""
+        """Sends a snapshot; returns (ResponseHeader, [AgentCommand]) or raises Timeout.
+
+        ``agents`` is a ctypes array of AgentState (copied in one memmove) or
+        any sequence of AgentState."""
         while self.subscriber.receive() is not None:
             pass  # stale responses of earlier, timed-out steps
         header.protocol_version = PROTOCOL_VERSION
         header.session = self.session
-        sample = self.publisher.loan_slice_uninit(len(agents))
-        ctypes.memmove(ctypes.addressof(sample.user_header().contents), ctypes.addressof(header), ctypes.sizeof(header))
-        payload = sample.payload()
-        for i, a in enumerate(agents):
-            payload[i] = a
+        n = len(agents)
+        sample = self.publisher.loan_slice_uninit(n)
+        ctypes.memmove(sample.user_header_ptr, ctypes.addressof(header), ctypes.sizeof(SnapshotHeader))
+        size = ctypes.sizeof(AgentState)
+        if isinstance(agents, ctypes.Array):
+            ctypes.memmove(sample.payload_ptr, ctypes.addressof(agents), n * size)
+        else:
+            for i, a in enumerate(agents):
+                ctypes.memmove(sample.payload_ptr + i * size, ctypes.addressof(a), size)
         sample.assume_init().send()
         self.notifier.notify()
         end = time.monotonic() + deadline_s
         while True:
             got = self.subscriber.receive()
             if got is not None:
-                h = ResponseHeader.from_buffer_copy(got.user_header().contents)
+                h = ResponseHeader()
+                ctypes.memmove(ctypes.addressof(h), got.user_header_ptr, ctypes.sizeof(ResponseHeader))
                 if h.session == self.session and h.sequence == header.sequence:
-                    p = got.payload()
-                    cmds = [AgentCommand.from_buffer_copy(p[i]) for i in range(min(h.agent_count, p.len()))]
-                    return h, cmds
+                    count = min(h.agent_count, got.payload().len())
+                    cmds = (AgentCommand * count)()
+                    ctypes.memmove(ctypes.addressof(cmds), got.payload_ptr, count * ctypes.sizeof(AgentCommand))
+                    return h, list(cmds)
                 continue
             if time.monotonic() >= end:
                 raise Timeout()
