@@ -8,6 +8,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use mrldm::host::synthetic::SyntheticScene;
 use mrldm::scene::{Road, Scene};
 use mrldm::service::{ServiceConfig, Stepper};
+use mrldm_ipc::{agent_flags, AgentState, Lane};
 
 fn bench(c: &mut Criterion) {
     let config = ServiceConfig::default();
@@ -37,6 +38,39 @@ fn bench(c: &mut Criterion) {
         group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
             b.iter(|| {
                 search.build(&road, black_box(&synthetic.agents), |_| true);
+                black_box(search.relations(0))
+            })
+        });
+    }
+    group.finish();
+
+    // Many vehicles merging at once, all overlapping the main lane they enter
+    // (the case that used to cost a scan of every merger per merger).
+    let mut group = c.benchmark_group("neighbour search, merging");
+    group.sample_size(20);
+    for (merging, total) in [(1024usize, 2048usize), (8192, 65536), (65536, 65536)] {
+        let lanes = [Lane::main(0, 0.0, 3.5), Lane::ramp(10, 0, -3.5, 3.5, 1e9)];
+        let road = Road { lanes: &lanes };
+        let agents: Vec<AgentState> = (0..total)
+            .map(|k| {
+                let merger = k < merging;
+                AgentState {
+                    id: k as u64,
+                    lane: if merger { 10 } else { 0 },
+                    flags: agent_flags::CONTROLLED | if merger { agent_flags::MERGING } else { 0 },
+                    s_m: 7.0 * k as f64,
+                    d_m: if merger { -1.5 } else { 0.0 }, // half way across: overlaps lane 0
+                    v_mps: 20.0,
+                    length_m: 4.5,
+                    width_m: 1.8,
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let mut search = Scene::with_capacity(total);
+        group.bench_with_input(BenchmarkId::new(format!("{merging} merging of"), total), &total, |b, _| {
+            b.iter(|| {
+                search.build(&road, black_box(&agents), |_| true);
                 black_box(search.relations(0))
             })
         });

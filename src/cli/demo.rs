@@ -96,8 +96,13 @@ pub fn run(args: DemoArgs) -> Result<()> {
     plot::space_time(&csv, &png, 500.0)?;
     println!("{}", super::mock_host::line(&summary));
     println!(
-        "{} mergers merged; {} of the {} that met a lag got a lag decision; {} collisions",
-        summary.merged, summary.mergers_with_lag_decision, summary.mergers_with_lag_candidate, summary.collisions
+        "{} mergers merged; {} of the {} that met a lag got a lag decision; {} collisions; the longest a merger stood \
+         on the ramp: {:.1} s",
+        summary.merged,
+        summary.mergers_with_lag_decision,
+        summary.mergers_with_lag_candidate,
+        summary.collisions,
+        summary.merger_longest_standing_s
     );
     println!("wrote {}, {} and {}", csv.display(), png.display(), summary_path.display());
     Ok(())

@@ -11,7 +11,7 @@ pub mod mr_idm;
 
 pub use execution::{ExecutionParams, ExecutionState, Executor};
 pub use idm::{integrate, Idm, IdmParams};
-pub use lane_change::{lateral_progress, GapAcceptance};
+pub use lane_change::{lateral_progress, Gap, GapAcceptance, GapSeeking};
 pub use mr_idm::{MrIdm, MrIdmParams};
 
 use thiserror::Error;

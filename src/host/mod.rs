@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod faults;
+pub mod in_process;
 pub mod plot;
 pub mod synthetic;
 pub mod traffic;
@@ -131,6 +132,11 @@ pub struct Summary {
     pub mergers: u64,
     /// Mergers that completed their lane change.
     pub merged: u64,
+    /// The longest any merger stood on the ramp (below 1 m/s) without a
+    /// break, s.
+    pub merger_longest_standing_s: f64,
+    /// Courtesy lane changes of main-lane vehicles to the left lane.
+    pub main_lane_changes: u64,
     /// Mergers that, while merging, were at some step the nearest merger of
     /// a controlled main-lane vehicle behind them (a lag for the service to
     /// find; [`traffic::Traffic::lag_pairs`]).
@@ -397,6 +403,8 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
         }
         summary.mergers = traffic.mergers_spawned;
         summary.merged = traffic.merged;
+        summary.merger_longest_standing_s = traffic.longest_standing_s;
+        summary.main_lane_changes = traffic.main_lane_changes;
 
         let now_colliding: BTreeSet<(u64, u64)> = traffic.collisions().into_iter().collect();
         summary.collisions += now_colliding.difference(&colliding).count() as u64;

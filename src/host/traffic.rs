@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use mrldm_ipc::{agent_flags, decision, AgentCommand, AgentState, Lane, MAX_LANES};
 
-use crate::dynamics::{integrate, lateral_progress, GapAcceptance, IdmParams};
+use crate::dynamics::{integrate, lateral_progress, Gap, GapAcceptance, GapSeeking, IdmParams};
 use crate::model::decision::mix64;
 
 /// Lane ids of the mock road.
@@ -102,15 +102,24 @@ pub struct Vehicle {
     pub width: f64,
     /// Driver profile index.
     pub profile: u32,
-    /// When a merger began its lane change.
+    /// When a merger began its lane change, or a main-lane vehicle its
+    /// change to the left lane.
     pub lane_change_at: Option<f64>,
+    /// For a main-lane vehicle changing lanes: the lane it left.
+    pub from_lane: i32,
     /// The last decision the service reported for it.
     pub decision: u32,
     /// The last status the service reported for it.
     pub status: u32,
     /// The merger it lagged at the last response.
     pub merger_id: u64,
+    /// For a merger: how long it has been standing (below
+    /// [`STANDING_MPS`]) without a break, s.
+    pub standing_s: f64,
 }
+
+/// A merger slower than this is standing, m/s.
+pub const STANDING_MPS: f64 = 1.0;
 
 /// Traffic settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,8 +131,13 @@ pub struct TrafficConfig {
     /// Number of driver profiles the service has; controlled vehicles take
     /// `id % profiles`.
     pub profiles: u32,
-    /// Mean time between arrivals per main lane, s.
+    /// Mean time between arrivals per main lane, s: the two main lanes
+    /// together receive `2 / main_headway_s` vehicles per second.
     pub main_headway_s: f64,
+    /// The right lane's share of the main-lane arrivals (0.5: an even
+    /// split). Below one half, as upstream of a real on-ramp, where drivers
+    /// keep the lane the ramp merges into free.
+    pub right_lane_share: f64,
     /// Mean time between arrivals on the ramp, s.
     pub ramp_headway_s: f64,
     /// Duration of a lane change, s.
@@ -132,7 +146,15 @@ pub struct TrafficConfig {
 
 impl Default for TrafficConfig {
     fn default() -> Self {
-        Self { max_agents: 40, seed: 1, profiles: 5, main_headway_s: 2.5, ramp_headway_s: 5.0, lane_change_s: 3.0 }
+        Self {
+            max_agents: 40,
+            seed: 1,
+            profiles: 5,
+            main_headway_s: 2.5,
+            right_lane_share: 0.4,
+            ramp_headway_s: 5.0,
+            lane_change_s: 3.0,
+        }
     }
 }
 
@@ -150,14 +172,44 @@ pub struct Traffic {
     host_idm: IdmParams,
     merger_idm: IdmParams,
     gap_rule: GapAcceptance,
+    gap_seeking: GapSeeking,
     /// Vehicles that merged (lane change completed) so far.
     pub merged: u64,
     /// Mergers that entered so far.
     pub mergers_spawned: u64,
+    /// The longest a merger stood on the ramp without a break, s.
+    pub longest_standing_s: f64,
+    /// Courtesy lane changes from the right to the left main lane completed.
+    pub main_lane_changes: u64,
 }
 
 /// The last stretch of the ramp, m, where a merger accepts tighter gaps.
-const URGENT_RAMP_M: f64 = 80.0;
+const URGENT_RAMP_M: f64 = 120.0;
+/// A merger brakes for the end of its ramp only once stopping there needs
+/// this deceleration, m/s^2: late and firm, as drivers do, rather than
+/// creeping along the whole ramp.
+const RAMP_END_DECEL_MPS2: f64 = 3.5;
+/// Near the end of the ramp, a follower this close behind a merger that
+/// keeps up with it is taken to block the gap, m.
+const BLOCKED_WITHIN_M: f64 = 20.0;
+/// Courtesy lane changes happen from this far upstream of the gore, m (and
+/// never before [`COURTESY_FROM_M`] along the road, where vehicles enter).
+const COURTESY_UPSTREAM_M: f64 = 150.0;
+/// ... into a left lane whose leader is at most this much slower, m/s.
+const COURTESY_SLOWER_MPS: f64 = 3.0;
+/// No courtesy lane change before this position, m.
+const COURTESY_FROM_M: f64 = 50.0;
+/// ... for a merger at most this far ahead of the vehicle, m,
+const COURTESY_MERGER_AHEAD_M: f64 = 120.0;
+/// ... or this far behind it, m.
+const COURTESY_MERGER_BEHIND_M: f64 = 20.0;
+/// A forced merge at the end of the ramp may make the new follower brake
+/// this hard (kinematically, to stop behind the merger), m/s^2.
+const FORCED_MERGE_DECEL_MPS2: f64 = 4.0;
+/// The new follower's reaction time assumed by a forced merge, s.
+const FORCED_MERGE_REACTION_S: f64 = 0.5;
+/// The hardest a merger brakes for the end of its ramp, m/s^2.
+const RAMP_END_HARD_DECEL_MPS2: f64 = 8.0;
 /// The braking a merger may impose there, m/s^2.
 const URGENT_DECEL_MPS2: f64 = 5.0;
 const SPAWN_LANES: [i32; 3] = [MAIN_RIGHT, MAIN_LEFT, RAMP];
@@ -169,7 +221,9 @@ impl Traffic {
     /// A road already filled with traffic, from `config.seed`.
     pub fn new(layout: RoadLayout, config: TrafficConfig) -> Self {
         let host_idm = IdmParams { v0_mps: 28.0, ..IdmParams::default() };
-        let merger_idm = IdmParams { v0_mps: 26.0, ..IdmParams::default() };
+        // Mergers want the main lane's speed (the service's drivers have
+        // IDM's 30 m/s): slower, every gap would close on them.
+        let merger_idm = IdmParams::default();
         let mut t = Self {
             vehicles: Vec::with_capacity(config.max_agents + 1),
             layout,
@@ -180,8 +234,11 @@ impl Traffic {
             host_idm,
             merger_idm,
             gap_rule: GapAcceptance { merger: merger_idm, follower: IdmParams::default(), safe_decel_mps2: 3.0 },
+            gap_seeking: GapSeeking::default(),
             merged: 0,
             mergers_spawned: 0,
+            longest_standing_s: 0.0,
+            main_lane_changes: 0,
         };
         t.prefill();
         for (i, lane) in SPAWN_LANES.iter().enumerate() {
@@ -191,7 +248,10 @@ impl Traffic {
     }
 
     fn arrival_gap(&mut self, lane: i32) -> f64 {
-        let mean = if lane == RAMP { self.config.ramp_headway_s } else { self.config.main_headway_s };
+        // The main lanes share 2 / main_headway_s vehicles per second: the
+        // right lane, which the ramp merges into, its right_lane_share.
+        let share = if lane == MAIN_RIGHT { self.config.right_lane_share } else { 1.0 - self.config.right_lane_share };
+        let mean = if lane == RAMP { self.config.ramp_headway_s } else { self.config.main_headway_s / (2.0 * share) };
         let u: f64 = self.rng.random();
         (-mean * (1.0 - u).ln()).max(1.2)
     }
@@ -214,9 +274,11 @@ impl Traffic {
             width: WIDTH_M,
             profile: (id % u64::from(self.config.profiles.max(1))) as u32,
             lane_change_at: None,
+            from_lane: lane,
             decision: decision::NONE,
             status: 0,
             merger_id: mrldm_ipc::NO_MERGER,
+            standing_s: 0.0,
         });
     }
 
@@ -305,7 +367,12 @@ impl Traffic {
             let lag = self
                 .vehicles
                 .iter()
-                .filter(|o| o.kind == Kind::Controlled && o.lane == MAIN_RIGHT && o.s - o.length <= m.s)
+                .filter(|o| {
+                    o.kind == Kind::Controlled
+                        && o.lane == MAIN_RIGHT
+                        && o.lane_change_at.is_none()
+                        && o.s - o.length <= m.s
+                })
                 .max_by(|a, b| a.s.total_cmp(&b.s));
             if let Some(l) = lag {
                 let dist = (m.s - l.s).abs();
@@ -353,6 +420,24 @@ impl Traffic {
         let t_next = t_s + dt_s;
         let (d_ramp, d_main) = (self.layout.center_d(RAMP), self.layout.center_d(MAIN_RIGHT));
         for v in self.vehicles.iter_mut() {
+            if v.kind == Kind::Merger {
+                v.standing_s = if v.v < STANDING_MPS { v.standing_s + dt_s } else { 0.0 };
+                self.longest_standing_s = self.longest_standing_s.max(v.standing_s);
+            }
+            if let (Kind::Controlled, Some(t0)) = (v.kind, v.lane_change_at) {
+                let p = lateral_progress(t_next - t0, self.config.lane_change_s);
+                let (from, to) = (self.layout.center_d(v.from_lane), self.layout.center_d(MAIN_LEFT));
+                v.d = from + (to - from) * p;
+                // Half way across it is in the new lane (as SUMO does it).
+                if p >= 0.5 {
+                    v.lane = MAIN_LEFT;
+                }
+                if p >= 1.0 {
+                    v.lane_change_at = None;
+                    v.d = to;
+                    self.main_lane_changes += 1;
+                }
+            }
             if let (Kind::Merger, Some(t0)) = (v.kind, v.lane_change_at) {
                 let p = lateral_progress(t_next - t0, self.config.lane_change_s);
                 v.d = d_ramp + (d_main - d_ramp) * p;
@@ -361,10 +446,12 @@ impl Traffic {
                     v.kind = Kind::Controlled;
                     v.lane = MAIN_RIGHT;
                     v.d = d_main;
+                    v.lane_change_at = None;
                     self.merged += 1;
                 }
             }
         }
+        self.courtesy_lane_changes(t_next);
         let length = self.layout.length_m;
         self.vehicles.retain(|v| v.s <= length);
         self.spawn(t_next);
@@ -382,7 +469,8 @@ impl Traffic {
             } else {
                 self.gap_rule
             };
-            if rule.accepts(v.v, main_lead, follower) {
+            let forced = urgent && forced_merge_fits(v.v, main_lead, follower, self.gap_rule.follower.s0_m);
+            if rule.accepts(v.v, main_lead, follower) || forced {
                 self.vehicles[i].lane_change_at = Some(t_s);
             }
         }
@@ -391,11 +479,82 @@ impl Traffic {
             // Changing lanes: behind its new leader, and behind the old one
             // until it has left the ramp.
             Some(_) => idm.acceleration(v.v, main_lead).min(idm.acceleration(v.v, self.ahead_in(i, RAMP))),
-            // On the ramp: behind the ramp's leader and before the ramp's end;
-            // the main lane's traffic matters only to the gap acceptance.
+            // On the ramp: at about the main lane's speed (gap seeking),
+            // behind the ramp's leader, and stopping before the ramp's end.
             None => {
-                let to_end = idm.acceleration(v.v, Some((self.layout.ramp_end_s - v.s, 0.0)));
-                to_end.min(idm.acceleration(v.v, self.ahead_in(i, RAMP)))
+                let seeking = IdmParams { v0_mps: self.gap_seeking_speed(i), ..*idm };
+                let follow = seeking.acceleration(v.v, self.ahead_in(i, RAMP));
+                follow.min(ramp_end_accel(v.v, self.layout.ramp_end_s - v.s, idm.s0_m))
+            }
+        }
+    }
+
+    /// The speed a merger on the ramp aims for: gap seeking
+    /// ([`GapSeeking`]) over the gaps between the vehicles that occupy the
+    /// right main lane.
+    fn gap_seeking_speed(&self, i: usize) -> f64 {
+        let me = &self.vehicles[i];
+        let mut occupants: Vec<(f64, f64, f64)> = self
+            .vehicles
+            .iter()
+            .enumerate()
+            .filter(|(j, o)| *j != i && self.occupies(o, MAIN_RIGHT))
+            .map(|(_, o)| (o.s - o.length, o.s, o.v))
+            .collect();
+        occupants.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let bounds = |k: usize| occupants.get(k).copied();
+        // A gap whose follower is alongside the merger and keeps up with it
+        // cannot be taken (both would want the same space: a lag yielding
+        // ahead, or blocking); near the end of the ramp neither can one whose
+        // follower sits close behind and keeps up. Give such a gap up and aim
+        // behind that follower instead.
+        let urgent = self.layout.ramp_end_s - me.s < URGENT_RAMP_M;
+        let blocked = |follower: Option<(f64, f64, f64)>| {
+            follower.is_some_and(|(_, front, v)| {
+                let behind = me.s - me.length - front;
+                let alongside = behind < 0.0 && v >= me.v - 1.0;
+                let closing = urgent && (0.0..BLOCKED_WITHIN_M).contains(&behind) && v >= me.v;
+                alongside || closing
+            })
+        };
+        let gaps = (0..=occupants.len()).filter_map(|k| {
+            let follower = k.checked_sub(1).and_then(bounds);
+            (!blocked(follower)).then(|| Gap {
+                lead: bounds(k).map(|(rear, _, v)| (rear, v)),
+                follower: follower.map(|(_, front, v)| (front, v)),
+            })
+        });
+        let v0 = self.merger_idm.v0_mps;
+        self.gap_seeking.aim(me.s, me.length, v0, gaps).map_or(v0, |(_, v)| v)
+    }
+
+    /// Courtesy lane changes: a controlled vehicle in the right lane near the
+    /// ramp, with a merger on the ramp beside it or just ahead, moves to the
+    /// left lane when the gap rule accepts the left lane and the left lane is
+    /// not much slower, as drivers near an on-ramp do. The right
+    /// lane, which receives every merger, then keeps room for them.
+    fn courtesy_lane_changes(&mut self, t_s: f64) {
+        let zone = (self.layout.gore_s - COURTESY_UPSTREAM_M).max(COURTESY_FROM_M)..self.layout.ramp_end_s;
+        for i in 0..self.vehicles.len() {
+            let v = self.vehicles[i];
+            if v.kind != Kind::Controlled || v.lane != MAIN_RIGHT || v.lane_change_at.is_some() || !zone.contains(&v.s)
+            {
+                continue;
+            }
+            let merger_near = self.vehicles.iter().any(|m| {
+                m.kind == Kind::Merger
+                    && m.lane_change_at.is_none()
+                    && (-COURTESY_MERGER_BEHIND_M..COURTESY_MERGER_AHEAD_M).contains(&(m.s - v.s))
+            });
+            if !merger_near {
+                continue;
+            }
+            let (lead, follower) = (self.ahead_in(i, MAIN_LEFT), self.behind_in(i, MAIN_LEFT));
+            let not_much_slower = lead.is_none_or(|(_, v_lead)| v_lead >= v.v - COURTESY_SLOWER_MPS);
+            if not_much_slower && self.gap_rule.accepts(v.v, lead, follower) {
+                let vm = &mut self.vehicles[i];
+                vm.lane_change_at = Some(t_s);
+                vm.from_lane = MAIN_RIGHT;
             }
         }
     }
@@ -405,7 +564,9 @@ impl Traffic {
             if t_s < self.next_arrival_s[k] || self.vehicles.len() >= self.config.max_agents {
                 continue;
             }
-            let first = self.vehicles.iter().filter(|v| v.lane == lane).min_by(|a, b| a.s.total_cmp(&b.s)).copied();
+            // Vehicles changing into the lane count too.
+            let first =
+                self.vehicles.iter().filter(|v| self.occupies(v, lane)).min_by(|a, b| a.s.total_cmp(&b.s)).copied();
             if first.is_some_and(|f| f.s - f.length < SPAWN_CLEARANCE_M) {
                 continue; // blocked: try again next step
             }
@@ -441,6 +602,40 @@ impl Traffic {
         out.sort_unstable();
         out.dedup();
         out
+    }
+}
+
+/// A forced merge near the end of the ramp (drivers who run out of ramp
+/// squeeze in): the new leader is at least `s0` ahead, and the new follower,
+/// after a reaction time, can brake to the merger's speed at
+/// [`FORCED_MERGE_DECEL_MPS2`] without closing the gap below `s0`. IDM's
+/// own acceptance asks much more of a gap when the merger is slow (its
+/// desired gap grows with the square of the speed difference), so without
+/// this rule a merger that reached the end of the ramp slowly waits for a
+/// gap of 100 m or more.
+fn forced_merge_fits(v_mps: f64, lead: Option<(f64, f64)>, follower: Option<(f64, f64)>, s0_m: f64) -> bool {
+    let lead_ok = lead.is_none_or(|(gap, _)| gap >= s0_m);
+    let follower_ok = follower.is_none_or(|(gap, v_f)| {
+        let closing = (v_f * v_f - v_mps * v_mps).max(0.0) / (2.0 * FORCED_MERGE_DECEL_MPS2);
+        gap >= s0_m + v_f * FORCED_MERGE_REACTION_S + closing
+    });
+    lead_ok && follower_ok
+}
+
+/// The acceleration that stops a merger at `to_end_m` before the end of its
+/// ramp (keeping `s0_m` to it): none (infinite) while a stop there needs
+/// less than [`RAMP_END_DECEL_MPS2`], then the deceleration it needs.
+fn ramp_end_accel(v_mps: f64, to_end_m: f64, s0_m: f64) -> f64 {
+    let room = to_end_m - s0_m;
+    if room <= 0.0 {
+        // At the stop line: stand (the integration does not reverse).
+        return -RAMP_END_HARD_DECEL_MPS2;
+    }
+    let needed = v_mps * v_mps / (2.0 * room);
+    if needed < RAMP_END_DECEL_MPS2 {
+        f64::INFINITY
+    } else {
+        -needed.min(RAMP_END_HARD_DECEL_MPS2)
     }
 }
 

@@ -41,7 +41,9 @@ impl Served {
             }
             if std::time::Instant::now() > end {
                 let _ = child.kill();
-                return child.wait().expect("the service is our child");
+                let status = child.wait().expect("the service is our child");
+                self.clean_up();
+                return status;
             }
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
@@ -52,8 +54,16 @@ impl Served {
         let mut child = self.child.take().expect("stopped once");
         let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
         let status = child.wait().expect("the service is our child");
-        let _ = mrldm_ipc::channels::release_prefix(&self.prefix);
+        self.clean_up();
         status
+    }
+
+    /// Removes what a killed service (or host) left under the prefix.
+    fn clean_up(&self) {
+        if let Ok(node) = mrldm_ipc::channels::node(&self.prefix, "mrldm-test-cleanup") {
+            mrldm_ipc::channels::cleanup_dead_nodes(&node);
+        }
+        let _ = mrldm_ipc::channels::release_prefix(&self.prefix);
     }
 }
 
