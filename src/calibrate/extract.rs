@@ -29,7 +29,7 @@ struct Row {
 /// Reads a `mrldm mock-host --csv` file and returns one interaction per
 /// (lag, merger) pair, for the steps in which the service reported that lag
 /// reacting to that merger. The leader is the nearest vehicle ahead of the
-/// lag in its lane other than the merger (NOTES item 8); `ramp_end_s` is the
+/// lag in its lane other than the merger (docs/MODEL.md section 4); `ramp_end_s` is the
 /// mock road's.
 pub fn from_mock_host(path: &Path, ramp_end_s: f64) -> Result<Vec<Interaction>, ExtractError> {
     let file = path.display().to_string();

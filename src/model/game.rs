@@ -94,10 +94,12 @@ pub enum Composition {
     /// merger keeps straight, and the merger keeps straight against a block.
     #[default]
     Outcome,
-    /// NOTES.md candidate 1: `Q(change, f) = Q*_f`, `Q(keep, f) = Q*_DN`.
+    /// `Q(change, f) = Q*_f`, `Q(keep, f) = Q*_DN`: a reaction to a merge
+    /// that does not happen is worth no more than doing nothing.
     Conflict,
-    /// NOTES.md candidate 2: `Q(change, f) = Q*_f`, `Q(keep, f) = -Q*_f` for
-    /// the active actions, `Q(keep, DN) = Q*_DN`.
+    /// `Q(change, f) = Q*_f`, `Q(keep, f) = -Q*_f` for the active actions,
+    /// `Q(keep, DN) = Q*_DN`: what would pay against a merge is a loss when
+    /// the merger keeps straight.
     Sign,
 }
 

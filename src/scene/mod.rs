@@ -20,7 +20,7 @@ pub struct Relations {
     /// For a lag: the merger it lags.
     pub merger: u32,
     /// For a lag: the vehicle ahead in its lane other than its merger (the
-    /// game's "leader", docs/MODEL.md section 2).
+    /// game's "leader", docs/MODEL.md section 4).
     pub game_leader: u32,
 }
 
