@@ -8,7 +8,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use mrldm::host::synthetic::SyntheticScene;
 use mrldm::scene::{Road, Scene};
 use mrldm::service::{ServiceConfig, Stepper};
-use mrldm_ipc::{agent_flags, AgentState, Lane};
+use mrldm_ipc::{AgentFlags, AgentState, Lane};
 
 fn bench(c: &mut Criterion) {
     let config = ServiceConfig::default();
@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
                 AgentState {
                     id: k as u64,
                     lane: if merger { 10 } else { 0 },
-                    flags: agent_flags::CONTROLLED | if merger { agent_flags::MERGING } else { 0 },
+                    flags: AgentFlags::CONTROLLED.bits() | if merger { AgentFlags::MERGING.bits() } else { 0 },
                     s_m: 7.0 * k as f64,
                     d_m: if merger { -1.5 } else { 0.0 }, // half way across: overlaps lane 0
                     v_mps: 20.0,

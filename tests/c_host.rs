@@ -41,6 +41,31 @@ fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBu
     exe
 }
 
+/// The checked-in header names every code with the Rust value: a header
+/// that cbindgen was not rerun for fails here.
+#[test]
+fn the_c_header_has_every_code_with_its_rust_value() {
+    use mrldm_ipc::{AgentStatus, Decision, LaneKind};
+    use strum::IntoEnumIterator;
+    let header = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("host-c/include/mrldm_host.h"))
+        .expect("the C header");
+    let has = |name: String, code: u32| {
+        assert!(header.contains(&format!("  {name} = {code},")), "the C header lacks {name} = {code}: regenerate it");
+    };
+    for d in Decision::iter() {
+        has(format!("MRLDM_DECISION_{}", d.name().to_uppercase()), d.code());
+    }
+    for s in AgentStatus::iter() {
+        has(format!("MRLDM_AGENT_STATUS_{}", s.name().to_uppercase()), s.code());
+    }
+    for k in LaneKind::iter() {
+        has(format!("MRLDM_LANE_KIND_{}", k.name().to_uppercase()), k.code());
+    }
+    // One entry per code, none left over from a removed one.
+    let entries = header.lines().filter(|l| l.trim_start().starts_with("MRLDM_AGENT_STATUS_")).count();
+    assert_eq!(entries, AgentStatus::iter().count());
+}
+
 #[test]
 fn null_arrays_of_length_zero_and_bad_pointers_from_c() {
     // The C side under UBSan, the Rust side with its debug precondition checks.

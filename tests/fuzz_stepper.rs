@@ -7,7 +7,7 @@
 //! --release --test fuzz_stepper` runs a longer campaign (docs/SERVICE.md).
 
 use mrldm::service::{ServiceConfig, Stepper};
-use mrldm_ipc::{agent_flags, AgentState, SnapshotHeader, PROTOCOL_VERSION};
+use mrldm_ipc::{AgentFlags, AgentState, SnapshotHeader, PROTOCOL_VERSION};
 use proptest::prelude::*;
 
 const CAPACITY: usize = 16;
@@ -63,7 +63,7 @@ fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
         |(id, lane, flags, profile, [s, d, v, a, l, w])| AgentState {
             id,
             lane,
-            flags: flags & (agent_flags::KNOWN | 4),
+            flags: flags & (AgentFlags::all().bits() | 4),
             profile,
             reserved: 0,
             s_m: s,
@@ -105,7 +105,8 @@ fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
             let mut a = AgentState {
                 id,
                 lane,
-                flags: agent_flags::CONTROLLED | if merging || lane == 9 { agent_flags::MERGING } else { 0 },
+                flags: AgentFlags::CONTROLLED.bits()
+                    | if merging || lane == 9 { AgentFlags::MERGING.bits() } else { 0 },
                 s_m: s,
                 d_m: d,
                 v_mps: v,
@@ -170,8 +171,8 @@ proptest! {
             }
             let (response, commands, _) = stepper.step(&header, agents);
             let served = &agents[..agents.len().min(CAPACITY)];
-            if response.status & mrldm_ipc::snapshot_status::PROTOCOL_MISMATCH == 0 {
-                let controlled = served.iter().filter(|a| a.flags & agent_flags::CONTROLLED != 0).count();
+            if response.status & mrldm_ipc::SnapshotStatus::PROTOCOL_MISMATCH.bits() == 0 {
+                let controlled = served.iter().filter(|a| a.agent_flags().contains(AgentFlags::CONTROLLED)).count();
                 prop_assert_eq!(commands.len(), controlled);
             }
             prop_assert_eq!(response.agent_count as usize, commands.len());

@@ -56,6 +56,30 @@ fn python_structures_have_the_rust_layout() {
 }
 
 #[test]
+fn python_codes_are_the_rust_codes() {
+    use mrldm_ipc::{AgentFlags, AgentStatus, Decision, LaneKind, SnapshotStatus};
+    use std::collections::BTreeMap;
+    use strum::IntoEnumIterator;
+    let out = Command::new(python())
+        .args(["-c", "import json, mrldm_ipc; print(json.dumps(mrldm_ipc.codes()))"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: BTreeMap<String, BTreeMap<String, String>> = serde_json::from_slice(&out.stdout).unwrap();
+    let table = |rows: Vec<(u32, &str)>| rows.into_iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    let mut rust: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+    rust.insert("decision".into(), table(Decision::iter().map(|d| (d.code(), d.name())).collect()));
+    rust.insert("agent_status".into(), table(AgentStatus::iter().map(|s| (s.code(), s.name())).collect()));
+    rust.insert("lane_kind".into(), table(LaneKind::iter().map(|k| (k.code(), k.name())).collect()));
+    rust.insert(
+        "snapshot_status".into(),
+        table(SnapshotStatus::all().iter_names().map(|(n, b)| (b.bits(), n)).collect()),
+    );
+    rust.insert("agent_flags".into(), table(AgentFlags::all().iter_names().map(|(n, b)| (b.bits(), n)).collect()));
+    assert_eq!(py, rust);
+}
+
+#[test]
 fn the_python_example_host_drives_a_real_service() {
     let mut service = common::Served::start("pyhost");
     let out =

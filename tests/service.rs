@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use mrldm_ipc::{agent_flags, AgentState, ClientOptions, HostClient, Lane, SnapshotHeader, StepError, WaitMode};
+use mrldm_ipc::{AgentFlags, AgentState, ClientOptions, HostClient, Lane, SnapshotHeader, StepError, WaitMode};
 
 const BIN: &str = env!("CARGO_BIN_EXE_mrldm");
 
@@ -217,9 +217,9 @@ fn road_snapshot(sequence: u64) -> (SnapshotHeader, Vec<AgentState>) {
     (
         h,
         vec![
-            car(1, 0, 0.0, agent_flags::CONTROLLED),
-            car(2, 0, 80.0, agent_flags::CONTROLLED),
-            car(3, 10, 30.0, agent_flags::MERGING),
+            car(1, 0, 0.0, AgentFlags::CONTROLLED.bits()),
+            car(2, 0, 80.0, AgentFlags::CONTROLLED.bits()),
+            car(3, 10, 30.0, AgentFlags::MERGING.bits()),
         ],
     )
 }
@@ -524,10 +524,10 @@ fn a_host_numbering_its_steps_from_zero_gets_decisions() {
     for seq in 0..40 {
         let (h, a) = road_snapshot(seq);
         let r = client.step(&h, &a, Instant::now() + Duration::from_secs(2)).unwrap();
-        assert_eq!(r.header().status, mrldm_ipc::snapshot_status::OK, "sequence {seq}");
+        assert_eq!(r.header().status, mrldm_ipc::SnapshotStatus::empty().bits(), "sequence {seq}");
         let lag = r.agents()[0];
         assert_eq!(lag.merger_id, 3);
-        assert_ne!(lag.decision, mrldm_ipc::decision::NONE, "sequence {seq}: the lag never decides");
+        assert_ne!(lag.decision, mrldm_ipc::Decision::None.code(), "sequence {seq}: the lag never decides");
     }
 }
 
@@ -543,7 +543,7 @@ fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
     let mut agents: Vec<AgentState> = (0..1000)
         .map(|k| AgentState {
             lane: 0,
-            flags: agent_flags::CONTROLLED,
+            flags: AgentFlags::CONTROLLED.bits(),
             s_m: 10.0 * k as f64,
             v_mps: 20.0,
             length_m: 4.5,
@@ -572,12 +572,12 @@ fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
     h.dt_s = 0.0;
     for k in 0..200 {
         h.sequence = 100 + k;
-        assert_eq!(send(&mut client, &h), mrldm_ipc::snapshot_status::INVALID_HEADER);
+        assert_eq!(send(&mut client, &h), mrldm_ipc::SnapshotStatus::INVALID_HEADER.bits());
     }
     h.dt_s = 0.1;
     h.sequence = 19;
     for _ in 0..200 {
-        assert_eq!(send(&mut client, &h), mrldm_ipc::snapshot_status::REPEATED_SEQUENCE);
+        assert_eq!(send(&mut client, &h), mrldm_ipc::SnapshotStatus::REPEATED_SEQUENCE.bits());
     }
     let after = rss_kb(pid);
     assert!(after < before + 20_000, "the service grew from {before} kB to {after} kB");
@@ -585,7 +585,7 @@ fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
     h.sequence = 1000;
     h.time_s = 100.0;
     let started = Instant::now();
-    assert_eq!(send(&mut client, &h), mrldm_ipc::snapshot_status::OK);
+    assert_eq!(send(&mut client, &h), mrldm_ipc::SnapshotStatus::empty().bits());
     assert!(started.elapsed() < Duration::from_secs(1));
 }
 

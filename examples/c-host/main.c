@@ -29,16 +29,16 @@ int main(int argc, char **argv) {
     memset(&header, 0, sizeof header);
     header.lane_count = 2;
     header.dt_s = DT;
-    header.lanes[0] = (Lane){ .id = 0, .kind = 0, .merges_into = -1, .center_d_m = 0.0, .width_m = 3.5 };
-    header.lanes[1] = (Lane){ .id = 10, .kind = 1, .merges_into = 0, .center_d_m = -3.5, .width_m = 3.5, .end_s_m = 400.0 };
+    header.lanes[0] = (Lane){ .id = 0, .kind = MRLDM_LANE_KIND_MAIN, .merges_into = -1, .center_d_m = 0.0, .width_m = 3.5 };
+    header.lanes[1] = (Lane){ .id = 10, .kind = MRLDM_LANE_KIND_RAMP, .merges_into = 0, .center_d_m = -3.5, .width_m = 3.5, .end_s_m = 400.0 };
 
     AgentState agents[N];
     memset(agents, 0, sizeof agents);
     for (int i = 0; i < N - 1; i++) {
-        agents[i] = (AgentState){ .id = (uint64_t)(i + 1), .lane = 0, .flags = 1 /* controlled */, .profile = (uint32_t)(i % 5),
+        agents[i] = (AgentState){ .id = (uint64_t)(i + 1), .lane = 0, .flags = MRLDM_AGENT_CONTROLLED, .profile = (uint32_t)(i % 5),
                                   .s_m = 150.0 - 35.0 * i, .d_m = 0.0, .v_mps = 25.0, .length_m = 4.8, .width_m = 1.9 };
     }
-    agents[N - 1] = (AgentState){ .id = 100, .lane = 10, .flags = 2 /* merging */, .s_m = 60.0, .d_m = -3.5,
+    agents[N - 1] = (AgentState){ .id = 100, .lane = 10, .flags = MRLDM_AGENT_MERGING, .s_m = 60.0, .d_m = -3.5,
                                   .v_mps = 22.0, .length_m = 4.8, .width_m = 1.9 };
 
     ResponseHeader response;
@@ -55,7 +55,7 @@ int main(int argc, char **argv) {
                 for (int i = 0; i < N; i++) {
                     if (agents[i].id == commands[c].id) agents[i].a_mps2 = commands[c].accel_mps2;
                 }
-                if (commands[c].decision != 0) decisions++;
+                if (commands[c].decision != MRLDM_DECISION_NONE) decisions++;
             }
         } else if (rc == 1) {
             timeouts++;

@@ -37,6 +37,46 @@
 #define MRLDM_TRANSPORT 4
 
 /**
+ * Agent flag bits (`AgentState.flags`): the service answers for the agent.
+ */
+#define MRLDM_AGENT_CONTROLLED (1 << 0)
+
+/**
+ * Agent flag bits: the agent is merging from a ramp.
+ */
+#define MRLDM_AGENT_MERGING (1 << 1)
+
+/**
+ * Snapshot status bit (`ResponseHeader.status`): time went backwards; held.
+ */
+#define MRLDM_SNAPSHOT_TIME_BACKWARDS (1 << 0)
+
+/**
+ * Snapshot status bit: the sequence did not increase; held.
+ */
+#define MRLDM_SNAPSHOT_REPEATED_SEQUENCE (1 << 1)
+
+/**
+ * Snapshot status bit: more agents than the capacity; the rest dropped.
+ */
+#define MRLDM_SNAPSHOT_OVER_CAPACITY (1 << 2)
+
+/**
+ * Snapshot status bit: a bad dt, time or road; held.
+ */
+#define MRLDM_SNAPSHOT_INVALID_HEADER (1 << 3)
+
+/**
+ * Snapshot status bit: another protocol version; nothing computed.
+ */
+#define MRLDM_SNAPSHOT_PROTOCOL_MISMATCH (1 << 4)
+
+/**
+ * Snapshot status bit: at least one agent has a non-OK status.
+ */
+#define MRLDM_SNAPSHOT_AGENT_FAULTS (1 << 5)
+
+/**
  * Wait modes for [`mrldm_connect`].
  */
 #define MRLDM_WAIT_SPIN 0
@@ -52,6 +92,134 @@
 #define MRLDM_WAIT_EVENT 2
 
 /**
+ * Lane kinds ([`Lane::kind`]).
+ */
+enum MRLDM_LANE_KIND
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * A main (through) lane.
+   */
+  MRLDM_LANE_KIND_MAIN = 0,
+  /**
+   * An on-ramp or acceleration lane that ends at [`Lane::end_s_m`].
+   */
+  MRLDM_LANE_KIND_RAMP = 1,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum MRLDM_LANE_KIND MRLDM_LANE_KIND;
+#else
+typedef uint32_t MRLDM_LANE_KIND;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * Decisions ([`AgentCommand::decision`]).
+ */
+enum MRLDM_DECISION
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * Not a lag this step: plain car-following.
+   */
+  MRLDM_DECISION_NONE = 0,
+  /**
+   * Yield behind the merger.
+   */
+  MRLDM_DECISION_YIELD_BEHIND = 1,
+  /**
+   * Yield ahead of the merger.
+   */
+  MRLDM_DECISION_YIELD_AHEAD = 2,
+  /**
+   * Block the merger.
+   */
+  MRLDM_DECISION_BLOCK = 3,
+  /**
+   * Do nothing.
+   */
+  MRLDM_DECISION_DO_NOTHING = 4,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum MRLDM_DECISION MRLDM_DECISION;
+#else
+typedef uint32_t MRLDM_DECISION;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
+ * Per-agent statuses ([`AgentCommand::status`]). Anything but `Ok` means the
+ * acceleration is a fallback (see `ipc/README.md`); codes may be added
+ * within a protocol version, so treat an unknown code as not `Ok`.
+ */
+enum MRLDM_AGENT_STATUS
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * Computed by the model.
+   */
+  MRLDM_AGENT_STATUS_OK = 0,
+  /**
+   * The model could not be applied (an internal error); fallback used.
+   */
+  MRLDM_AGENT_STATUS_FALLBACK = 1,
+  /**
+   * A field of the agent is NaN or infinite.
+   */
+  MRLDM_AGENT_STATUS_NON_FINITE = 2,
+  /**
+   * The agent's speed is negative.
+   */
+  MRLDM_AGENT_STATUS_NEGATIVE_SPEED = 3,
+  /**
+   * Another agent earlier in the snapshot has the same id.
+   */
+  MRLDM_AGENT_STATUS_DUPLICATE_ID = 4,
+  /**
+   * The agent's lane is not in the road description.
+   */
+  MRLDM_AGENT_STATUS_UNKNOWN_LANE = 5,
+  /**
+   * The agent's driver profile index is not configured; the first
+   * (default) profile was used.
+   */
+  MRLDM_AGENT_STATUS_UNKNOWN_PROFILE = 6,
+  /**
+   * Length or width not positive.
+   */
+  MRLDM_AGENT_STATUS_INVALID_SIZE = 7,
+  /**
+   * The id is [`RESERVED_ID`], which means "no agent" on the wire.
+   */
+  MRLDM_AGENT_STATUS_RESERVED_ID = 8,
+  /**
+   * A flag bit this protocol does not define is set, or `reserved` is not 0.
+   */
+  MRLDM_AGENT_STATUS_INVALID_FLAGS = 9,
+  /**
+   * `MERGING` is set on a vehicle in a main lane: lane changes between main
+   * lanes are not modelled. The agent is served as a plain car-follower
+   * (IDM), occupies every lane it overlaps, and gets no lag.
+   */
+  MRLDM_AGENT_STATUS_MAIN_LANE_MERGE = 10,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum MRLDM_AGENT_STATUS MRLDM_AGENT_STATUS;
+#else
+typedef uint32_t MRLDM_AGENT_STATUS;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * A connection; opaque to C.
  */
 typedef struct MrldmHost MrldmHost;
@@ -65,7 +233,7 @@ typedef struct {
    */
   int32_t id;
   /**
-   * [`lane_kind`]: main or ramp.
+   * [`LaneKind`]: main or ramp.
    */
   uint32_t kind;
   /**
@@ -138,7 +306,7 @@ typedef struct {
    */
   int32_t lane;
   /**
-   * [`agent_flags`].
+   * [`AgentFlags`] bits.
    */
   uint32_t flags;
   /**
@@ -184,7 +352,7 @@ typedef struct {
    */
   uint32_t protocol_version;
   /**
-   * [`snapshot_status`] bits.
+   * [`SnapshotStatus`] bits.
    */
   uint32_t status;
   /**
@@ -235,11 +403,11 @@ typedef struct {
    */
   double probabilities[4];
   /**
-   * [`decision`] in force.
+   * The [`Decision`] in force.
    */
   uint32_t decision;
   /**
-   * [`agent_status`].
+   * The [`AgentStatus`].
    */
   uint32_t status;
   /**

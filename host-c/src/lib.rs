@@ -28,6 +28,38 @@ pub const MRLDM_INVALID: i32 = 3;
 /// The shared-memory transport failed.
 pub const MRLDM_TRANSPORT: i32 = 4;
 
+/// Agent flag bits (`AgentState.flags`): the service answers for the agent.
+pub const MRLDM_AGENT_CONTROLLED: u32 = 1 << 0;
+/// Agent flag bits: the agent is merging from a ramp.
+pub const MRLDM_AGENT_MERGING: u32 = 1 << 1;
+/// Snapshot status bit (`ResponseHeader.status`): time went backwards; held.
+pub const MRLDM_SNAPSHOT_TIME_BACKWARDS: u32 = 1 << 0;
+/// Snapshot status bit: the sequence did not increase; held.
+pub const MRLDM_SNAPSHOT_REPEATED_SEQUENCE: u32 = 1 << 1;
+/// Snapshot status bit: more agents than the capacity; the rest dropped.
+pub const MRLDM_SNAPSHOT_OVER_CAPACITY: u32 = 1 << 2;
+/// Snapshot status bit: a bad dt, time or road; held.
+pub const MRLDM_SNAPSHOT_INVALID_HEADER: u32 = 1 << 3;
+/// Snapshot status bit: another protocol version; nothing computed.
+pub const MRLDM_SNAPSHOT_PROTOCOL_MISMATCH: u32 = 1 << 4;
+/// Snapshot status bit: at least one agent has a non-OK status.
+pub const MRLDM_SNAPSHOT_AGENT_FAULTS: u32 = 1 << 5;
+
+// The bits above are the wire contract's (cbindgen cannot evaluate the
+// bitflags): a change there fails to compile here.
+const _: () = {
+    use mrldm_ipc::{AgentFlags as F, SnapshotStatus as S};
+    assert!(MRLDM_AGENT_CONTROLLED == F::CONTROLLED.bits() && MRLDM_AGENT_MERGING == F::MERGING.bits());
+    assert!(F::all().bits() == MRLDM_AGENT_CONTROLLED | MRLDM_AGENT_MERGING);
+    assert!(MRLDM_SNAPSHOT_TIME_BACKWARDS == S::TIME_BACKWARDS.bits());
+    assert!(MRLDM_SNAPSHOT_REPEATED_SEQUENCE == S::REPEATED_SEQUENCE.bits());
+    assert!(MRLDM_SNAPSHOT_OVER_CAPACITY == S::OVER_CAPACITY.bits());
+    assert!(MRLDM_SNAPSHOT_INVALID_HEADER == S::INVALID_HEADER.bits());
+    assert!(MRLDM_SNAPSHOT_PROTOCOL_MISMATCH == S::PROTOCOL_MISMATCH.bits());
+    assert!(MRLDM_SNAPSHOT_AGENT_FAULTS == S::AGENT_FAULTS.bits());
+    assert!(S::all().bits() == (1 << 6) - 1);
+};
+
 /// Wait modes for [`mrldm_connect`].
 pub const MRLDM_WAIT_SPIN: u32 = 0;
 /// Poll, then sleep.

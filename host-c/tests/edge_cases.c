@@ -36,7 +36,7 @@ int main(int argc, char **argv) {
     memset(&header, 0, sizeof header);
     header.lane_count = 1;
     header.dt_s = 0.1;
-    header.lanes[0] = (Lane){ .id = 0, .kind = 0, .merges_into = -1, .center_d_m = 0.0, .width_m = 3.5 };
+    header.lanes[0] = (Lane){ .id = 0, .kind = MRLDM_LANE_KIND_MAIN, .merges_into = -1, .center_d_m = 0.0, .width_m = 3.5 };
     ResponseHeader response;
     uint32_t count = 99;
     uint64_t deadline_ns = 2000000000ull; /* generous: tests share two cores */
@@ -62,7 +62,7 @@ int main(int argc, char **argv) {
     /* One controlled agent, but no room for its command. */
     AgentState agent;
     memset(&agent, 0, sizeof agent);
-    agent = (AgentState){ .id = 1, .lane = 0, .flags = 1, .s_m = 0.0, .v_mps = 20.0, .length_m = 4.5, .width_m = 1.8 };
+    agent = (AgentState){ .id = 1, .lane = 0, .flags = MRLDM_AGENT_CONTROLLED, .s_m = 0.0, .v_mps = 20.0, .length_m = 4.5, .width_m = 1.8 };
     header.sequence = 2;
     header.time_s = 0.1;
     rc = mrldm_step(host, &header, &agent, 1, deadline_ns, &response, NULL, 0, &count);

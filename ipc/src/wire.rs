@@ -15,114 +15,184 @@ pub const PROTOCOL_VERSION: u32 = 1;
 pub const MAX_LANES: usize = 8;
 
 /// Lane kinds ([`Lane::kind`]).
-pub mod lane_kind {
+#[repr(u32)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, strum::FromRepr, strum::IntoStaticStr, strum::EnumIter, strum::EnumCount,
+)]
+#[strum(serialize_all = "snake_case")]
+pub enum LaneKind {
     /// A main (through) lane.
-    pub const MAIN: u32 = 0;
-    /// An on-ramp or acceleration lane that ends at [`super::Lane::end_s_m`].
-    pub const RAMP: u32 = 1;
+    Main = 0,
+    /// An on-ramp or acceleration lane that ends at [`Lane::end_s_m`].
+    Ramp = 1,
 }
 
-/// Agent flags ([`AgentState::flags`]), a bit set.
-pub mod agent_flags {
-    /// The service computes this agent's acceleration. Without it the agent
-    /// is external (the ego, a replayed vehicle): seen by others, not answered.
-    pub const CONTROLLED: u32 = 1 << 0;
-    /// The agent is merging: on a ramp wanting the main lane, or changing
-    /// lanes into it.
-    pub const MERGING: u32 = 1 << 1;
-    /// Every bit this protocol version defines; an agent with any other bit
-    /// set is refused ([`super::agent_status::INVALID_FLAGS`]).
-    pub const KNOWN: u32 = CONTROLLED | MERGING;
-}
-
-/// Decisions ([`AgentCommand::decision`]).
-pub mod decision {
-    /// Not a lag this step: plain car-following.
-    pub const NONE: u32 = 0;
-    /// Yield behind the merger.
-    pub const YIELD_BEHIND: u32 = 1;
-    /// Yield ahead of the merger.
-    pub const YIELD_AHEAD: u32 = 2;
-    /// Block the merger.
-    pub const BLOCK: u32 = 3;
-    /// Do nothing.
-    pub const DO_NOTHING: u32 = 4;
-}
-
-/// Per-agent statuses ([`AgentCommand::status`]). Anything but `OK` means the
-/// acceleration is the safe fallback (see `ipc/README.md`).
-pub mod agent_status {
-    /// Computed by the model.
-    pub const OK: u32 = 0;
-    /// The model could not be applied (an internal error); fallback used.
-    pub const FALLBACK: u32 = 1;
-    /// A field of the agent is NaN or infinite.
-    pub const NON_FINITE: u32 = 2;
-    /// The agent's speed is negative.
-    pub const NEGATIVE_SPEED: u32 = 3;
-    /// Another agent earlier in the snapshot has the same id.
-    pub const DUPLICATE_ID: u32 = 4;
-    /// The agent's lane is not in the road description.
-    pub const UNKNOWN_LANE: u32 = 5;
-    /// The agent's driver profile index is not configured; the first
-    /// (default) profile was used.
-    pub const UNKNOWN_PROFILE: u32 = 6;
-    /// Length or width not positive.
-    pub const INVALID_SIZE: u32 = 7;
-    /// The id is [`super::RESERVED_ID`], which means "no agent" on the wire.
-    pub const RESERVED_ID: u32 = 8;
-    /// A flag bit this protocol does not define is set, or `reserved` is not 0.
-    pub const INVALID_FLAGS: u32 = 9;
-    /// `MERGING` is set on a vehicle in a main lane: lane changes between main
-    /// lanes are not modelled. The agent is served as a plain car-follower
-    /// (IDM), occupies every lane it overlaps, and gets no lag.
-    pub const MAIN_LANE_MERGE: u32 = 10;
-    /// Number of agent status codes (one past the largest).
-    pub const COUNT: usize = 11;
-
-    /// The name of a status code, as logs and tools print it.
-    pub fn name(code: u32) -> &'static str {
-        const NAMES: [&str; COUNT] = [
-            "ok",
-            "fallback",
-            "non_finite",
-            "negative_speed",
-            "duplicate_id",
-            "unknown_lane",
-            "unknown_profile",
-            "invalid_size",
-            "reserved_id",
-            "invalid_flags",
-            "main_lane_merge",
-        ];
-        NAMES.get(code as usize).copied().unwrap_or("unknown")
+bitflags::bitflags! {
+    /// Agent flags ([`AgentState::flags`]). An agent with a bit set that is
+    /// not defined here is refused ([`AgentStatus::InvalidFlags`]).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+    pub struct AgentFlags: u32 {
+        /// The service computes this agent's acceleration. Without it the agent
+        /// is external (the ego, a replayed vehicle): seen by others, not answered.
+        const CONTROLLED = 1 << 0;
+        /// The agent is merging: on a ramp wanting the main lane, or changing
+        /// lanes into it.
+        const MERGING = 1 << 1;
     }
 }
 
-/// Snapshot statuses ([`ResponseHeader::status`]), a bit set; 0 is OK.
-pub mod snapshot_status {
-    /// Nothing wrong.
-    pub const OK: u32 = 0;
-    /// `time_s` is earlier than the previous snapshot's: decisions were held,
-    /// not advanced.
-    pub const TIME_BACKWARDS: u32 = 1 << 0;
-    /// `sequence` is not greater than the previous snapshot's: answered
-    /// without advancing any state.
-    pub const REPEATED_SEQUENCE: u32 = 1 << 1;
-    /// More agents than the service's capacity: the first `capacity` were
-    /// served, the rest dropped (`dropped_agents`).
-    pub const OVER_CAPACITY: u32 = 1 << 2;
-    /// `dt_s` not finite and positive, or a bad road description: decisions
-    /// were held, not advanced.
-    pub const INVALID_HEADER: u32 = 1 << 3;
-    /// `protocol_version` differs from the service's: nothing was computed.
-    pub const PROTOCOL_MISMATCH: u32 = 1 << 4;
-    /// At least one agent had a non-OK status (`invalid_agents` counts them).
-    pub const AGENT_FAULTS: u32 = 1 << 5;
+/// Decisions ([`AgentCommand::decision`]).
+#[repr(u32)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    Default,
+    strum::FromRepr,
+    strum::IntoStaticStr,
+    strum::EnumString,
+    strum::Display,
+    strum::EnumIter,
+    strum::EnumCount,
+)]
+#[strum(serialize_all = "snake_case")]
+pub enum Decision {
+    /// Not a lag this step: plain car-following.
+    #[default]
+    None = 0,
+    /// Yield behind the merger.
+    YieldBehind = 1,
+    /// Yield ahead of the merger.
+    YieldAhead = 2,
+    /// Block the merger.
+    Block = 3,
+    /// Do nothing.
+    DoNothing = 4,
+}
 
-    /// The names of the bits, lowest first, as logs and tools print them.
-    pub const NAMES: [&str; 6] =
-        ["time_backwards", "repeated_sequence", "over_capacity", "invalid_header", "protocol_mismatch", "agent_faults"];
+/// Per-agent statuses ([`AgentCommand::status`]). Anything but `Ok` means the
+/// acceleration is a fallback (see `ipc/README.md`); codes may be added
+/// within a protocol version, so treat an unknown code as not `Ok`.
+#[repr(u32)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    Default,
+    strum::FromRepr,
+    strum::IntoStaticStr,
+    strum::EnumString,
+    strum::Display,
+    strum::EnumIter,
+    strum::EnumCount,
+)]
+#[strum(serialize_all = "snake_case")]
+pub enum AgentStatus {
+    /// Computed by the model.
+    #[default]
+    Ok = 0,
+    /// The model could not be applied (an internal error); fallback used.
+    Fallback = 1,
+    /// A field of the agent is NaN or infinite.
+    NonFinite = 2,
+    /// The agent's speed is negative.
+    NegativeSpeed = 3,
+    /// Another agent earlier in the snapshot has the same id.
+    DuplicateId = 4,
+    /// The agent's lane is not in the road description.
+    UnknownLane = 5,
+    /// The agent's driver profile index is not configured; the first
+    /// (default) profile was used.
+    UnknownProfile = 6,
+    /// Length or width not positive.
+    InvalidSize = 7,
+    /// The id is [`RESERVED_ID`], which means "no agent" on the wire.
+    ReservedId = 8,
+    /// A flag bit this protocol does not define is set, or `reserved` is not 0.
+    InvalidFlags = 9,
+    /// `MERGING` is set on a vehicle in a main lane: lane changes between main
+    /// lanes are not modelled. The agent is served as a plain car-follower
+    /// (IDM), occupies every lane it overlaps, and gets no lag.
+    MainLaneMerge = 10,
+}
+
+/// Number of agent status codes (one past the largest).
+pub const AGENT_STATUS_COUNT: usize = <AgentStatus as strum::EnumCount>::COUNT;
+
+bitflags::bitflags! {
+    /// Snapshot statuses ([`ResponseHeader::status`]); empty is OK.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+    pub struct SnapshotStatus: u32 {
+        /// `time_s` is earlier than the previous advancing snapshot's: held.
+        const TIME_BACKWARDS = 1 << 0;
+        /// `sequence` is not greater than the previous advancing snapshot's: held.
+        const REPEATED_SEQUENCE = 1 << 1;
+        /// More agents than the service's capacity: the first `capacity` were
+        /// served, the rest dropped (`dropped_agents`).
+        const OVER_CAPACITY = 1 << 2;
+        /// A bad `dt_s`, `time_s` or road description: held.
+        const INVALID_HEADER = 1 << 3;
+        /// `protocol_version` differs from the service's: nothing was computed.
+        const PROTOCOL_MISMATCH = 1 << 4;
+        /// At least one agent had a non-OK status (`invalid_agents` counts them).
+        const AGENT_FAULTS = 1 << 5;
+    }
+}
+
+/// The wire value of a code, and the code of a wire value.
+macro_rules! wire_code {
+    ($t:ty) => {
+        impl From<$t> for u32 {
+            fn from(code: $t) -> u32 {
+                code as u32
+            }
+        }
+
+        impl TryFrom<u32> for $t {
+            type Error = UnknownCode;
+            fn try_from(value: u32) -> Result<Self, UnknownCode> {
+                <$t>::from_repr(value).ok_or(UnknownCode { kind: stringify!($t), value })
+            }
+        }
+
+        impl $t {
+            /// The wire value.
+            pub const fn code(self) -> u32 {
+                self as u32
+            }
+
+            /// The name logs, files and command lines use.
+            pub fn name(self) -> &'static str {
+                self.into()
+            }
+        }
+    };
+}
+wire_code!(LaneKind);
+wire_code!(Decision);
+wire_code!(AgentStatus);
+
+/// A wire value that is not a code of its kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{value} is not a {kind} code")]
+pub struct UnknownCode {
+    /// The kind of code.
+    pub kind: &'static str,
+    /// The value.
+    pub value: u32,
+}
+
+impl SnapshotStatus {
+    /// The names of the set bits, lowest first (`TIME_BACKWARDS`, ...).
+    pub fn names(self) -> impl Iterator<Item = &'static str> {
+        self.iter_names().map(|(name, _)| name)
+    }
 }
 
 /// One lane of the road description.
@@ -132,7 +202,7 @@ pub mod snapshot_status {
 pub struct Lane {
     /// The id agents refer to in [`AgentState::lane`].
     pub id: i32,
-    /// [`lane_kind`]: main or ramp.
+    /// [`LaneKind`]: main or ramp.
     pub kind: u32,
     /// For a ramp: the id of the main lane it merges into; -1 otherwise.
     pub merges_into: i32,
@@ -149,12 +219,12 @@ pub struct Lane {
 impl Lane {
     /// A main (through) lane.
     pub fn main(id: i32, center_d_m: f64, width_m: f64) -> Self {
-        Self { id, kind: lane_kind::MAIN, merges_into: -1, reserved: 0, center_d_m, width_m, end_s_m: 0.0 }
+        Self { id, kind: LaneKind::Main.code(), merges_into: -1, reserved: 0, center_d_m, width_m, end_s_m: 0.0 }
     }
 
     /// An on-ramp merging into main lane `merges_into`, ending at `end_s_m`.
     pub fn ramp(id: i32, merges_into: i32, center_d_m: f64, width_m: f64, end_s_m: f64) -> Self {
-        Self { id, kind: lane_kind::RAMP, merges_into, reserved: 0, center_d_m, width_m, end_s_m }
+        Self { id, kind: LaneKind::Ramp.code(), merges_into, reserved: 0, center_d_m, width_m, end_s_m }
     }
 }
 
@@ -189,7 +259,7 @@ pub struct AgentState {
     pub id: u64,
     /// Lane id from the road description.
     pub lane: i32,
-    /// [`agent_flags`].
+    /// [`AgentFlags`] bits.
     pub flags: u32,
     /// Index of the driver profile in the service's configuration.
     pub profile: u32,
@@ -216,7 +286,7 @@ pub struct AgentState {
 pub struct ResponseHeader {
     /// The service's [`PROTOCOL_VERSION`].
     pub protocol_version: u32,
-    /// [`snapshot_status`] bits.
+    /// [`SnapshotStatus`] bits.
     pub status: u32,
     /// The session of the snapshot answered.
     pub session: u64,
@@ -246,12 +316,45 @@ pub struct AgentCommand {
     /// Decision probabilities `[yield behind, yield ahead, block, do
     /// nothing]`; all 0 when `decision` is `NONE`.
     pub probabilities: [f64; 4],
-    /// [`decision`] in force.
+    /// The [`Decision`] in force.
     pub decision: u32,
-    /// [`agent_status`].
+    /// The [`AgentStatus`].
     pub status: u32,
     /// Id of the merger this agent lags, or `u64::MAX`.
     pub merger_id: u64,
+}
+
+impl Lane {
+    /// Its kind, if `kind` is a known code.
+    pub fn lane_kind(&self) -> Option<LaneKind> {
+        LaneKind::from_repr(self.kind)
+    }
+}
+
+impl AgentState {
+    /// Its flags, unknown bits kept.
+    pub fn agent_flags(&self) -> AgentFlags {
+        AgentFlags::from_bits_retain(self.flags)
+    }
+}
+
+impl ResponseHeader {
+    /// Its snapshot status bits, unknown bits kept.
+    pub fn status_bits(&self) -> SnapshotStatus {
+        SnapshotStatus::from_bits_retain(self.status)
+    }
+}
+
+impl AgentCommand {
+    /// Its decision, if `decision` is a known code.
+    pub fn decision_kind(&self) -> Option<Decision> {
+        Decision::from_repr(self.decision)
+    }
+
+    /// Its status, if `status` is a known code.
+    pub fn agent_status(&self) -> Option<AgentStatus> {
+        AgentStatus::from_repr(self.status)
+    }
 }
 
 /// `merger_id` when the agent lags no merger.
@@ -317,6 +420,25 @@ mod tests {
             assert_eq!(<ResponseHeader as iceoryx2::prelude::ZeroCopySend>::type_name(), "mrldm::ResponseHeader");
             assert_eq!(<AgentCommand as iceoryx2::prelude::ZeroCopySend>::type_name(), "mrldm::AgentCommand");
         }
+    }
+
+    #[test]
+    fn codes_round_trip_and_names_are_unique() {
+        use strum::{EnumCount, IntoEnumIterator};
+        for d in Decision::iter() {
+            assert_eq!(Decision::try_from(d.code()), Ok(d));
+            assert_eq!(d.name().parse::<Decision>(), Ok(d));
+        }
+        for s in AgentStatus::iter() {
+            assert_eq!(AgentStatus::try_from(u32::from(s)), Ok(s));
+        }
+        assert_eq!(AgentStatus::try_from(AgentStatus::COUNT as u32).unwrap_err().value, AgentStatus::COUNT as u32);
+        let names: std::collections::BTreeSet<&str> = AgentStatus::iter().map(AgentStatus::name).collect();
+        assert_eq!(names.len(), AgentStatus::COUNT);
+        assert_eq!(Decision::YieldBehind.name(), "yield_behind");
+        let bits = SnapshotStatus::OVER_CAPACITY | SnapshotStatus::AGENT_FAULTS;
+        assert_eq!(bits.names().collect::<Vec<_>>(), ["OVER_CAPACITY", "AGENT_FAULTS"]);
+        assert_eq!(SnapshotStatus::all().names().count(), 6);
     }
 
     #[test]

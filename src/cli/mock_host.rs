@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use mrldm::host::{self, faults, MockHostOptions, Summary};
+use mrldm_ipc::Decision;
 
 #[derive(Debug, Args)]
 pub struct MockHostArgs {
@@ -75,7 +76,7 @@ impl MockHostArgs {
 
 /// One line of a run's totals.
 pub fn line(s: &Summary) -> String {
-    let d = |k: &str| s.decisions.get(k).copied().unwrap_or(0);
+    let d = |k: Decision| s.decisions.get(k.name()).copied().unwrap_or(0);
     format!(
         "steps {:>5}  answered {:>5}  timeouts {:>3}  collisions {}  merged {:>2}/{:<2}  decisions YB {} YA {} Bk {} DN {}  round trip p50 {:.1} us p99 {:.1} us",
         s.steps,
@@ -84,10 +85,10 @@ pub fn line(s: &Summary) -> String {
         s.collisions,
         s.merged,
         s.mergers,
-        d("yield_behind"),
-        d("yield_ahead"),
-        d("block"),
-        d("do_nothing"),
+        d(Decision::YieldBehind),
+        d(Decision::YieldAhead),
+        d(Decision::Block),
+        d(Decision::DoNothing),
         s.round_trip_us.p50,
         s.round_trip_us.p99
     )

@@ -168,7 +168,11 @@ pub fn measure(
                 if measuring {
                     let _ = round_trip.record(elapsed.as_nanos().max(1) as u64);
                     let _ = compute.record(r.header().compute_ns.max(1));
-                    lags += r.agents().iter().filter(|c| c.decision != 0).count() as u64;
+                    lags += r
+                        .agents()
+                        .iter()
+                        .filter(|c| c.decision_kind().is_some_and(|d| d != mrldm_ipc::Decision::None))
+                        .count() as u64;
                     answered += 1;
                     if elapsed > deadline {
                         misses += 1;
@@ -197,7 +201,7 @@ impl BenchRun {
         let scene = SyntheticScene::new(agents);
         Self {
             agents,
-            controlled: scene.agents.iter().filter(|a| a.flags & mrldm_ipc::agent_flags::CONTROLLED != 0).count(),
+            controlled: scene.agents.iter().filter(|a| a.flags & mrldm_ipc::AgentFlags::CONTROLLED.bits() != 0).count(),
             mode: mode.name().into(),
             steps,
             service: Percentiles::of(&service.round_trip, service.misses),

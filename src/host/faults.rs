@@ -4,7 +4,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-use mrldm_ipc::{agent_status, snapshot_status};
+use mrldm_ipc::{AgentStatus, SnapshotStatus};
 
 /// One kind of bad input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -58,13 +58,13 @@ impl Fault {
     /// or a snapshot status bit.
     pub fn expected(self) -> Expected {
         match self {
-            Fault::Nan | Fault::Inf => Expected::Agent(agent_status::NON_FINITE),
-            Fault::NegativeSpeed => Expected::Agent(agent_status::NEGATIVE_SPEED),
-            Fault::DuplicateId => Expected::Agent(agent_status::DUPLICATE_ID),
-            Fault::UnknownLane => Expected::Agent(agent_status::UNKNOWN_LANE),
-            Fault::OverCapacity => Expected::Snapshot(snapshot_status::OVER_CAPACITY),
-            Fault::TimeBackwards => Expected::Snapshot(snapshot_status::TIME_BACKWARDS),
-            Fault::RepeatSeq => Expected::Snapshot(snapshot_status::REPEATED_SEQUENCE),
+            Fault::Nan | Fault::Inf => Expected::Agent(AgentStatus::NonFinite.code()),
+            Fault::NegativeSpeed => Expected::Agent(AgentStatus::NegativeSpeed.code()),
+            Fault::DuplicateId => Expected::Agent(AgentStatus::DuplicateId.code()),
+            Fault::UnknownLane => Expected::Agent(AgentStatus::UnknownLane.code()),
+            Fault::OverCapacity => Expected::Snapshot(SnapshotStatus::OVER_CAPACITY.bits()),
+            Fault::TimeBackwards => Expected::Snapshot(SnapshotStatus::TIME_BACKWARDS.bits()),
+            Fault::RepeatSeq => Expected::Snapshot(SnapshotStatus::REPEATED_SEQUENCE.bits()),
         }
     }
 }

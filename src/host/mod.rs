@@ -19,7 +19,7 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use mrldm_ipc::{
-    agent_flags, agent_status, decision, snapshot_status, AgentState, ClientOptions, HostClient, SnapshotHeader,
+    AgentFlags, AgentState, AgentStatus, ClientOptions, Decision, HostClient, SnapshotHeader, SnapshotStatus,
     StepError, WaitMode,
 };
 
@@ -188,13 +188,7 @@ pub enum HostError {
 }
 
 fn decision_name(code: u32) -> Option<&'static str> {
-    match code {
-        decision::YIELD_BEHIND => Some("yield_behind"),
-        decision::YIELD_AHEAD => Some("yield_ahead"),
-        decision::BLOCK => Some("block"),
-        decision::DO_NOTHING => Some("do_nothing"),
-        _ => None,
-    }
+    Decision::try_from(code).ok().filter(|d| *d != Decision::None).map(Decision::name)
 }
 
 /// One step's fault: which, and where to look for its answer.
@@ -213,7 +207,7 @@ fn inject(
     capacity: Option<u32>,
 ) -> Option<Injection> {
     let controlled: Vec<usize> =
-        (0..agents.len()).filter(|&i| agents[i].flags & agent_flags::CONTROLLED != 0).collect();
+        (0..agents.len()).filter(|&i| agents[i].agent_flags().contains(AgentFlags::CONTROLLED)).collect();
     let first = *controlled.first()?;
     let position = |i: usize| controlled.iter().position(|&c| c == i);
     let command = match fault {
@@ -364,7 +358,8 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
                     summary.mismatched_responses += 1;
                 }
                 let cmds = response.agents();
-                if h.status != snapshot_status::OK || cmds.iter().any(|c| c.status != agent_status::OK) {
+                if h.status != SnapshotStatus::empty().bits() || cmds.iter().any(|c| c.status != AgentStatus::Ok.code())
+                {
                     summary.faults_reported += 1;
                 }
                 if let Some(inj) = &injection {
@@ -459,7 +454,7 @@ fn finish(
     s.mergers_with_lag_candidate = candidates.len() as u64;
     s.mergers_with_lag_decision = candidates.intersection(decided).count() as u64;
     s.mergers_without_lag_decision = candidates.difference(decided).copied().collect();
-    for name in ["yield_behind", "yield_ahead", "block", "do_nothing"] {
-        s.decisions.entry(name.into()).or_default();
+    for d in [Decision::YieldBehind, Decision::YieldAhead, Decision::Block, Decision::DoNothing] {
+        s.decisions.entry(d.name().into()).or_default();
     }
 }

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use mrldm_ipc::Decision;
 use plotters::prelude::*;
 
 /// Why the diagram could not be drawn.
@@ -27,12 +28,19 @@ pub enum PlotError {
     },
 }
 
-const DECISIONS: [(&str, RGBColor); 4] = [
-    ("yield_behind", RGBColor(0, 114, 178)),
-    ("yield_ahead", RGBColor(0, 158, 115)),
-    ("block", RGBColor(213, 94, 0)),
-    ("do_nothing", RGBColor(230, 159, 0)),
-];
+/// The colour of each lag decision (colour-blind safe).
+fn colour(d: Decision) -> RGBColor {
+    match d {
+        Decision::YieldBehind => RGBColor(0, 114, 178),
+        Decision::YieldAhead => RGBColor(0, 158, 115),
+        Decision::Block => RGBColor(213, 94, 0),
+        Decision::DoNothing => RGBColor(230, 159, 0),
+        Decision::None => RGBColor(190, 190, 190),
+    }
+}
+
+/// The lag decisions, in wire order.
+const DECISIONS: [Decision; 4] = [Decision::YieldBehind, Decision::YieldAhead, Decision::Block, Decision::DoNothing];
 
 /// Draws `png` from the mock host's `csv` (columns as written by
 /// [`crate::host::run`]): right main lane and ramp, `s` up to `s_max`.
@@ -62,7 +70,7 @@ pub fn space_time(csv: &Path, png: &Path, s_max: f64) -> Result<(), PlotError> {
         t_max = t_max.max(t);
         if &rec[ckind] == "merger" {
             mergers.push((t, s));
-        } else if let Some(k) = DECISIONS.iter().position(|(n, _)| *n == &rec[cdec]) {
+        } else if let Some(k) = DECISIONS.iter().position(|d| d.name() == &rec[cdec]) {
             decided[k].push((t, s));
         } else {
             plain.push((t, s));
@@ -90,8 +98,8 @@ pub fn space_time(csv: &Path, png: &Path, s_max: f64) -> Result<(), PlotError> {
         .map_err(|e| draw_err(e.to_string()))?
         .label("merger (on the ramp or changing lanes)")
         .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
-    for ((name, color), points) in DECISIONS.iter().zip(&decided) {
-        let color = *color;
+    for (d, points) in DECISIONS.iter().zip(&decided) {
+        let (name, color) = (d.name(), colour(*d));
         chart
             .draw_series(points.iter().map(|p| Circle::new(*p, 2, color.filled())))
             .map_err(|e| draw_err(e.to_string()))?

@@ -2,7 +2,7 @@
 //! acceleration lane, vehicles at constant speeds, one merger in ten.
 //! Cheap to advance, so that a benchmark measures the service, not the host.
 
-use mrldm_ipc::{agent_flags, AgentState, Lane, SnapshotHeader, MAX_LANES, PROTOCOL_VERSION};
+use mrldm_ipc::{AgentFlags, AgentState, Lane, SnapshotHeader, MAX_LANES, PROTOCOL_VERSION};
 
 /// Spacing of main-lane vehicles, m.
 const MAIN_SPACING_M: f64 = 30.0;
@@ -46,7 +46,7 @@ impl SyntheticScene {
             agents.push(AgentState {
                 id: k as u64 + 1,
                 lane,
-                flags: agent_flags::CONTROLLED,
+                flags: AgentFlags::CONTROLLED.bits(),
                 profile: (k % 5) as u32,
                 s_m: (k / 3) as f64 * MAIN_SPACING_M + 7.0 * lane as f64,
                 d_m: 3.5 * lane as f64,
@@ -61,7 +61,7 @@ impl SyntheticScene {
             agents.push(AgentState {
                 id: (main + k) as u64 + 1,
                 lane: 10,
-                flags: agent_flags::MERGING,
+                flags: AgentFlags::MERGING.bits(),
                 s_m: 15.0 + k as f64 * spacing,
                 d_m: -3.5,
                 v_mps: 22.0,
@@ -92,7 +92,7 @@ mod tests {
     fn sizes_and_roles() {
         let s = SyntheticScene::new(1000);
         assert_eq!(s.agents.len(), 1000);
-        assert_eq!(s.agents.iter().filter(|a| a.flags & agent_flags::MERGING != 0).count(), 100);
+        assert_eq!(s.agents.iter().filter(|a| a.agent_flags().contains(AgentFlags::MERGING)).count(), 100);
         let mut ids: Vec<_> = s.agents.iter().map(|a| a.id).collect();
         ids.sort_unstable();
         ids.dedup();

@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use mrldm_ipc::{agent_flags, decision, AgentCommand, AgentState, Lane, MAX_LANES};
+use mrldm_ipc::{AgentCommand, AgentFlags, AgentState, Decision, Lane, MAX_LANES};
 
 use crate::dynamics::{integrate, lateral_progress, Gap, GapAcceptance, GapSeeking, IdmParams};
 use crate::model::decision::mix64;
@@ -275,7 +275,7 @@ impl Traffic {
             profile: (id % u64::from(self.config.profiles.max(1))) as u32,
             lane_change_at: None,
             from_lane: lane,
-            decision: decision::NONE,
+            decision: Decision::None.code(),
             status: 0,
             merger_id: mrldm_ipc::NO_MERGER,
             standing_s: 0.0,
@@ -313,9 +313,9 @@ impl Traffic {
             id: v.id,
             lane: v.lane,
             flags: match v.kind {
-                Kind::Controlled => agent_flags::CONTROLLED,
+                Kind::Controlled => AgentFlags::CONTROLLED.bits(),
                 Kind::Ego => 0,
-                Kind::Merger => agent_flags::MERGING,
+                Kind::Merger => AgentFlags::MERGING.bits(),
             },
             profile: v.profile,
             reserved: 0,

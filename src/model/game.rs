@@ -19,8 +19,9 @@ pub enum MergerAction {
 }
 
 /// The lag's longitudinal decisions, in column order of the game.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, strum::IntoStaticStr)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum LagAction {
     /// Decelerate so the merger enters ahead (column 0).
     YieldBehind,
@@ -47,14 +48,9 @@ impl LagAction {
         Self::ALL.get(i).copied()
     }
 
-    /// The snake_case name used in files and on the wire.
+    /// The snake_case name used in files, the same as the wire decision's.
     pub fn name(self) -> &'static str {
-        match self {
-            LagAction::YieldBehind => "yield_behind",
-            LagAction::YieldAhead => "yield_ahead",
-            LagAction::Block => "block",
-            LagAction::DoNothing => "do_nothing",
-        }
+        self.into()
     }
 }
 

@@ -6,7 +6,7 @@
 //! number of vehicles, however many of them merge. The buffers are reused,
 //! so after warm-up a step allocates nothing. Pure: no I/O, no clock.
 
-use mrldm_ipc::{agent_flags, lane_kind, AgentState, Lane, MAX_LANES};
+use mrldm_ipc::{AgentFlags, AgentState, Lane, LaneKind, MAX_LANES};
 
 /// No agent.
 pub const NONE: u32 = u32::MAX;
@@ -109,8 +109,8 @@ impl Road<'_> {
     /// modelled, so a vehicle merging from a main lane gets no lag).
     pub fn target_of(&self, slot: usize) -> Option<usize> {
         let lane = &self.lanes[slot];
-        match lane.kind {
-            lane_kind::RAMP => self.slot_of(lane.merges_into),
+        match lane.lane_kind() {
+            Some(LaneKind::Ramp) => self.slot_of(lane.merges_into),
             _ => None,
         }
     }
@@ -118,7 +118,7 @@ impl Road<'_> {
     /// Where ramp `slot` ends, m; `None` when the lane is not a ramp.
     pub fn ramp_end(&self, slot: usize) -> Option<f64> {
         let lane = &self.lanes[slot];
-        (lane.kind == lane_kind::RAMP).then_some(lane.end_s_m)
+        (lane.kind == LaneKind::Ramp.code()).then_some(lane.end_s_m)
     }
 }
 
@@ -149,7 +149,7 @@ impl Scene {
             self.slot.push(slot.map_or(NONE, |s| s as u32));
             let Some(slot) = slot else { continue };
             self.entries.push(Entry::new(slot, a.s_m, i, true));
-            if a.flags & agent_flags::MERGING == 0 {
+            if !a.agent_flags().contains(AgentFlags::MERGING) {
                 let rear = a.s_m - a.length_m;
                 let (key, front_key) = (sort_key(slot, rear, i), sort_key(slot, a.s_m, i));
                 self.candidates.push(Candidate { key, rear, front_key, agent: i as u32 });
@@ -214,7 +214,7 @@ impl Scene {
         }
         for (m, a) in agents.iter().enumerate() {
             let slot = self.slot[m];
-            if slot == NONE || a.flags & agent_flags::MERGING == 0 {
+            if slot == NONE || !a.agent_flags().contains(AgentFlags::MERGING) {
                 continue;
             }
             let Some(target) = road.target_of(slot as usize) else { continue };
@@ -271,7 +271,7 @@ mod tests {
         AgentState {
             id,
             lane,
-            flags: agent_flags::CONTROLLED | if merging { agent_flags::MERGING } else { 0 },
+            flags: AgentFlags::CONTROLLED.bits() | if merging { AgentFlags::MERGING.bits() } else { 0 },
             s_m: s,
             d_m: d,
             v_mps: 20.0,
@@ -355,7 +355,7 @@ mod tests {
         let mut merger = vec![NONE; agents.len()];
         for (m, a) in agents.iter().enumerate() {
             let Some(slot) = road.slot_of(a.lane) else { continue };
-            if a.flags & agent_flags::MERGING == 0 {
+            if !a.agent_flags().contains(AgentFlags::MERGING) {
                 continue;
             }
             let Some(target) = road.target_of(slot) else { continue };
@@ -363,7 +363,7 @@ mod tests {
                 .filter(|&j| {
                     let l = &agents[j];
                     road.slot_of(l.lane) == Some(target)
-                        && l.flags & agent_flags::MERGING == 0
+                        && !l.agent_flags().contains(AgentFlags::MERGING)
                         && l.s_m - l.length_m <= a.s_m
                 })
                 .max_by(|&x, &y| agents[x].s_m.total_cmp(&agents[y].s_m).then(x.cmp(&y)));
@@ -394,7 +394,7 @@ mod tests {
                 };
                 AgentState {
                     lane,
-                    flags: if merging { agent_flags::MERGING } else { 0 },
+                    flags: if merging { AgentFlags::MERGING.bits() } else { 0 },
                     s_m: s as f64 * 5.0,
                     d_m: d,
                     length_m: len as f64 * 2.0,

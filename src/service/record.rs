@@ -514,7 +514,7 @@ pub fn replay(recording: &Recording, path: &Path, mut each: impl FnMut(&Record))
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mrldm_ipc::{agent_flags, Lane, PROTOCOL_VERSION};
+    use mrldm_ipc::{AgentFlags, Lane, PROTOCOL_VERSION};
 
     fn header() -> RecordHeader {
         RecordHeader {
@@ -542,7 +542,7 @@ mod tests {
         let mut agents: Vec<AgentState> = (0..64)
             .map(|k| AgentState {
                 id: k,
-                flags: agent_flags::CONTROLLED,
+                flags: AgentFlags::CONTROLLED.bits(),
                 s_m: 10.0 * k as f64,
                 v_mps: 20.0,
                 length_m: 4.5,

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::ListenerWaitError;
 use mrldm_ipc::channels::{self, Channels};
-use mrldm_ipc::{agent_status, snapshot_status, WaitMode};
+use mrldm_ipc::{AgentStatus, SnapshotStatus, WaitMode};
 use tracing::{info, warn};
 
 use crate::service::stepper::{StepFaults, AGENT_STATUS_CODES};
@@ -114,15 +114,12 @@ impl FaultLog {
         if !any || (!force && self.last_logged.is_some_and(|t| t.elapsed() < FAULT_LOG_INTERVAL)) {
             return;
         }
-        let snapshot: Vec<&str> = snapshot_status::NAMES
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| self.pending.snapshot & (1 << i) != 0)
-            .map(|(_, n)| *n)
-            .collect();
+        let snapshot: Vec<&str> = SnapshotStatus::from_bits_retain(self.pending.snapshot).names().collect();
         let agents: Vec<String> = (1..AGENT_STATUS_CODES)
             .filter(|&i| self.pending.agents[i] > 0)
-            .map(|i| format!("{}={}", agent_status::name(i as u32), self.pending.agents[i]))
+            .filter_map(|i| {
+                Some(format!("{}={}", AgentStatus::try_from(i as u32).ok()?.name(), self.pending.agents[i]))
+            })
             .collect();
         warn!(snapshot = %snapshot.join(","), agents = %agents.join(","), "bad input answered with fallbacks");
         self.pending = StepFaults::default();
@@ -373,8 +370,8 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
             skipped = summary.skipped,
             compute_p99_us = compute.value_at_quantile(0.99) as f64 / 1e3,
             non_ok_agents = faults.total.agents[1..].iter().sum::<u32>(),
-            fallbacks = faults.total.agents[agent_status::FALLBACK as usize],
-            over_capacity = faults.total.snapshot & snapshot_status::OVER_CAPACITY != 0,
+            fallbacks = faults.total.agents[AgentStatus::Fallback.code() as usize],
+            over_capacity = faults.total.snapshot & SnapshotStatus::OVER_CAPACITY.bits() != 0,
             "stopping"
         );
         summary.dead_nodes_cleaned += housekeeping.stop();

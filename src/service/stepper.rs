@@ -23,8 +23,8 @@
 use rustc_hash::{FxHashMap, FxHashSet};
 
 use mrldm_ipc::{
-    agent_flags, agent_status, decision, lane_kind, snapshot_status, AgentCommand, AgentState, Lane, ResponseHeader,
-    SnapshotHeader, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
+    AgentCommand, AgentFlags, AgentState, AgentStatus, Decision, Lane, LaneKind, ResponseHeader, SnapshotHeader,
+    SnapshotStatus, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
 use crate::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
@@ -33,7 +33,7 @@ use crate::profile::{Profile, ProfileError};
 use crate::scene::{Road, Scene, NONE};
 
 /// Number of distinct agent status codes.
-pub const AGENT_STATUS_CODES: usize = agent_status::COUNT;
+pub const AGENT_STATUS_CODES: usize = mrldm_ipc::AGENT_STATUS_COUNT;
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -94,7 +94,7 @@ struct LagUpdate {
 /// What the header check decided.
 struct HeaderCheck {
     /// Snapshot status bits so far.
-    bits: u32,
+    bits: SnapshotStatus,
     /// Whether this snapshot advances decisions and is committed.
     advance: bool,
     /// The valid lanes.
@@ -125,7 +125,7 @@ pub struct Stepper {
     change: Vec<Change>,
     updates: Vec<LagUpdate>,
     scene: Scene,
-    status: Vec<u32>,
+    status: Vec<AgentStatus>,
     commands: Vec<AgentCommand>,
     // Committed references of the session.
     session: Option<u64>,
@@ -143,12 +143,12 @@ fn fallback_accel(idm: &IdmParams, v_mps: f64) -> f64 {
     }
 }
 
-fn decision_code(a: LagAction) -> u32 {
+fn decision_of(a: LagAction) -> Decision {
     match a {
-        LagAction::YieldBehind => decision::YIELD_BEHIND,
-        LagAction::YieldAhead => decision::YIELD_AHEAD,
-        LagAction::Block => decision::BLOCK,
-        LagAction::DoNothing => decision::DO_NOTHING,
+        LagAction::YieldBehind => Decision::YieldBehind,
+        LagAction::YieldAhead => Decision::YieldAhead,
+        LagAction::Block => Decision::Block,
+        LagAction::DoNothing => Decision::DoNothing,
     }
 }
 
@@ -160,17 +160,17 @@ fn kin(a: &AgentState) -> Kinematics {
 /// whole road afterwards).
 fn lane_is_sound(l: &Lane) -> bool {
     let geometry = l.center_d_m.is_finite() && l.width_m.is_finite() && l.width_m > 0.0 && l.reserved == 0;
-    let kind = match l.kind {
-        lane_kind::MAIN => l.merges_into == -1,
-        lane_kind::RAMP => l.end_s_m.is_finite() && l.merges_into != l.id,
-        _ => false,
+    let kind = match l.lane_kind() {
+        Some(LaneKind::Main) => l.merges_into == -1,
+        Some(LaneKind::Ramp) => l.end_s_m.is_finite() && l.merges_into != l.id,
+        None => false,
     };
     geometry && kind
 }
 
 /// Agents the model serves (others are invisible to everyone).
-fn on_road(status: u32) -> bool {
-    matches!(status, agent_status::OK | agent_status::UNKNOWN_PROFILE | agent_status::MAIN_LANE_MERGE)
+fn on_road(status: AgentStatus) -> bool {
+    matches!(status, AgentStatus::Ok | AgentStatus::UnknownProfile | AgentStatus::MainLaneMerge)
 }
 
 impl Stepper {
@@ -232,7 +232,7 @@ impl Stepper {
     fn answer_to(&self, header: &SnapshotHeader) -> ResponseHeader {
         ResponseHeader {
             protocol_version: PROTOCOL_VERSION,
-            status: snapshot_status::OK,
+            status: SnapshotStatus::empty().bits(),
             session: header.session,
             sequence: header.sequence,
             compute_ns: 0,
@@ -253,7 +253,7 @@ impl Stepper {
     ) -> (ResponseHeader, &[AgentCommand], StepFaults) {
         self.commands.clear();
         let n = agents.len().min(self.capacity);
-        for a in agents[..n].iter().filter(|a| a.flags & agent_flags::CONTROLLED != 0) {
+        for a in agents[..n].iter().filter(|a| a.agent_flags().contains(AgentFlags::CONTROLLED)) {
             self.commands.push(AgentCommand { id: a.id, merger_id: NO_MERGER, ..AgentCommand::default() });
         }
         let response = ResponseHeader {
@@ -276,7 +276,7 @@ impl Stepper {
         let mut faults = StepFaults::default();
         let mut response = self.answer_to(header);
         if header.protocol_version != PROTOCOL_VERSION {
-            response.status = snapshot_status::PROTOCOL_MISMATCH;
+            response.status = SnapshotStatus::PROTOCOL_MISMATCH.bits();
             faults.snapshot = response.status;
             return (response, &self.commands, faults);
         }
@@ -288,7 +288,7 @@ impl Stepper {
         // 1. Validate: the header, then each agent.
         let mut check = self.check_header(header);
         if response.dropped_agents > 0 {
-            check.bits |= snapshot_status::OVER_CAPACITY;
+            check.bits |= SnapshotStatus::OVER_CAPACITY;
         }
         let road = Road { lanes: &check.lanes[..check.lane_count] };
         self.validate_agents(header.session, &road, agents, &mut faults);
@@ -307,11 +307,11 @@ impl Stepper {
 
         response.invalid_agents = faults.agents[1..].iter().sum();
         if response.invalid_agents > 0 {
-            check.bits |= snapshot_status::AGENT_FAULTS;
+            check.bits |= SnapshotStatus::AGENT_FAULTS;
         }
-        response.status = check.bits;
+        response.status = check.bits.bits();
         response.agent_count = self.commands.len() as u32;
-        faults.snapshot = check.bits;
+        faults.snapshot = check.bits.bits();
         (response, &self.commands, faults)
     }
 
@@ -319,7 +319,7 @@ impl Stepper {
     /// same session (a new session has none), reads nothing else, writes
     /// nothing.
     fn check_header(&self, header: &SnapshotHeader) -> HeaderCheck {
-        let mut bits = 0;
+        let mut bits = SnapshotStatus::empty();
         let same_session = self.session == Some(header.session);
         let (last_sequence, last_time_s) =
             if same_session { (self.last_sequence, self.last_time_s) } else { (None, None) };
@@ -330,23 +330,24 @@ impl Stepper {
         let mut lane_count = 0;
         let declared = header.lane_count as usize;
         if declared == 0 || declared > MAX_LANES {
-            bits |= snapshot_status::INVALID_HEADER;
+            bits |= SnapshotStatus::INVALID_HEADER;
         }
         for l in &header.lanes[..declared.min(MAX_LANES)] {
             if lane_is_sound(l) && !lanes[..lane_count].iter().any(|x| x.id == l.id) {
                 lanes[lane_count] = *l;
                 lane_count += 1;
             } else {
-                bits |= snapshot_status::INVALID_HEADER;
+                bits |= SnapshotStatus::INVALID_HEADER;
             }
         }
         let sound = lanes;
-        let merges_into_main =
-            |l: &Lane| sound[..lane_count].iter().any(|m| m.id == l.merges_into && m.kind == lane_kind::MAIN);
+        let merges_into_main = |l: &Lane| {
+            sound[..lane_count].iter().any(|m| m.id == l.merges_into && m.lane_kind() == Some(LaneKind::Main))
+        };
         let mut kept = 0;
         for &l in &sound[..lane_count] {
-            if l.kind == lane_kind::RAMP && !merges_into_main(&l) {
-                bits |= snapshot_status::INVALID_HEADER;
+            if l.lane_kind() == Some(LaneKind::Ramp) && !merges_into_main(&l) {
+                bits |= SnapshotStatus::INVALID_HEADER;
                 continue;
             }
             lanes[kept] = l;
@@ -359,16 +360,15 @@ impl Stepper {
             && header.time_s.abs() <= MAX_TIME_S
             && last_time_s.is_none_or(|t| header.time_s - t <= MAX_TIME_JUMP_S);
         if !dt_ok || !time_ok {
-            bits |= snapshot_status::INVALID_HEADER;
+            bits |= SnapshotStatus::INVALID_HEADER;
         }
         if last_sequence.is_some_and(|last| header.sequence <= last) {
-            bits |= snapshot_status::REPEATED_SEQUENCE;
+            bits |= SnapshotStatus::REPEATED_SEQUENCE;
         } else if time_ok && last_time_s.is_some_and(|t| header.time_s < t) {
-            bits |= snapshot_status::TIME_BACKWARDS;
+            bits |= SnapshotStatus::TIME_BACKWARDS;
         }
-        let held =
-            snapshot_status::REPEATED_SEQUENCE | snapshot_status::TIME_BACKWARDS | snapshot_status::INVALID_HEADER;
-        HeaderCheck { bits, advance: bits & held == 0, lanes, lane_count }
+        let held = SnapshotStatus::REPEATED_SEQUENCE | SnapshotStatus::TIME_BACKWARDS | SnapshotStatus::INVALID_HEADER;
+        HeaderCheck { bits, advance: !bits.intersects(held), lanes, lane_count }
     }
 
     /// Phase 1b: each agent's status, which agent claims each id, and the
@@ -386,25 +386,25 @@ impl Stepper {
             let claims = !reserved && self.ids.insert(a.id);
             let lane = road.slot_of(a.lane);
             let status = if !finite {
-                agent_status::NON_FINITE
+                AgentStatus::NonFinite
             } else if a.v_mps < 0.0 {
-                agent_status::NEGATIVE_SPEED
+                AgentStatus::NegativeSpeed
             } else if a.length_m <= 0.0 || a.width_m <= 0.0 {
-                agent_status::INVALID_SIZE
+                AgentStatus::InvalidSize
             } else if reserved {
-                agent_status::RESERVED_ID
-            } else if a.flags & !agent_flags::KNOWN != 0 || a.reserved != 0 {
-                agent_status::INVALID_FLAGS
+                AgentStatus::ReservedId
+            } else if !AgentFlags::all().contains(a.agent_flags()) || a.reserved != 0 {
+                AgentStatus::InvalidFlags
             } else if !claims {
-                agent_status::DUPLICATE_ID
+                AgentStatus::DuplicateId
             } else if lane.is_none() {
-                agent_status::UNKNOWN_LANE
-            } else if a.flags & agent_flags::MERGING != 0 && road.ramp_end(lane.unwrap_or(0)).is_none() {
-                agent_status::MAIN_LANE_MERGE
+                AgentStatus::UnknownLane
+            } else if a.agent_flags().contains(AgentFlags::MERGING) && road.ramp_end(lane.unwrap_or(0)).is_none() {
+                AgentStatus::MainLaneMerge
             } else if a.profile as usize >= self.profiles.len() {
-                agent_status::UNKNOWN_PROFILE
+                AgentStatus::UnknownProfile
             } else {
-                agent_status::OK
+                AgentStatus::Ok
             };
             let slot = if claims && remembered { self.index.get(&a.id).copied().unwrap_or(NONE) } else { NONE };
             faults.agents[status as usize] += 1;
@@ -422,7 +422,7 @@ impl Stepper {
         self.updates.clear();
         for (i, a) in agents.iter().enumerate() {
             self.change.push(Change::Keep);
-            if a.flags & agent_flags::CONTROLLED == 0 {
+            if !a.agent_flags().contains(AgentFlags::CONTROLLED) {
                 continue;
             }
             let status = self.status[i];
@@ -433,8 +433,8 @@ impl Stepper {
                 id: a.id,
                 accel_mps2: 0.0,
                 probabilities: [0.0; 4],
-                decision: decision::NONE,
-                status,
+                decision: Decision::None.code(),
+                status: status.code(),
                 merger_id: NO_MERGER,
             };
             let lane = self.scene.slot(i);
@@ -452,7 +452,7 @@ impl Stepper {
             let following = idm.acceleration(a.v_mps, leader.map(|l| (l.gap_m, l.v_mps)));
             let remembered = (self.slot_of[i] != NONE).then(|| &self.slots[self.slot_of[i] as usize]);
             let merger_slot = if rel.merger == NONE { None } else { self.scene.slot(rel.merger as usize) };
-            let (Some(merger_slot), false) = (merger_slot, a.flags & agent_flags::MERGING != 0) else {
+            let (Some(merger_slot), false) = (merger_slot, a.agent_flags().contains(AgentFlags::MERGING)) else {
                 // Not a lag: car-following; a controlled merger also stops
                 // before the end of its ramp.
                 let ramp_stop = road.ramp_end(lane).map(|end| idm.acceleration(a.v_mps, Some((end - a.s_m, 0.0))));
@@ -502,7 +502,7 @@ impl Stepper {
             };
             match decided {
                 Some((action, probabilities)) => {
-                    cmd.decision = decision_code(action);
+                    cmd.decision = decision_of(action).code();
                     cmd.probabilities = probabilities;
                     cmd.accel_mps2 = profile.executor.acceleration(&mut execution, action, &input);
                     if advance {
@@ -512,9 +512,9 @@ impl Stepper {
                 }
                 None => {
                     // Counted once, under the status it ends with.
-                    faults.agents[cmd.status as usize] -= 1;
-                    cmd.status = agent_status::FALLBACK;
-                    faults.agents[agent_status::FALLBACK as usize] += 1;
+                    faults.agents[status as usize] -= 1;
+                    cmd.status = AgentStatus::Fallback.code();
+                    faults.agents[AgentStatus::Fallback as usize] += 1;
                     cmd.accel_mps2 = following;
                 }
             }
@@ -637,9 +637,9 @@ mod tests {
 
     fn scene() -> Vec<AgentState> {
         vec![
-            agent(1, 0, 0.0, 25.0, agent_flags::CONTROLLED),
-            agent(2, 0, 90.0, 25.0, agent_flags::CONTROLLED),
-            agent(3, 10, 30.0, 22.0, agent_flags::MERGING),
+            agent(1, 0, 0.0, 25.0, AgentFlags::CONTROLLED.bits()),
+            agent(2, 0, 90.0, 25.0, AgentFlags::CONTROLLED.bits()),
+            agent(3, 10, 30.0, 22.0, AgentFlags::MERGING.bits()),
             agent(4, 0, -60.0, 25.0, 0),
         ]
     }
@@ -650,30 +650,37 @@ mod tests {
     }
 
     #[test]
+    fn lag_actions_map_to_wire_decisions_of_the_same_name() {
+        for a in LagAction::ALL {
+            assert_eq!(a.name(), decision_of(a).name());
+        }
+    }
+
+    #[test]
     fn the_lag_decides_and_the_others_follow() {
         let mut st = stepper();
         let (h, cmds, f) = st.step(&road(), &scene());
-        assert_eq!(h.status, snapshot_status::OK, "{f:?}");
+        assert_eq!(h.status, SnapshotStatus::empty().bits(), "{f:?}");
         assert_eq!(cmds.len(), 2);
         assert_eq!(cmds[0].id, 1);
         assert_eq!(cmds[0].merger_id, 3);
-        assert_ne!(cmds[0].decision, decision::NONE);
+        assert_ne!(cmds[0].decision, Decision::None.code());
         assert!((cmds[0].probabilities.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-        assert_eq!(cmds[1].decision, decision::NONE);
-        assert!(cmds.iter().all(|c| c.accel_mps2.is_finite() && c.status == agent_status::OK));
+        assert_eq!(cmds[1].decision, Decision::None.code());
+        assert!(cmds.iter().all(|c| c.accel_mps2.is_finite() && c.status == AgentStatus::Ok.code()));
     }
 
     #[test]
     fn each_fault_gets_its_status_and_others_are_still_served() {
         type Inject = fn(&mut [AgentState]);
         let cases: [(Inject, u32); 7] = [
-            (|a| a[1].s_m = f64::NAN, agent_status::NON_FINITE),
-            (|a| a[1].v_mps = f64::INFINITY, agent_status::NON_FINITE),
-            (|a| a[1].v_mps = -2.0, agent_status::NEGATIVE_SPEED),
-            (|a| a[1].id = 1, agent_status::DUPLICATE_ID),
-            (|a| a[1].lane = 99, agent_status::UNKNOWN_LANE),
-            (|a| a[1].profile = 99, agent_status::UNKNOWN_PROFILE),
-            (|a| a[1].length_m = 0.0, agent_status::INVALID_SIZE),
+            (|a| a[1].s_m = f64::NAN, AgentStatus::NonFinite.code()),
+            (|a| a[1].v_mps = f64::INFINITY, AgentStatus::NonFinite.code()),
+            (|a| a[1].v_mps = -2.0, AgentStatus::NegativeSpeed.code()),
+            (|a| a[1].id = 1, AgentStatus::DuplicateId.code()),
+            (|a| a[1].lane = 99, AgentStatus::UnknownLane.code()),
+            (|a| a[1].profile = 99, AgentStatus::UnknownProfile.code()),
+            (|a| a[1].length_m = 0.0, AgentStatus::InvalidSize.code()),
         ];
         for (inject, expected) in cases {
             let mut st = stepper();
@@ -685,8 +692,8 @@ mod tests {
             let (rh, cmds, _) = st.step(&h, &a);
             assert_eq!(cmds[1].status, expected);
             assert!(cmds[1].accel_mps2.is_finite());
-            assert_eq!(cmds[0].status, agent_status::OK, "the other agent is unaffected");
-            assert!(rh.status & snapshot_status::AGENT_FAULTS != 0 && rh.invalid_agents == 1);
+            assert_eq!(cmds[0].status, AgentStatus::Ok.code(), "the other agent is unaffected");
+            assert!(rh.status & SnapshotStatus::AGENT_FAULTS.bits() != 0 && rh.invalid_agents == 1);
         }
     }
 
@@ -697,23 +704,23 @@ mod tests {
         st.step(&h, &a);
         // Repeated sequence.
         let (rh, _, _) = st.step(&h, &a);
-        assert_eq!(rh.status, snapshot_status::REPEATED_SEQUENCE);
+        assert_eq!(rh.status, SnapshotStatus::REPEATED_SEQUENCE.bits());
         // Time backwards.
         h.sequence = 2;
         h.time_s = -1.0;
         let (rh, _, _) = st.step(&h, &a);
-        assert_eq!(rh.status, snapshot_status::TIME_BACKWARDS);
+        assert_eq!(rh.status, SnapshotStatus::TIME_BACKWARDS.bits());
         // Bad dt.
         h.sequence = 3;
         h.time_s = 0.2;
         h.dt_s = f64::NAN;
         let (rh, cmds, _) = st.step(&h, &a);
-        assert_eq!(rh.status, snapshot_status::INVALID_HEADER);
+        assert_eq!(rh.status, SnapshotStatus::INVALID_HEADER.bits());
         assert!(cmds.iter().all(|c| c.accel_mps2.is_finite()));
         // Protocol.
         h.protocol_version = 99;
         let (rh, cmds, _) = st.step(&h, &a);
-        assert_eq!((rh.status, cmds.len()), (snapshot_status::PROTOCOL_MISMATCH, 0));
+        assert_eq!((rh.status, cmds.len()), (SnapshotStatus::PROTOCOL_MISMATCH.bits(), 0));
     }
 
     #[test]
@@ -721,7 +728,7 @@ mod tests {
         let c = ServiceConfig::default();
         let mut st = Stepper::new(2, &c.profiles, 1).unwrap();
         let (rh, cmds, _) = st.step(&road(), &scene());
-        assert_eq!(rh.status & snapshot_status::OVER_CAPACITY, snapshot_status::OVER_CAPACITY);
+        assert_eq!(rh.status & SnapshotStatus::OVER_CAPACITY.bits(), SnapshotStatus::OVER_CAPACITY.bits());
         assert_eq!(rh.dropped_agents, 2);
         assert_eq!(cmds.len(), 2);
     }
@@ -741,7 +748,7 @@ mod tests {
         h.sequence = 1;
         h.time_s = 0.0;
         let (rh, _, _) = st.step(&h, &a);
-        assert_eq!(rh.status, snapshot_status::OK, "a new session starts afresh");
+        assert_eq!(rh.status, SnapshotStatus::empty().bits(), "a new session starts afresh");
     }
 
     #[test]
@@ -793,8 +800,8 @@ mod tests {
     #[test]
     fn a_session_may_start_at_sequence_zero() {
         let answers = run_from(0, 30, |_, _, _| {});
-        assert!(answers.iter().all(|a| a.0 == snapshot_status::OK), "{answers:?}");
-        assert!(answers.iter().all(|a| a.1 != decision::NONE), "the lag decides from the first step");
+        assert!(answers.iter().all(|a| a.0 == SnapshotStatus::empty().bits()), "{answers:?}");
+        assert!(answers.iter().all(|a| a.1 != Decision::None.code()), "the lag decides from the first step");
         // The same run numbered from 1 gives the same answers.
         assert_eq!(answers, run_from(1, 30, |_, _, _| {}));
         // And the state advances: one agent gone is forgotten.
@@ -819,7 +826,7 @@ mod tests {
             (0..n)
                 .map(|k| {
                     next_id += 1;
-                    agent(next_id, 0, k as f64 * 10.0, 20.0, agent_flags::CONTROLLED)
+                    agent(next_id, 0, k as f64 * 10.0, 20.0, AgentFlags::CONTROLLED.bits())
                 })
                 .collect()
         };
@@ -828,32 +835,32 @@ mod tests {
             h.dt_s = 0.0;
             h.sequence = k + 1;
             let (rh, _, _) = st.step(&h, &fresh(64));
-            assert_eq!(rh.status, snapshot_status::INVALID_HEADER);
+            assert_eq!(rh.status, SnapshotStatus::INVALID_HEADER.bits());
         }
         assert_eq!((st.tracked_agents(), st.allocated_slots()), (0, 0), "nothing registered on held snapshots");
         h.dt_s = 0.1;
         h.sequence = 1;
         h.time_s = 5.0;
-        assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::OK);
+        assert_eq!(st.step(&h, &fresh(64)).0.status, SnapshotStatus::empty().bits());
         for _ in 0..300 {
-            assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::REPEATED_SEQUENCE);
+            assert_eq!(st.step(&h, &fresh(64)).0.status, SnapshotStatus::REPEATED_SEQUENCE.bits());
         }
         h.sequence = 2;
         h.time_s = 1.0;
-        assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::TIME_BACKWARDS);
+        assert_eq!(st.step(&h, &fresh(64)).0.status, SnapshotStatus::TIME_BACKWARDS.bits());
         assert_eq!(st.tracked_agents(), 64);
         // Advancing steps of fresh ids only: the slots never exceed the capacity.
         for k in 0..50 {
             h.sequence = 3 + k;
             h.time_s = 6.0 + k as f64;
-            assert_eq!(st.step(&h, &fresh(64)).0.status, snapshot_status::OK);
+            assert_eq!(st.step(&h, &fresh(64)).0.status, SnapshotStatus::empty().bits());
             assert!(st.allocated_slots() <= 64 && st.tracked_agents() == 64);
         }
         // Over capacity: the dropped agents are not remembered either.
         h.sequence = 100;
         h.time_s = 100.0;
         let (rh, _, _) = st.step(&h, &fresh(1000));
-        assert_eq!(rh.status, snapshot_status::OVER_CAPACITY);
+        assert_eq!(rh.status, SnapshotStatus::OVER_CAPACITY.bits());
         assert!(st.allocated_slots() <= 64 && st.tracked_agents() == 64);
     }
 
@@ -862,20 +869,20 @@ mod tests {
         let reference = run_from(1, 60, |_, _, _| {});
         type Hold = fn(&mut SnapshotHeader);
         let holds: [(Hold, u32); 3] = [
-            (|h| h.sequence -= 1, snapshot_status::REPEATED_SEQUENCE),
-            (|h| h.time_s = -10.0, snapshot_status::TIME_BACKWARDS),
-            (|h| h.dt_s = 0.0, snapshot_status::INVALID_HEADER),
+            (|h| h.sequence -= 1, SnapshotStatus::REPEATED_SEQUENCE.bits()),
+            (|h| h.time_s = -10.0, SnapshotStatus::TIME_BACKWARDS.bits()),
+            (|h| h.dt_s = 0.0, SnapshotStatus::INVALID_HEADER.bits()),
         ];
         for (hold, status) in holds {
             // Sequence numbers leave room for an extra snapshot at step 10.
             let answers = run_from(1, 61, |k, h, agents| {
                 if k == 10 {
                     hold(h);
-                    h.sequence = if status == snapshot_status::REPEATED_SEQUENCE { 10 } else { 11 };
+                    h.sequence = if status == SnapshotStatus::REPEATED_SEQUENCE.bits() { 10 } else { 11 };
                     // The lag's merger is missing from the held snapshot.
                     agents.retain(|a| a.id != 3);
                     // Fresh ids in it must not be remembered.
-                    agents.push(agent(77, 0, -200.0, 20.0, agent_flags::CONTROLLED));
+                    agents.push(agent(77, 0, -200.0, 20.0, AgentFlags::CONTROLLED.bits()));
                 } else if k > 10 {
                     h.sequence -= 1;
                     h.time_s -= 0.1;
@@ -893,10 +900,10 @@ mod tests {
         let (mut h, a) = (road(), scene());
         h.dt_s = f64::NAN;
         h.sequence = 5;
-        assert_eq!(st.step(&h, &a).0.status, snapshot_status::INVALID_HEADER);
+        assert_eq!(st.step(&h, &a).0.status, SnapshotStatus::INVALID_HEADER.bits());
         // The corrected retry of the same sequence is accepted.
         h.dt_s = 0.1;
-        assert_eq!(st.step(&h, &a).0.status, snapshot_status::OK);
+        assert_eq!(st.step(&h, &a).0.status, SnapshotStatus::empty().bits());
     }
 
     #[test]
@@ -907,12 +914,12 @@ mod tests {
                     h.time_s = glitch;
                 }
             });
-            assert_eq!(answers[5].0, snapshot_status::INVALID_HEADER, "time {glitch}");
-            assert!(answers[6..].iter().all(|a| a.0 == snapshot_status::OK), "time {glitch}: {answers:?}");
+            assert_eq!(answers[5].0, SnapshotStatus::INVALID_HEADER.bits(), "time {glitch}");
+            assert!(answers[6..].iter().all(|a| a.0 == SnapshotStatus::empty().bits()), "time {glitch}: {answers:?}");
         }
         // A plausible jump forward is accepted.
         let answers = run_from(1, 5, |k, h, _| h.time_s += if k >= 2 { 1000.0 } else { 0.0 });
-        assert!(answers.iter().all(|a| a.0 == snapshot_status::OK));
+        assert!(answers.iter().all(|a| a.0 == SnapshotStatus::empty().bits()));
     }
 
     #[test]
@@ -921,10 +928,13 @@ mod tests {
         h.lanes[2] = Lane::main(1, 3.5, 3.5);
         h.lane_count = 3;
         let agents = [
-            agent(1, 0, 0.0, 25.0, agent_flags::CONTROLLED),
+            agent(1, 0, 0.0, 25.0, AgentFlags::CONTROLLED.bits()),
             // Changing from main lane 1 into main lane 0, half way across.
-            AgentState { d_m: 1.7, ..agent(2, 1, 30.0, 22.0, agent_flags::CONTROLLED | agent_flags::MERGING) },
-            agent(5, 1, -10.0, 25.0, agent_flags::CONTROLLED),
+            AgentState {
+                d_m: 1.7,
+                ..agent(2, 1, 30.0, 22.0, AgentFlags::CONTROLLED.bits() | AgentFlags::MERGING.bits())
+            },
+            agent(5, 1, -10.0, 25.0, AgentFlags::CONTROLLED.bits()),
         ];
         let mut st = stepper();
         let alone = idm_alone(&st, 25.0);
@@ -932,12 +942,15 @@ mod tests {
             h.sequence = k + 1;
             h.time_s = k as f64 * 0.1;
             let (rh, cmds, _) = st.step(&h, &agents);
-            assert_eq!(rh.status, snapshot_status::AGENT_FAULTS);
-            assert_eq!(cmds[1].status, agent_status::MAIN_LANE_MERGE);
-            assert!(cmds[1].accel_mps2.is_finite() && cmds[1].decision == decision::NONE);
+            assert_eq!(rh.status, SnapshotStatus::AGENT_FAULTS.bits());
+            assert_eq!(cmds[1].status, AgentStatus::MainLaneMerge.code());
+            assert!(cmds[1].accel_mps2.is_finite() && cmds[1].decision == Decision::None.code());
             // The follower in either lane is served (OK), with no lag decision.
             for c in [&cmds[0], &cmds[2]] {
-                assert_eq!((c.status, c.decision, c.merger_id), (agent_status::OK, decision::NONE, NO_MERGER));
+                assert_eq!(
+                    (c.status, c.decision, c.merger_id),
+                    (AgentStatus::Ok.code(), Decision::None.code(), NO_MERGER)
+                );
             }
             // The main-lane merger overlaps lane 0: the lag there follows it.
             assert!(cmds[0].accel_mps2 < alone, "it is seen in the lane it enters");
@@ -952,19 +965,19 @@ mod tests {
     fn reserved_ids_unknown_flags_and_reserved_fields_are_refused() {
         type Inject = fn(&mut AgentState);
         let cases: [(Inject, u32); 4] = [
-            (|a| a.id = RESERVED_ID, agent_status::RESERVED_ID),
-            (|a| a.flags |= 1 << 7, agent_status::INVALID_FLAGS),
-            (|a| a.flags |= 1 << 31, agent_status::INVALID_FLAGS),
-            (|a| a.reserved = 1, agent_status::INVALID_FLAGS),
+            (|a| a.id = RESERVED_ID, AgentStatus::ReservedId.code()),
+            (|a| a.flags |= 1 << 7, AgentStatus::InvalidFlags.code()),
+            (|a| a.flags |= 1 << 31, AgentStatus::InvalidFlags.code()),
+            (|a| a.reserved = 1, AgentStatus::InvalidFlags.code()),
         ];
         for (inject, expected) in cases {
             let mut st = stepper();
             let mut a = scene();
             inject(&mut a[2]); // the merger
-            a[2].flags |= agent_flags::CONTROLLED;
+            a[2].flags |= AgentFlags::CONTROLLED.bits();
             let (rh, cmds, _) = st.step(&road(), &a);
             assert_eq!(rh.invalid_agents, 1);
-            let refused = cmds.iter().find(|c| c.status != agent_status::OK).unwrap();
+            let refused = cmds.iter().find(|c| c.status != AgentStatus::Ok.code()).unwrap();
             assert_eq!(refused.status, expected);
             assert!(refused.accel_mps2.is_finite());
             // An invalid merger is invisible: no lag reports it.
@@ -982,7 +995,7 @@ mod tests {
         let mut st = stepper();
         let (_, cmds, _) = st.step(&road(), &a);
         assert_eq!(cmds[0].merger_id, 3);
-        assert_ne!(cmds[0].decision, decision::NONE);
+        assert_ne!(cmds[0].decision, Decision::None.code());
     }
 
     #[test]
@@ -1008,7 +1021,7 @@ mod tests {
             edit(&mut h);
             let mut st = stepper();
             let (rh, cmds, _) = st.step(&h, &scene());
-            assert!(rh.status & snapshot_status::INVALID_HEADER != 0, "case {k}: {}", rh.status);
+            assert!(rh.status & SnapshotStatus::INVALID_HEADER.bits() != 0, "case {k}: {}", rh.status);
             assert!(cmds.iter().all(|c| c.accel_mps2.is_finite()), "case {k}");
         }
     }

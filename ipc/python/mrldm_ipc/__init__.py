@@ -60,13 +60,30 @@ AGENT_STATUSES = {
 }
 # Snapshot status bits (ResponseHeader.status).
 SNAPSHOT_STATUS_BITS = {
-    1 << 0: "time_backwards",
-    1 << 1: "repeated_sequence",
-    1 << 2: "over_capacity",
-    1 << 3: "invalid_header",
-    1 << 4: "protocol_mismatch",
-    1 << 5: "agent_faults",
+    1 << 0: "TIME_BACKWARDS",
+    1 << 1: "REPEATED_SEQUENCE",
+    1 << 2: "OVER_CAPACITY",
+    1 << 3: "INVALID_HEADER",
+    1 << 4: "PROTOCOL_MISMATCH",
+    1 << 5: "AGENT_FAULTS",
 }
+# Agent flag bits (AgentState.flags) and lane kinds, by name.
+AGENT_FLAG_BITS = {CONTROLLED: "CONTROLLED", MERGING: "MERGING"}
+LANE_KINDS = {LANE_MAIN: "main", LANE_RAMP: "ramp"}
+
+
+def codes():
+    """Every code table, for cross-language checks (a Rust test compares it
+    with the Rust enums)."""
+    return {
+        "decision": DECISIONS,
+        "agent_status": AGENT_STATUSES,
+        "snapshot_status": SNAPSHOT_STATUS_BITS,
+        "agent_flags": AGENT_FLAG_BITS,
+        "lane_kind": LANE_KINDS,
+    }
+
+
 # The agent id a host may not use (it means "no agent" in merger_id).
 RESERVED_ID = NO_MERGER
 
