@@ -2,7 +2,7 @@
 //! ping-pong, side by side, for several agent counts.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
@@ -39,8 +39,10 @@ pub struct BenchArgs {
     plot: Option<PathBuf>,
 }
 
-/// A child `mrldm serve` that is stopped on every path out.
-struct Served(Child);
+/// A child `mrldm serve` that is stopped on every path out (when dropped).
+struct Served {
+    _child: super::child::ChildGuard,
+}
 
 impl Served {
     fn start(prefix: &str, mode: WaitMode, capacity: usize, echo: bool) -> Result<Self> {
@@ -50,30 +52,13 @@ impl Served {
         if echo {
             cmd.arg("--echo");
         }
-        Ok(Self(
-            cmd.env("RUST_LOG", "warn")
-                .stdout(Stdio::null())
-                .stderr(Stdio::inherit())
-                .spawn()
-                .context("starting mrldm serve")?,
-        ))
-    }
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        if let Ok(pid) = libc::pid_t::try_from(self.0.id()) {
-            // SAFETY: SIGTERM to our own, not yet reaped, child.
-            unsafe { libc::kill(pid, libc::SIGTERM) };
-        }
-        for _ in 0..500 {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let child = cmd
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .context("starting mrldm serve")?;
+        Ok(Self { _child: super::child::ChildGuard::new(child) })
     }
 }
 

@@ -2,8 +2,8 @@
 //! summary, and the run's CSV and space-time plot.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -27,44 +27,13 @@ pub struct DemoArgs {
     seed: u64,
 }
 
-/// Stops the service on every path out of the demo.
-struct Service(Child);
-
-impl Service {
-    fn stop(&mut self) -> Result<std::process::ExitStatus> {
-        let pid = libc::pid_t::try_from(self.0.id()).context("service pid")?;
-        // SAFETY: sends SIGTERM to our own child, which we have not reaped.
-        unsafe { libc::kill(pid, libc::SIGTERM) };
-        let end = Instant::now() + Duration::from_secs(10);
-        loop {
-            if let Some(status) = self.0.try_wait()? {
-                return Ok(status);
-            }
-            if Instant::now() > end {
-                self.0.kill()?;
-                bail!("the service did not stop within 10 s after SIGTERM");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Service {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
 pub fn run(args: DemoArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let prefix = format!("mrldm-demo-{}", std::process::id());
     let log_path = args.out.join("serve.log");
     let log = std::fs::File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
     let exe = std::env::current_exe().context("finding the mrldm executable")?;
-    let mut service = Service(
+    let mut service = super::child::ChildGuard::new(
         Command::new(exe)
             .args(["serve", "--prefix", &prefix, "--wait-mode", "hybrid", "--seed", &args.seed.to_string()])
             .stdout(Stdio::null())
@@ -88,7 +57,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         ..MockHostOptions::default()
     };
     let summary = host::run(&options, |s| println!("{}", super::mock_host::line(s)))?;
-    let status = service.stop()?;
+    let status = service.stop().context("stopping the service")?;
     if !status.success() {
         bail!("mrldm serve exited with {status} (see {})", log_path.display());
     }
