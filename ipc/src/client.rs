@@ -250,11 +250,13 @@ impl HostClient {
     }
 }
 
-/// A session id that differs between runs and processes.
+/// A session id that differs between runs and processes: 64 bits from the
+/// operating system's random source (the time and process id as a fallback,
+/// should that ever fail, so that a host never refuses to start over it).
 fn new_session() -> u64 {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
-    let mut z = nanos ^ (u64::from(std::process::id()) << 32);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    getrandom::u64().unwrap_or_else(|_| {
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        nanos ^ (u64::from(std::process::id()) << 32)
+    })
 }

@@ -300,10 +300,9 @@ pub fn calibrate_per_lag<C: Calibrated>(
             let fit = calibrate(&one, base, Search { seed, ..search }, &ProgressBar::hidden())?;
             progress.inc(1);
             let count = |l: Label| labels.iter().filter(|x| **x == l).count();
-            let dominant_label = [Label::DoNothing, Label::YieldBehind, Label::GapClosing]
-                .into_iter()
-                .max_by_key(|l| (count(*l), std::cmp::Reverse(*l)))
-                .expect("three labels");
+            let dominant_label =
+                crate::model::most_frequent([Label::DoNothing, Label::YieldBehind, Label::GapClosing], count)
+                    .unwrap_or(Label::DoNothing);
             Ok(LagFit { interaction_id: it.id.clone(), fit, dominant_label })
         })
         .collect()

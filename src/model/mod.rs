@@ -15,6 +15,20 @@ pub mod qre;
 pub mod usmht;
 
 pub use decision::LagDecision;
+
+/// The most frequent of `options` by `count`, the earliest in `options` on a
+/// tie; `None` when there are no options. One rule for every "dominant
+/// decision" and "dominant label" in the crate.
+pub fn most_frequent<T: Copy>(options: impl IntoIterator<Item = T>, count: impl Fn(T) -> usize) -> Option<T> {
+    let mut best: Option<(T, usize)> = None;
+    for o in options {
+        let c = count(o);
+        if best.is_none_or(|(_, b)| c > b) {
+            best = Some((o, c));
+        }
+    }
+    best.map(|(o, _)| o)
+}
 pub use game::{Composition, Game, LagAction, MergerAction};
 pub use nash::{Equilibria, Equilibrium};
 pub use params::MrLdmParams;
@@ -157,5 +171,16 @@ impl MrLdm {
             selected,
             qre,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn most_frequent_takes_the_earliest_on_a_tie() {
+        let counts = [2, 5, 5, 1];
+        assert_eq!(super::most_frequent(0..4, |i| counts[i]), Some(1));
+        assert_eq!(super::most_frequent(0..4, |_| 0), Some(0));
+        assert_eq!(super::most_frequent(0..0, |_| 1), None);
     }
 }

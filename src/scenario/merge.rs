@@ -142,8 +142,8 @@ impl Run {
                 counts[d.index()] += 1;
             }
         }
-        let best = (0..4).max_by_key(|&i| (counts[i], std::cmp::Reverse(i)))?;
-        (counts[best] > 0).then(|| LagAction::ALL[best])
+        let best = crate::model::most_frequent(LagAction::ALL, |a| counts[a.index()])?;
+        (counts[best.index()] > 0).then_some(best)
     }
 
     /// The lag's samples.

@@ -114,8 +114,7 @@ pub struct SweepRow {
 impl SweepRow {
     /// The most frequent mode over the runs (ties: earlier column).
     pub fn mode(&self) -> LagAction {
-        let i = (0..4).max_by_key(|&i| (self.mode_counts[i], std::cmp::Reverse(i))).unwrap_or(3);
-        LagAction::ALL[i]
+        crate::model::most_frequent(LagAction::ALL, |a| self.mode_counts[a.index()]).unwrap_or(LagAction::YieldBehind)
     }
 }
 
