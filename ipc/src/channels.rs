@@ -63,6 +63,7 @@ pub fn node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
 
 /// How a side waits for the other.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum WaitMode {
     /// Busy polling: lowest latency, one core at 100 %.
     #[default]

@@ -17,14 +17,14 @@ use mrldm_ipc::WaitMode;
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// Agent counts, a comma list.
-    #[arg(long, default_value = "1,20,100,1000,4000")]
-    agents: String,
+    #[arg(long, value_delimiter = ',', default_value = "1,20,100,1000,4000")]
+    agents: Vec<usize>,
     /// Measured steps per agent count (after a warm-up of a tenth, at least 1000).
     #[arg(long, default_value_t = 20_000)]
     steps: u64,
-    /// Wait mode of the host and the service: spin, hybrid or event.
-    #[arg(long, default_value = "spin")]
-    mode: String,
+    /// Wait mode of the host and the service.
+    #[arg(long, value_enum, default_value_t = WaitMode::Spin)]
+    mode: WaitMode,
     /// Deadline per step, µs.
     #[arg(long, default_value_t = 1000)]
     deadline_us: u64,
@@ -75,15 +75,11 @@ fn us(ns: u64) -> String {
 
 pub fn run(args: BenchArgs) -> Result<()> {
     super::init_logging();
-    let agents: Vec<usize> = args
-        .agents
-        .split(',')
-        .map(|s| s.trim().parse::<usize>().with_context(|| format!("--agents: {s:?} is not a count")))
-        .collect::<Result<_>>()?;
+    let agents = args.agents.clone();
     if agents.is_empty() || agents.iter().any(|&n| n == 0 || n > mrldm::service::config::MAX_CAPACITY) {
         bail!("--agents: counts must be in 1..={}", mrldm::service::config::MAX_CAPACITY);
     }
-    let mode: WaitMode = args.mode.parse().context("--mode")?;
+    let mode = args.mode;
     let deadline = Duration::from_micros(args.deadline_us);
     let capacity = *agents.iter().max().expect("not empty");
     let warmup = (args.steps / 10).max(1000);

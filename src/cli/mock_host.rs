@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use mrldm::host::{self, faults, MockHostOptions, Summary};
-use mrldm_ipc::Decision;
+use mrldm_ipc::{Decision, WaitMode};
 
 #[derive(Debug, Args)]
 pub struct MockHostArgs {
@@ -32,19 +32,18 @@ pub struct MockHostArgs {
     /// How long each step waits for the service, µs.
     #[arg(long, default_value_t = 1000)]
     pub deadline_us: u64,
-    /// Faults to inject in turn, every 20 steps: a comma list of
-    /// nan,inf,negative_speed,duplicate_id,over_capacity,time_backwards,repeat_seq,unknown_lane.
-    #[arg(long, default_value = "")]
-    pub inject_faults: String,
+    /// Faults to inject in turn, every 20 steps (a comma list).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub inject_faults: Vec<faults::Fault>,
     /// Write the trajectories here (CSV).
     #[arg(long)]
     pub csv: Option<PathBuf>,
     /// Write the summary here (JSON).
     #[arg(long)]
     pub summary: Option<PathBuf>,
-    /// How the host waits for responses: spin, hybrid or event.
-    #[arg(long, default_value = "spin")]
-    pub wait_mode: String,
+    /// How the host waits for responses.
+    #[arg(long, value_enum, default_value_t = WaitMode::Spin)]
+    pub wait_mode: WaitMode,
     /// How many driver profiles the service has (vehicles use id % N).
     #[arg(long, default_value_t = 5)]
     pub profiles: u32,
@@ -64,10 +63,10 @@ impl MockHostArgs {
             seed: self.seed,
             realtime: self.realtime,
             deadline: Duration::from_micros(self.deadline_us),
-            faults: faults::parse_list(&self.inject_faults).map_err(anyhow::Error::msg).context("--inject-faults")?,
+            faults: self.inject_faults.clone(),
             csv: self.csv.clone(),
             summary: self.summary.clone(),
-            wait_mode: self.wait_mode.parse().context("--wait-mode")?,
+            wait_mode: self.wait_mode,
             profiles: self.profiles.max(1),
             connect_timeout: Duration::try_from_secs_f64(self.connect_timeout_s).context("--connect-timeout-s")?,
         })

@@ -8,6 +8,7 @@ use clap::Args;
 
 use mrldm::service::record::RecordMode;
 use mrldm::service::{server, ServiceConfig};
+use mrldm_ipc::WaitMode;
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -17,9 +18,9 @@ pub struct ServeArgs {
     /// A TOML configuration (see examples/serve.toml); built-in defaults without.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// spin, hybrid or event (overrides the config file).
-    #[arg(long)]
-    wait_mode: Option<String>,
+    /// How the service waits for a snapshot (overrides the config file).
+    #[arg(long, value_enum)]
+    wait_mode: Option<WaitMode>,
     /// Most agents per snapshot (overrides the config file).
     #[arg(long)]
     capacity: Option<usize>,
@@ -53,8 +54,8 @@ pub fn load_config(args: &ServeArgs) -> Result<ServiceConfig> {
     if let Some(p) = &args.prefix {
         table.insert("prefix".into(), p.clone().into());
     }
-    if let Some(w) = &args.wait_mode {
-        table.insert("wait_mode".into(), w.clone().into());
+    if let Some(w) = args.wait_mode {
+        table.insert("wait_mode".into(), w.name().into());
     }
     if let Some(c) = args.capacity {
         table.insert("capacity".into(), i64::try_from(c).unwrap_or(i64::MAX).into());

@@ -1,13 +1,27 @@
 //! Faults the mock host can inject into the snapshots it sends, and the
 //! status the service documents for each.
 
-use std::fmt;
-use std::str::FromStr;
-
 use mrldm_ipc::{AgentStatus, SnapshotStatus};
 
-/// One kind of bad input.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+/// One kind of bad input. Its name (`nan`, `negative_speed`, ...) is the
+/// command line's and the summary's.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    strum::IntoStaticStr,
+    strum::EnumString,
+    strum::Display,
+    strum::EnumIter,
+    clap::ValueEnum,
+)]
+#[strum(serialize_all = "snake_case")]
+#[value(rename_all = "snake_case")]
 pub enum Fault {
     /// An agent's position is NaN.
     Nan,
@@ -28,43 +42,22 @@ pub enum Fault {
 }
 
 impl Fault {
-    /// Every fault, in the order of the command-line list.
-    pub const ALL: [Fault; 8] = [
-        Fault::Nan,
-        Fault::Inf,
-        Fault::NegativeSpeed,
-        Fault::DuplicateId,
-        Fault::OverCapacity,
-        Fault::TimeBackwards,
-        Fault::RepeatSeq,
-        Fault::UnknownLane,
-    ];
-
-    /// The command-line name.
+    /// Its name.
     pub fn name(self) -> &'static str {
-        match self {
-            Fault::Nan => "nan",
-            Fault::Inf => "inf",
-            Fault::NegativeSpeed => "negative_speed",
-            Fault::DuplicateId => "duplicate_id",
-            Fault::OverCapacity => "over_capacity",
-            Fault::TimeBackwards => "time_backwards",
-            Fault::RepeatSeq => "repeat_seq",
-            Fault::UnknownLane => "unknown_lane",
-        }
+        self.into()
     }
 
     /// What the service reports for it: an agent status of the faulty agent,
     /// or a snapshot status bit.
     pub fn expected(self) -> Expected {
         match self {
-            Fault::Nan | Fault::Inf => Expected::Agent(AgentStatus::NonFinite.code()),
-            Fault::NegativeSpeed => Expected::Agent(AgentStatus::NegativeSpeed.code()),
-            Fault::DuplicateId => Expected::Agent(AgentStatus::DuplicateId.code()),
-            Fault::UnknownLane => Expected::Agent(AgentStatus::UnknownLane.code()),
-            Fault::OverCapacity => Expected::Snapshot(SnapshotStatus::OVER_CAPACITY.bits()),
-            Fault::TimeBackwards => Expected::Snapshot(SnapshotStatus::TIME_BACKWARDS.bits()),
-            Fault::RepeatSeq => Expected::Snapshot(SnapshotStatus::REPEATED_SEQUENCE.bits()),
+            Fault::Nan | Fault::Inf => Expected::Agent(AgentStatus::NonFinite),
+            Fault::NegativeSpeed => Expected::Agent(AgentStatus::NegativeSpeed),
+            Fault::DuplicateId => Expected::Agent(AgentStatus::DuplicateId),
+            Fault::UnknownLane => Expected::Agent(AgentStatus::UnknownLane),
+            Fault::OverCapacity => Expected::Snapshot(SnapshotStatus::OVER_CAPACITY),
+            Fault::TimeBackwards => Expected::Snapshot(SnapshotStatus::TIME_BACKWARDS),
+            Fault::RepeatSeq => Expected::Snapshot(SnapshotStatus::REPEATED_SEQUENCE),
         }
     }
 }
@@ -73,30 +66,9 @@ impl Fault {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Expected {
     /// This status on the faulty agent's command.
-    Agent(u32),
+    Agent(AgentStatus),
     /// This bit in the response's snapshot status.
-    Snapshot(u32),
-}
-
-impl fmt::Display for Fault {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Fault {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Fault::ALL.iter().copied().find(|f| f.name() == s).ok_or_else(|| {
-            let names: Vec<_> = Fault::ALL.iter().map(|f| f.name()).collect();
-            format!("unknown fault {s:?}: use a comma list of {}", names.join(","))
-        })
-    }
-}
-
-/// Parses `nan,inf,...` (an empty string is no fault).
-pub fn parse_list(list: &str) -> Result<Vec<Fault>, String> {
-    list.split(',').map(str::trim).filter(|s| !s.is_empty()).map(str::parse).collect()
+    Snapshot(SnapshotStatus),
 }
 
 #[cfg(test)]
@@ -104,11 +76,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn names_round_trip_and_errors_list_the_choices() {
-        let all: Vec<_> = Fault::ALL.iter().map(|f| f.name()).collect();
-        assert_eq!(parse_list(&all.join(",")).unwrap(), Fault::ALL);
-        assert_eq!(parse_list("").unwrap(), vec![]);
-        let err = parse_list("nan,oops").unwrap_err();
-        assert!(err.contains("oops") && err.contains("repeat_seq"));
+    fn names_round_trip() {
+        use strum::IntoEnumIterator;
+        for f in Fault::iter() {
+            assert_eq!(f.name().parse::<Fault>(), Ok(f));
+        }
+        assert_eq!(Fault::NegativeSpeed.name(), "negative_speed");
+        assert!("oops".parse::<Fault>().is_err());
     }
 }

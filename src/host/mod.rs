@@ -364,9 +364,9 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
                 }
                 if let Some(inj) = &injection {
                     let seen = match inj.fault.expected() {
-                        Expected::Snapshot(bit) => h.status & bit != 0,
-                        Expected::Agent(code) => {
-                            inj.command.and_then(|k| cmds.get(k)).is_some_and(|c| c.status == code)
+                        Expected::Snapshot(bit) => h.status_bits().contains(bit),
+                        Expected::Agent(status) => {
+                            inj.command.and_then(|k| cmds.get(k)).is_some_and(|c| c.agent_status() == Some(status))
                         }
                     };
                     if seen {
