@@ -40,12 +40,10 @@
 
 #![warn(missing_docs)]
 
+pub use mrldm_model::{dynamics, model, profile, rglc};
+
 pub mod calibrate;
-pub mod dynamics;
 pub mod host;
-pub mod model;
-pub mod profile;
-pub mod rglc;
 pub mod scenario;
 pub mod scene;
 pub mod service;
