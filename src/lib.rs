@@ -41,9 +41,8 @@
 #![warn(missing_docs)]
 
 pub use mrldm_model::{dynamics, model, profile, rglc};
+pub use mrldm_service::{scene, service};
 
 pub mod calibrate;
 pub mod host;
 pub mod scenario;
-pub mod scene;
-pub mod service;

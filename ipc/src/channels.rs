@@ -48,6 +48,12 @@ pub fn config_for_prefix(prefix: &str) -> Result<Config, IpcError> {
     Ok(config)
 }
 
+/// Lets iceoryx2 log errors only (its warnings and infos are for
+/// iceoryx2's own developers; mrldm reports what matters in its own words).
+pub fn quiet_transport_logs() {
+    set_log_level(LogLevel::Error);
+}
+
 /// A node under a prefix. Signal handling is left to the caller: hosts have
 /// their own, and `mrldm serve` installs its own for SIGINT and SIGTERM.
 pub fn node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
@@ -160,6 +166,17 @@ pub fn notifier(factory: &event::PortFactory<ipc::Service>) -> Result<Notifier<i
 /// A listener for `factory`.
 pub fn listener(factory: &event::PortFactory<ipc::Service>) -> Result<Listener<ipc::Service>, IpcError> {
     factory.listener_builder().create().map_err(|e| IpcError::Transport(format!("creating a listener: {e:?}")))
+}
+
+/// Waits on `listener` until a notification arrives, `timeout` passes or a
+/// signal interrupts the wait (all three return `Ok`: the caller looks at its
+/// stop flags and its samples either way), draining what arrived so that
+/// the next wait sleeps again.
+pub fn wait_for_event(listener: &Listener<ipc::Service>, timeout: core::time::Duration) -> Result<(), IpcError> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(IpcError::Transport(format!("waiting on an event: {e:?}"))),
+    }
 }
 
 /// Removes the resources of dead nodes (crashed hosts or services) under the

@@ -164,7 +164,7 @@ pub fn init_logging() {
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .try_init();
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    mrldm_ipc::channels::quiet_transport_logs();
 }
 
 /// Runs one parsed command line.

@@ -6,7 +6,7 @@ use serde::Deserialize;
 
 use mrldm_ipc::WaitMode;
 
-use crate::profile::{Profile, ProfileError, BUILTIN};
+use mrldm_model::profile::{Profile, ProfileError, BUILTIN};
 
 /// Most agents a service may be configured for.
 pub const MAX_CAPACITY: usize = 65_536;
@@ -240,7 +240,7 @@ mod example_file {
 
     #[test]
     fn the_shipped_example_is_the_default() {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/serve.toml")).unwrap();
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/serve.toml")).unwrap();
         let c = ServiceConfig::from_toml(&text).unwrap();
         let d = ServiceConfig::default();
         assert_eq!((c.prefix, c.capacity, c.wait_mode, c.seed), (d.prefix, d.capacity, d.wait_mode, d.seed));

@@ -161,7 +161,7 @@ pub enum RecordError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: crate::profile::ProfileError,
+        source: mrldm_model::profile::ProfileError,
     },
 }
 

@@ -5,7 +5,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use iceoryx2::port::listener::ListenerWaitError;
 use mrldm_ipc::channels::{self, Channels};
 use mrldm_ipc::{AgentStatus, SnapshotStatus, WaitMode};
 use tracing::{info, warn};
@@ -32,7 +31,7 @@ pub enum ServeError {
     Ipc(#[from] mrldm_ipc::IpcError),
     /// A profile was refused.
     #[error(transparent)]
-    Profile(#[from] crate::profile::ProfileError),
+    Profile(#[from] mrldm_model::profile::ProfileError),
     /// The recording could not be started.
     #[error(transparent)]
     Record(#[from] crate::service::record::RecordError),
@@ -350,16 +349,16 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                 steps_since_stats = 0;
             }
             match (config.wait_mode, &listener) {
-                (WaitMode::Event, Some(l)) => match l.timed_wait(|_| {}, EVENT_WAIT) {
-                    // A signal woke the wait: the loop looks at the stop flags.
-                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                    Err(e) => {
+                // A signal or a notification woke the wait: the loop looks at
+                // the stop flags and the subscriber either way.
+                (WaitMode::Event, Some(l)) => {
+                    if let Err(e) = channels::wait_for_event(l, EVENT_WAIT) {
                         if transport_warning.ready() {
-                            warn!(error = ?e, "waiting on the snapshot event failed");
+                            warn!(error = %e, "waiting on the snapshot event failed");
                         }
                         std::thread::sleep(EVENT_WAIT);
                     }
-                },
+                }
                 (WaitMode::Hybrid, _) if now - last_message >= config.hybrid_spin => std::thread::sleep(HYBRID_SLEEP),
                 _ => core::hint::spin_loop(),
             }

@@ -27,9 +27,9 @@ use mrldm_ipc::{
     SnapshotStatus, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
-use crate::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
-use crate::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
-use crate::profile::{Profile, ProfileError};
+use mrldm_model::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
+use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
+use mrldm_model::profile::{Profile, ProfileError};
 use crate::scene::{Road, Scene, NONE};
 
 /// Number of distinct agent status codes.
