@@ -1,6 +1,5 @@
 //! Calibration on synthetic data with known parameters.
 
-use indicatif::ProgressBar;
 use mrldm::calibrate::fit::{self, Calibrated};
 use mrldm::calibrate::{labels, objective, synth};
 use mrldm::model::{MergerSpacing, MrLdm};
@@ -26,14 +25,14 @@ fn global_calibration_reaches_the_generating_parameters_mae() {
     let start_mae = objective::score(&MrLdm::new(start).unwrap(), &SPACING, &refs).mae;
     let search = fit::Search { starts: 2, seed: 5, max_iters: 120 };
     let setup = fit::MrLdmSetup { params: start, spacing: SPACING };
-    let f = fit::calibrate(&refs, setup, search, &ProgressBar::hidden()).unwrap();
+    let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
     assert!(f.score.mae <= truth_mae + 0.02, "calibrated {} vs generating {truth_mae}", f.score.mae);
     assert!(f.score.mae < start_mae - 0.1, "calibrated {} barely improves on the start {start_mae}", f.score.mae);
     for (i, v) in f.params.values().iter().enumerate() {
         assert!((fit::LOWER[i]..=fit::UPPER[i]).contains(v), "{} = {v} out of bounds", fit::NAMES[i]);
     }
     // Deterministic for a seed.
-    let again = fit::calibrate(&refs, setup, search, &ProgressBar::hidden()).unwrap();
+    let again = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
     assert_eq!(bits(&f.params.values()), bits(&again.params.values()));
 }
 
@@ -74,7 +73,7 @@ fn per_lag_calibration_separates_two_driver_populations() {
         let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
         let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
         let search = fit::Search { starts: 1, seed: 3, max_iters: 100 };
-        let fits = fit::calibrate_per_lag(&refs, setup, search, &ProgressBar::hidden()).unwrap();
+        let fits = fit::calibrate_per_lag(&refs, setup, search, &fit::silent()).unwrap();
         assert_eq!(fits.len(), refs.len());
         let mean = |k: usize| fits.iter().map(|f| f.fit.params.values()[k]).sum::<f64>() / fits.len() as f64;
         (mean(5), mean(0))
@@ -95,7 +94,7 @@ fn rglc_calibrates_with_the_same_tool_and_cannot_predict_do_nothing() {
     let start = RglcParams::default();
     let before = start.score(&refs).unwrap();
     let search = fit::Search { starts: 2, seed: 9, max_iters: 150 };
-    let f = fit::calibrate(&refs, start, search, &ProgressBar::hidden()).unwrap();
+    let f = fit::calibrate(&refs, start, search, &fit::silent()).unwrap();
     let after = f.params.score(&refs).unwrap();
     assert_eq!(after.mae, f.score.mae);
     assert!(f.score.mae < before.mae - 0.01, "calibrated {} vs default {}", f.score.mae, before.mae);
@@ -110,7 +109,7 @@ fn rglc_calibrates_with_the_same_tool_and_cannot_predict_do_nothing() {
     let others = after.observations - dn.observations;
     let weighted = (after.mae_without_do_nothing * others as f64 + dn.observations as f64) / after.observations as f64;
     assert!((weighted - after.mae).abs() < 1e-12, "{weighted} vs {}", after.mae);
-    let again = fit::calibrate(&refs, start, search, &ProgressBar::hidden()).unwrap();
+    let again = fit::calibrate(&refs, start, search, &fit::silent()).unwrap();
     assert_eq!(bits(&f.params.values()), bits(&again.params.values()));
 }
 

@@ -3,10 +3,11 @@
 //! RGLC baseline: its 26 parameters), from several seeded starts, with
 //! Nelder-Mead (argmin) on a bounded transform.
 
+use std::sync::Arc;
+
 use argmin::core::observers::{Observe, ObserverMode};
 use argmin::core::{CostFunction, Executor, KV};
 use argmin::solver::neldermead::NelderMead;
-use indicatif::ProgressBar;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -161,12 +162,35 @@ impl Search {
     }
 }
 
-/// Advances a progress bar by one per Nelder-Mead iteration.
-struct Tick(ProgressBar);
+/// Told how a long computation advances: a progress bar, a log line, or
+/// nothing ([`silent`]). The calibration calls it from several threads.
+pub trait Progress: Send + Sync {
+    /// `units` more are done.
+    fn advance(&self, units: u64);
+}
+
+/// Reports nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Silent;
+
+impl Progress for Silent {
+    fn advance(&self, _units: u64) {}
+}
+
+/// A shared [`Progress`] (the optimiser's observers keep a handle).
+pub type ProgressSink = Arc<dyn Progress>;
+
+/// A sink that reports nothing.
+pub fn silent() -> ProgressSink {
+    Arc::new(Silent)
+}
+
+/// Advances a progress sink by one per Nelder-Mead iteration.
+struct Tick(ProgressSink);
 
 impl<I> Observe<I> for Tick {
     fn observe_iter(&mut self, _state: &I, _kv: &KV) -> Result<(), argmin::core::Error> {
-        self.0.inc(1);
+        self.0.advance(1);
         Ok(())
     }
 }
@@ -188,13 +212,13 @@ pub struct Fit<C> {
 
 /// Calibrates `base`'s calibrated parameters on `data` with `search`, the
 /// starts in parallel, advancing `progress` by one per iteration (up to
-/// [`Search::iterations`]; [`ProgressBar::hidden`] for none). Deterministic
+/// [`Search::iterations`]; [`silent`] for none). Deterministic
 /// for a seed: the best start wins, ties to the earliest.
 pub fn calibrate<C: Calibrated>(
     data: &[(&Interaction, &[Label])],
     base: C,
     search: Search,
-    progress: &ProgressBar,
+    progress: &ProgressSink,
 ) -> Result<Fit<C>, argmin::core::Error> {
     let Search { starts, seed, max_iters } = search;
     let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed));
@@ -207,7 +231,7 @@ pub fn calibrate<C: Calibrated>(
         .map(|x0| {
             let run = nelder_mead(data, base, &to_unbounded::<C>(x0), max_iters, progress)?;
             // A start that converged early hands over the rest of its share.
-            progress.inc(max_iters.saturating_sub(run.iters));
+            progress.advance(max_iters.saturating_sub(run.iters));
             Ok((run.cost, to_bounded::<C>(&run.z), run.evals))
         })
         .collect();
@@ -239,7 +263,7 @@ fn nelder_mead<C: Calibrated>(
     base: C,
     z0: &[f64],
     max_iters: u64,
-    progress: &ProgressBar,
+    progress: &ProgressSink,
 ) -> Result<Run, argmin::core::Error> {
     let simplex: Vec<Vec<f64>> = std::iter::once(z0.to_vec())
         .chain((0..z0.len()).map(|i| {
@@ -251,7 +275,7 @@ fn nelder_mead<C: Calibrated>(
     let solver = NelderMead::new(simplex).with_sd_tolerance(SD_TOLERANCE)?;
     let res = Executor::new(Objective { data, base }, solver)
         .configure(|s| s.max_iters(max_iters))
-        .add_observer(Tick(progress.clone()), ObserverMode::Always)
+        .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)
         .run()?;
     let state = res.state();
     Ok(Run {
@@ -290,15 +314,15 @@ pub fn calibrate_per_lag<C: Calibrated>(
     data: &[(&Interaction, &[Label])],
     base: C,
     search: Search,
-    progress: &ProgressBar,
+    progress: &ProgressSink,
 ) -> Result<Vec<LagFit<C>>, argmin::core::Error> {
     data.par_iter()
         .enumerate()
         .map(|(k, (it, labels))| {
             let one = [(*it, *labels)];
             let seed = search.seed.wrapping_add(k as u64);
-            let fit = calibrate(&one, base, Search { seed, ..search }, &ProgressBar::hidden())?;
-            progress.inc(1);
+            let fit = calibrate(&one, base, Search { seed, ..search }, &silent())?;
+            progress.advance(1);
             let count = |l: Label| labels.iter().filter(|x| **x == l).count();
             let dominant_label =
                 crate::model::most_frequent([Label::DoNothing, Label::YieldBehind, Label::GapClosing], count)

@@ -90,10 +90,19 @@ fn rglc_toml(params: &RglcParams) -> Result<String> {
     Ok(toml::to_string(params)?)
 }
 
-fn bar(len: u64, what: &str) -> Result<ProgressBar> {
+/// The calibration's progress on a terminal progress bar.
+struct Bar(ProgressBar);
+
+impl fit::Progress for Bar {
+    fn advance(&self, units: u64) {
+        self.0.inc(units);
+    }
+}
+
+fn bar(len: u64, what: &str) -> Result<(ProgressBar, fit::ProgressSink)> {
     let bar = ProgressBar::new(len);
     bar.set_style(ProgressStyle::with_template(&format!("{{bar:40}} {{pos}}/{{len}} {what} ({{elapsed}})"))?);
-    Ok(bar)
+    Ok((bar.clone(), std::sync::Arc::new(Bar(bar))))
 }
 
 /// The time of one decision (one observation of one lag) with `params`,
@@ -117,8 +126,8 @@ fn global<C: Calibrated>(
     to_toml: fn(&C) -> Result<String>,
 ) -> Result<()> {
     let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
-    let progress = bar(search.iterations(), "iterations")?;
-    let f = fit::calibrate(refs, base, search, &progress)?;
+    let (progress, sink) = bar(search.iterations(), "iterations")?;
+    let f = fit::calibrate(refs, base, search, &sink)?;
     progress.finish_and_clear();
     let time_s = started.elapsed().as_secs_f64();
     let score = &f.score;
@@ -171,8 +180,8 @@ fn per_lag<C: Calibrated>(
     started: Instant,
 ) -> Result<()> {
     let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
-    let progress = bar(refs.len() as u64, "lags")?;
-    let fits = fit::calibrate_per_lag(refs, base, search, &progress)?;
+    let (progress, sink) = bar(refs.len() as u64, "lags")?;
+    let fits = fit::calibrate_per_lag(refs, base, search, &sink)?;
     progress.finish_and_clear();
     let mut w = csv::Writer::from_path(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut header = vec!["interaction_id".to_string()];

@@ -27,10 +27,10 @@ use mrldm_ipc::{
     SnapshotStatus, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
+use crate::scene::{Road, Scene, NONE};
 use mrldm_model::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
 use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
 use mrldm_model::profile::{Profile, ProfileError};
-use crate::scene::{Road, Scene, NONE};
 
 /// Number of distinct agent status codes.
 pub const AGENT_STATUS_CODES: usize = mrldm_ipc::AGENT_STATUS_COUNT;
