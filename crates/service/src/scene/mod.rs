@@ -1,9 +1,9 @@
 //! A snapshot seen as a road: which lane each vehicle occupies, who follows
 //! whom, which main-lane vehicle lags which merger.
 //!
-//! Two sorts per step (vehicles by lane and front, lag candidates by lane
-//! and rear), then linear scans and binary searches: O(n log n) in the
-//! number of vehicles, however many of them merge. The buffers are reused,
+//! One sort per step (vehicles by lane and front), then linear scans and
+//! binary searches: O(n log n) in the number of vehicles, however many of
+//! them merge. The buffers are reused,
 //! so after warm-up a step allocates nothing. Pure: no I/O, no clock.
 
 use mrldm_ipc::{AgentFlags, AgentState, Lane, LaneKind, MAX_LANES};
@@ -54,17 +54,14 @@ impl Entry {
     }
 }
 
-/// A possible lag: a vehicle in its own lane that is not merging.
+/// A possible lag: a vehicle in its own lane that is not merging, in the
+/// order of the sorted entries (lane, front, agent index).
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
-    /// Sort key: lane slot, then rear position, then agent index.
-    key: u128,
-    /// Rear bumper position, m.
-    rear: f64,
-    /// Sort key of its front (lane slot, front position, agent index): the
-    /// nearest lag behind a merger has the largest.
-    front_key: u128,
     agent: u32,
+    /// The smallest rear position, m, of this candidate and those after it
+    /// in its lane (a suffix minimum: non-decreasing along the run).
+    min_rear_from_here: f64,
 }
 
 /// Reusable neighbour search over a snapshot.
@@ -76,13 +73,10 @@ pub struct Scene {
     relations: Vec<Relations>,
     /// Lane slot of each agent, or `NONE` when it is not on the road.
     slot: Vec<u32>,
-    /// Lag candidates sorted by (lane, rear).
+    /// Lag candidates by (lane, front, agent index).
     candidates: Vec<Candidate>,
     /// Start of each lane slot's run in `candidates`, plus one end marker.
     candidate_start: [usize; MAX_LANES + 1],
-    /// For each candidate, the one with the largest front among it and
-    /// those before it in its lane's run (a prefix maximum).
-    nearest: Vec<u32>,
 }
 
 /// The road of a snapshot: its valid lanes.
@@ -132,7 +126,6 @@ impl Scene {
             slot: Vec::with_capacity(capacity),
             candidates: Vec::with_capacity(capacity),
             candidate_start: [0; MAX_LANES + 1],
-            nearest: Vec::with_capacity(capacity),
         }
     }
 
@@ -149,11 +142,7 @@ impl Scene {
             self.slot.push(slot.map_or(NONE, |s| s as u32));
             let Some(slot) = slot else { continue };
             self.entries.push(Entry::new(slot, a.s_m, i, true));
-            if !a.agent_flags().contains(AgentFlags::MERGING) {
-                let rear = a.s_m - a.length_m;
-                let (key, front_key) = (sort_key(slot, rear, i), sort_key(slot, a.s_m, i));
-                self.candidates.push(Candidate { key, rear, front_key, agent: i as u32 });
-            } else {
+            if a.agent_flags().contains(AgentFlags::MERGING) {
                 // A merging vehicle also occupies every other lane it overlaps.
                 for other in 0..road.lanes.len() {
                     if other != slot && road.overlaps(other, a.d_m, a.width_m) {
@@ -193,23 +182,37 @@ impl Scene {
     }
 
     /// Lags: for each merger, the vehicle of its target lane nearest behind
-    /// it (largest front) whose rear has not passed the merger's front, and
-    /// that is not merging itself. A lag claimed by several mergers lags the
-    /// nearest (the first in snapshot order on a tie). No limit on vehicle
-    /// length: candidates are sorted by rear and carry a prefix maximum of
-    /// their fronts, so each merger costs one binary search.
+    /// it (largest front, then agent index) whose rear has not passed the
+    /// merger's front, and that is not merging itself. A lag claimed by
+    /// several mergers lags the nearest (the first in snapshot order on a
+    /// tie). No limit on vehicle length: the candidates are in front order,
+    /// and the last one whose rear is at or behind `x` is the last whose
+    /// suffix minimum of rears is at or behind `x`, one binary search per
+    /// merger.
     fn find_lags(&mut self, road: &Road<'_>, agents: &[AgentState]) {
-        self.candidates.sort_unstable_by_key(|c| c.key);
-        run_starts(&mut self.candidate_start, self.candidates.len(), |k| self.candidates[k].key);
-        self.nearest.clear();
+        self.candidates.clear();
+        let mut lane_of_candidate = 0;
+        for e in &self.entries {
+            let a = &agents[e.agent as usize];
+            if e.own && !a.agent_flags().contains(AgentFlags::MERGING) {
+                while lane_of_candidate < e.lane_slot as usize {
+                    lane_of_candidate += 1;
+                    self.candidate_start[lane_of_candidate] = self.candidates.len();
+                }
+                self.candidates.push(Candidate { agent: e.agent, min_rear_from_here: a.s_m - a.length_m });
+            }
+        }
+        while lane_of_candidate < MAX_LANES {
+            lane_of_candidate += 1;
+            self.candidate_start[lane_of_candidate] = self.candidates.len();
+        }
+        self.candidate_start[0] = 0;
         for lane in 0..MAX_LANES {
             let (start, end) = (self.candidate_start[lane], self.candidate_start[lane + 1]);
-            for k in start..end {
-                let best = match self.nearest.last() {
-                    Some(&b) if k > start && self.candidates[b as usize].front_key > self.candidates[k].front_key => b,
-                    _ => k as u32,
-                };
-                self.nearest.push(best);
+            for k in (start..end.saturating_sub(1)).rev() {
+                let after = self.candidates[k + 1].min_rear_from_here;
+                let c = &mut self.candidates[k];
+                c.min_rear_from_here = c.min_rear_from_here.min(after);
             }
         }
         for (m, a) in agents.iter().enumerate() {
@@ -219,11 +222,11 @@ impl Scene {
             }
             let Some(target) = road.target_of(slot as usize) else { continue };
             let (start, end) = (self.candidate_start[target], self.candidate_start[target + 1]);
-            let behind = self.candidates[start..end].partition_point(|c| c.rear <= a.s_m);
+            let behind = self.candidates[start..end].partition_point(|c| c.min_rear_from_here <= a.s_m);
             if behind == 0 {
                 continue;
             }
-            let lag = self.candidates[self.nearest[start + behind - 1] as usize].agent as usize;
+            let lag = self.candidates[start + behind - 1].agent as usize;
             let rel = &mut self.relations[lag];
             let nearer = rel.merger == NONE || {
                 let current = &agents[rel.merger as usize];

@@ -64,8 +64,6 @@ struct Prepared {
 /// The state the service keeps for one agent id between steps.
 #[derive(Debug, Clone)]
 struct AgentSlot {
-    /// The commit stamp when this id was last present.
-    seen: u64,
     decision: LagDecision,
     execution: ExecutionState,
     /// The merger this agent lagged last step, or `NO_MERGER`.
@@ -118,10 +116,15 @@ pub struct Stepper {
     // Scratch of one step (reused; cleared at its start).
     /// Each agent's remembered slot, `NONE` when it has none yet.
     slot_of: Vec<u32>,
-    /// Whether each agent claims its id (the first valid occurrence).
+    /// Whether each agent claims its id (the first occurrence).
     claims: Vec<bool>,
-    /// Ids seen so far in this snapshot.
-    ids: FxHashSet<u64>,
+    /// For each slot, the validation that last saw its id (duplicate
+    /// detection of remembered ids without hashing them again).
+    marks: Vec<u64>,
+    /// This validation's stamp.
+    validations: u64,
+    /// Ids first seen in this snapshot (duplicates among new ids).
+    new_ids: FxHashSet<u64>,
     change: Vec<Change>,
     updates: Vec<LagUpdate>,
     scene: Scene,
@@ -131,7 +134,6 @@ pub struct Stepper {
     session: Option<u64>,
     last_sequence: Option<u64>,
     last_time_s: Option<f64>,
-    commits: u64,
 }
 
 /// The comfortable "safe stop" fallback: brake at `b` unless standing.
@@ -199,7 +201,9 @@ impl Stepper {
             free: Vec::with_capacity(capacity),
             slot_of: Vec::with_capacity(capacity),
             claims: Vec::with_capacity(capacity),
-            ids: FxHashSet::with_capacity_and_hasher(capacity, Default::default()),
+            marks: Vec::with_capacity(capacity),
+            validations: 0,
+            new_ids: FxHashSet::with_capacity_and_hasher(capacity, Default::default()),
             change: Vec::with_capacity(capacity),
             updates: Vec::with_capacity(capacity),
             scene: Scene::with_capacity(capacity),
@@ -208,7 +212,6 @@ impl Stepper {
             session: None,
             last_sequence: None,
             last_time_s: None,
-            commits: 0,
         })
     }
 
@@ -378,12 +381,21 @@ impl Stepper {
         self.status.clear();
         self.slot_of.clear();
         self.claims.clear();
-        self.ids.clear();
+        if !self.new_ids.is_empty() {
+            self.new_ids.clear();
+        }
+        self.validations += 1;
+        let stamp = self.validations;
         for a in agents {
             let finite = [a.s_m, a.d_m, a.v_mps, a.a_mps2, a.length_m, a.width_m].iter().all(|x| x.is_finite());
             let reserved = a.id == RESERVED_ID;
+            let known = if remembered && !reserved { self.index.get(&a.id).copied() } else { None };
             // The first occurrence of an id claims it, valid or not.
-            let claims = !reserved && self.ids.insert(a.id);
+            let claims = !reserved
+                && match known {
+                    Some(k) => std::mem::replace(&mut self.marks[k as usize], stamp) != stamp,
+                    None => self.new_ids.insert(a.id),
+                };
             let lane = road.slot_of(a.lane);
             let status = if !finite {
                 AgentStatus::NonFinite
@@ -406,7 +418,7 @@ impl Stepper {
             } else {
                 AgentStatus::Ok
             };
-            let slot = if claims && remembered { self.index.get(&a.id).copied().unwrap_or(NONE) } else { NONE };
+            let slot = if claims { known.unwrap_or(NONE) } else { NONE };
             faults.agents[status as usize] += 1;
             self.status.push(status);
             self.slot_of.push(slot);
@@ -530,24 +542,20 @@ impl Stepper {
         if self.session != Some(header.session) {
             self.session = Some(header.session);
             self.slots.clear();
+            self.marks.clear();
             self.index.clear();
             self.free.clear();
         }
         self.last_sequence = Some(header.sequence);
         self.last_time_s = Some(header.time_s);
-        self.commits += 1;
-        let stamp = self.commits;
-        let mut present = 0;
-        for &k in &self.slot_of {
-            if k != NONE {
-                self.slots[k as usize].seen = stamp;
-                present += 1;
-            }
-        }
+        // The remembered ids present in this snapshot carry this validation's
+        // stamp (phase 1); every other remembered id is forgotten.
+        let stamp = self.validations;
+        let present = self.slot_of.iter().filter(|&&k| k != NONE).count();
         if self.index.len() > present {
-            let (slots, free) = (&self.slots, &mut self.free);
+            let (marks, free) = (&self.marks, &mut self.free);
             self.index.retain(|_, k| {
-                let keep = slots[*k as usize].seen == stamp;
+                let keep = marks[*k as usize] == stamp;
                 if !keep {
                     free.push(*k);
                 }
@@ -561,7 +569,6 @@ impl Stepper {
             let k = match self.slot_of[i] {
                 NONE => {
                     let fresh = AgentSlot {
-                        seen: stamp,
                         decision: LagDecision::new(self.seed, a.id),
                         execution: ExecutionState::default(),
                         merger: NO_MERGER,
@@ -573,12 +580,15 @@ impl Stepper {
                         }
                         None => {
                             self.slots.push(fresh);
+                            self.marks.push(0);
                             (self.slots.len() - 1) as u32
                         }
                     };
                     self.index.insert(a.id, k);
                     k
                 }
+                // Nothing to store: leave the slot untouched (and uncached).
+                _ if self.change[i] == Change::Keep => continue,
                 k => k,
             };
             let slot = &mut self.slots[k as usize];
