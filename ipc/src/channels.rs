@@ -11,7 +11,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
-use crate::IpcError;
+use crate::{IpcError, TransportError};
 
 /// Snapshots, host -> service: a slice of [`AgentState`] with a [`SnapshotHeader`].
 pub const SNAPSHOT_SERVICE: &str = "mrldm/snapshot";
@@ -58,13 +58,13 @@ pub fn quiet_transport_logs() {
 /// their own, and `mrldm serve` installs its own for SIGINT and SIGTERM.
 pub fn node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
     let config = config_for_prefix(prefix)?;
-    let name = NodeName::new(name).map_err(|e| IpcError::Transport(format!("node name {name}: {e:?}")))?;
+    let name = NodeName::new(name).map_err(TransportError::while_(format!("node name {name}")))?;
     NodeBuilder::new()
         .config(&config)
         .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| IpcError::Transport(format!("creating the node: {e:?}")))
+        .map_err(|e| TransportError::new("creating the node", e).into())
 }
 
 /// How a side waits for the other.
@@ -122,7 +122,7 @@ pub struct Channels {
 }
 
 fn service_name(name: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(name).map_err(|e| IpcError::Transport(format!("service name {name}: {e:?}")))
+    ServiceName::new(name).map_err(|e| TransportError::new(format!("service name {name}"), e).into())
 }
 
 impl Channels {
@@ -140,7 +140,7 @@ impl Channels {
                     .history_size(0)
                     .max_nodes(MAX_NODES)
                     .open_or_create()
-                    .map_err(|e| IpcError::Transport(format!("opening {}: {e:?}", $name)))?
+                    .map_err(TransportError::while_(format!("opening {}", $name)))?
             };
         }
         let snapshot = pubsub!(SNAPSHOT_SERVICE, AgentState, SnapshotHeader);
@@ -152,7 +152,7 @@ impl Channels {
                 .max_listeners(MAX_PORTS)
                 .max_nodes(MAX_NODES)
                 .open_or_create()
-                .map_err(|e| IpcError::Transport(format!("opening {name}: {e:?}")))
+                .map_err(|e| IpcError::from(TransportError::new(format!("opening {name}"), e)))
         };
         Ok(Self { snapshot, response, snapshot_event: event(SNAPSHOT_EVENT)?, response_event: event(RESPONSE_EVENT)? })
     }
@@ -160,12 +160,12 @@ impl Channels {
 
 /// A notifier for `factory`.
 pub fn notifier(factory: &event::PortFactory<ipc::Service>) -> Result<Notifier<ipc::Service>, IpcError> {
-    factory.notifier_builder().create().map_err(|e| IpcError::Transport(format!("creating a notifier: {e:?}")))
+    factory.notifier_builder().create().map_err(|e| TransportError::new("creating a notifier", e).into())
 }
 
 /// A listener for `factory`.
 pub fn listener(factory: &event::PortFactory<ipc::Service>) -> Result<Listener<ipc::Service>, IpcError> {
-    factory.listener_builder().create().map_err(|e| IpcError::Transport(format!("creating a listener: {e:?}")))
+    factory.listener_builder().create().map_err(|e| TransportError::new("creating a listener", e).into())
 }
 
 /// Waits on `listener` until a notification arrives, `timeout` passes or a
@@ -175,7 +175,7 @@ pub fn listener(factory: &event::PortFactory<ipc::Service>) -> Result<Listener<i
 pub fn wait_for_event(listener: &Listener<ipc::Service>, timeout: core::time::Duration) -> Result<(), IpcError> {
     match listener.timed_wait(|_| {}, timeout) {
         Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(IpcError::Transport(format!("waiting on an event: {e:?}"))),
+        Err(e) => Err(TransportError::new("waiting on an event", e).into()),
     }
 }
 
@@ -197,7 +197,7 @@ pub fn count_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcError::Transport(format!("listing nodes: {e:?}")))?;
+    .map_err(TransportError::while_("listing nodes"))?;
     Ok(dead)
 }
 
@@ -219,6 +219,6 @@ pub fn release_prefix(prefix: &str) -> Result<bool, IpcError> {
     // segment; a process that starts under the same prefix right now would
     // simply create it again.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
-        .map_err(|e| IpcError::Transport(format!("removing the management segment: {e:?}")))?;
+        .map_err(TransportError::while_("removing the management segment"))?;
     Ok(true)
 }

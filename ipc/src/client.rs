@@ -12,7 +12,7 @@ use iceoryx2::sample::Sample;
 
 use crate::channels::{self, Channels, WaitMode};
 use crate::wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader, PROTOCOL_VERSION};
-use crate::IpcError;
+use crate::{IpcError, TransportError};
 
 /// How a [`HostClient`] connects.
 #[derive(Debug, Clone, Copy)]
@@ -45,7 +45,7 @@ pub enum StepError {
     ServiceGone,
     /// The shared-memory transport failed.
     #[error("transport: {0}")]
-    Transport(String),
+    Transport(#[source] TransportError),
 }
 
 /// A response, read in place from shared memory (no copy).
@@ -96,10 +96,6 @@ pub struct HostClient {
     _release: PrefixRelease,
 }
 
-fn transport(what: &str) -> impl Fn(String) -> IpcError + '_ {
-    move |e| IpcError::Transport(format!("{what}: {e}"))
-}
-
 impl HostClient {
     /// Connects to the services of `prefix` (creating them if the service has
     /// not started yet). Does not wait for the service: see
@@ -119,13 +115,13 @@ impl HostClient {
                 PublisherCreateError::ExceedsMaxSupportedPublishers => {
                     IpcError::TooManyPeers { prefix: prefix.to_string(), what: "hosts", max: channels::MAX_PORTS }
                 }
-                e => transport("creating the snapshot publisher")(format!("{e:?}")),
+                e => TransportError::new("creating the snapshot publisher", e).into(),
             })?;
         let subscriber = channels
             .response
             .subscriber_builder()
             .create()
-            .map_err(|e| transport("creating the response subscriber")(format!("{e:?}")))?;
+            .map_err(TransportError::while_("creating the response subscriber"))?;
         let notifier = channels::notifier(&channels.snapshot_event)?;
         let listener = match options.wait {
             WaitMode::Event => Some(channels::listener(&channels.response_event)?),
@@ -203,14 +199,19 @@ impl HostClient {
             return Err(StepError::ServiceGone);
         }
 
-        let mut sample =
-            self.publisher.loan_slice_uninit(agents.len()).map_err(|e| StepError::Transport(format!("loan: {e:?}")))?;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(agents.len())
+            .map_err(|e| StepError::Transport(TransportError::new("loaning a snapshot", e)))?;
         let h = sample.user_header_mut();
         *h = *header;
         h.protocol_version = PROTOCOL_VERSION;
         h.session = self.session;
         let sequence = header.sequence;
-        sample.write_from_slice(agents).send().map_err(|e| StepError::Transport(format!("send: {e:?}")))?;
+        sample
+            .write_from_slice(agents)
+            .send()
+            .map_err(|e| StepError::Transport(TransportError::new("sending a snapshot", e)))?;
         let _ = self.notifier.notify();
 
         self.await_response(sequence, deadline)
@@ -228,7 +229,7 @@ impl HostClient {
                         }
                     }
                     Ok(None) => break,
-                    Err(e) => return Err(StepError::Transport(format!("receive: {e:?}"))),
+                    Err(e) => return Err(StepError::Transport(TransportError::new("receiving a response", e))),
                 }
             }
             let now = Instant::now();
@@ -239,7 +240,9 @@ impl HostClient {
             match (self.options.wait, &self.listener) {
                 (WaitMode::Event, Some(listener)) => match listener.timed_wait(|_| {}, left) {
                     Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                    Err(e) => return Err(StepError::Transport(format!("waiting on the event: {e:?}"))),
+                    Err(e) => {
+                        return Err(StepError::Transport(TransportError::new("waiting on the response event", e)))
+                    }
                 },
                 (WaitMode::Hybrid, _) if now - started >= self.options.hybrid_spin => {
                     std::thread::sleep(left.min(Duration::from_micros(50)));

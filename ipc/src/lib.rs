@@ -59,7 +59,68 @@ pub enum IpcError {
         /// How many a service admits.
         max: usize,
     },
-    /// iceoryx2 refused.
-    #[error("iceoryx2: {0}")]
-    Transport(String),
+    /// iceoryx2 (or the operating system under it) refused.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+}
+
+/// A transport failure: what mrldm was doing, and the error it got (kept
+/// as it is, for `source()` and downcasting; shared, so the error stays
+/// `Clone`). Two are equal when they failed at the same operation.
+#[derive(Debug, Clone)]
+pub struct TransportError {
+    /// What failed, in mrldm's words ("creating the snapshot publisher").
+    pub what: String,
+    /// The error iceoryx2 or the system returned.
+    pub source: std::sync::Arc<dyn std::error::Error + Send + Sync>,
+}
+
+impl core::fmt::Display for TransportError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: {}", self.what, self.source)
+    }
+}
+
+impl std::error::Error for TransportError {
+    /// The error itself (not the `Arc` around it), so that it downcasts.
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&*self.source)
+    }
+}
+
+impl TransportError {
+    /// `source` while doing `what`.
+    pub fn new(what: impl Into<String>, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self { what: what.into(), source: std::sync::Arc::new(source) }
+    }
+
+    /// A `map_err` adapter: `.map_err(TransportError::while_("loaning a sample"))`.
+    pub fn while_<E: std::error::Error + Send + Sync + 'static>(what: impl Into<String>) -> impl FnOnce(E) -> Self {
+        let what = what.into();
+        move |e| Self::new(what, e)
+    }
+}
+
+impl PartialEq for TransportError {
+    fn eq(&self, other: &Self) -> bool {
+        self.what == other.what
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error;
+
+    #[test]
+    fn a_transport_error_keeps_its_source() {
+        let io = std::io::Error::new(std::io::ErrorKind::PermissionDenied, "no access to /dev/shm");
+        let e: IpcError = TransportError::new("creating the node", io).into();
+        assert_eq!(e.to_string(), "creating the node: no access to /dev/shm");
+        let source = e.source().and_then(|s| s.downcast_ref::<std::io::Error>()).expect("the io error itself");
+        assert_eq!(source.kind(), std::io::ErrorKind::PermissionDenied);
+        let step = StepError::Transport(TransportError::new("sending a snapshot", std::fmt::Error));
+        assert!(step.source().is_some_and(|s| s.is::<TransportError>()));
+        assert_eq!(step.clone(), step);
+    }
 }

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use mrldm_ipc::channels::{self, Channels};
-use mrldm_ipc::{AgentStatus, SnapshotStatus, WaitMode};
+use mrldm_ipc::{AgentStatus, SnapshotStatus, TransportError, WaitMode};
 use tracing::{info, warn};
 
 use crate::service::stepper::{StepFaults, AGENT_STATUS_CODES};
@@ -29,6 +29,9 @@ pub enum ServeError {
     /// Connecting to or using iceoryx2 failed.
     #[error(transparent)]
     Ipc(#[from] mrldm_ipc::IpcError),
+    /// A port or the housekeeping thread could not be created.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
     /// A profile was refused.
     #[error(transparent)]
     Profile(#[from] mrldm_model::profile::ProfileError),
@@ -172,10 +175,8 @@ impl Housekeeping {
                 }
                 cleaned_total
             })
-            .map_err(|e| mrldm_ipc::IpcError::Transport(format!("starting the housekeeping thread: {e}")))?;
-        ready_rx
-            .recv()
-            .map_err(|_| mrldm_ipc::IpcError::Transport("the housekeeping thread did not start".into()))??;
+            .map_err(TransportError::while_("starting the housekeeping thread"))?;
+        ready_rx.recv().map_err(TransportError::while_("waiting for the housekeeping thread to start"))??;
         Ok(Self { done, thread })
     }
 
@@ -206,13 +207,13 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
             .snapshot
             .subscriber_builder()
             .create()
-            .map_err(|e| mrldm_ipc::IpcError::Transport(format!("creating the snapshot subscriber: {e:?}")))?;
+            .map_err(TransportError::while_("creating the snapshot subscriber"))?;
         let publisher = channels
             .response
             .publisher_builder()
             .initial_max_slice_len(config.capacity)
             .create()
-            .map_err(|e| mrldm_ipc::IpcError::Transport(format!("creating the response publisher: {e:?}")))?;
+            .map_err(TransportError::while_("creating the response publisher"))?;
         let notifier = channels::notifier(&channels.response_event)?;
         let listener = match config.wait_mode {
             WaitMode::Event => Some(channels::listener(&channels.snapshot_event)?),
