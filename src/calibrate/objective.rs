@@ -38,7 +38,7 @@ pub struct Score {
 }
 
 /// MAE and count of one label.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct LabelScore {
     /// Mean of `1 - q_label`.
     pub mae: f64,

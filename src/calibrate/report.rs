@@ -63,15 +63,78 @@ pub struct Row {
     pub us_per_decision: Option<f64>,
 }
 
+/// What `mrldm calibrate --global` reports (its JSON summary, written and
+/// read with serde).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GlobalSummary {
+    /// The model calibrated (`mrldm` or `rglc`; summaries from before the
+    /// field existed are MR-LDM's).
+    #[serde(default = "mrldm_name")]
+    pub model: String,
+    /// The data file.
+    pub data: String,
+    /// MAE of the calibrated parameters over all observations.
+    pub mae: f64,
+    /// The same without the do-nothing observations.
+    pub mae_without_do_nothing: f64,
+    /// Labelled observations.
+    pub observations: usize,
+    /// MAE and count per label.
+    #[serde(default)]
+    pub per_label: std::collections::BTreeMap<String, crate::calibrate::objective::LabelScore>,
+    /// Interactions.
+    pub interactions: usize,
+    /// Calibrated parameters.
+    pub parameters: usize,
+    /// Objective evaluations, all starts.
+    #[serde(default)]
+    pub evaluations: u64,
+    /// Wall time of the calibration, s.
+    pub time_s: f64,
+    /// Time of one decision of one lag, µs.
+    #[serde(default)]
+    pub us_per_decision: Option<f64>,
+    /// The calibrated parameters by name.
+    #[serde(default)]
+    pub params: std::collections::BTreeMap<String, f64>,
+}
+
+/// What `mrldm calibrate --per-lag` reports beside its CSV: the pooled
+/// in-sample fit over all lags (each lag's parameters fitted on its own
+/// observations).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PerLagSummary {
+    /// The model calibrated (`mrldm` or `rglc`).
+    pub model: String,
+    /// The data file.
+    pub data: String,
+    /// MAE over all observations of all lags, each with its own parameters.
+    pub mae: f64,
+    /// The same without the do-nothing observations.
+    pub mae_without_do_nothing: f64,
+    /// Labelled observations.
+    pub observations: usize,
+    /// Interactions (lags) calibrated.
+    pub interactions: usize,
+    /// Calibrated parameters per lag.
+    pub parameters: usize,
+    /// Wall time, s.
+    pub time_s: f64,
+}
+
+fn mrldm_name() -> String {
+    "mrldm".into()
+}
+
 impl Row {
-    /// The row of a `mrldm calibrate --global` JSON summary.
-    pub fn from_summary(model: &str, summary: &serde_json::Value) -> Row {
+    /// The row of a global calibration's summary, under the name `model`.
+    pub fn from_summary(model: &str, summary: &GlobalSummary) -> Row {
         Row {
             model: model.to_string(),
-            mae: summary["mae"].as_f64(),
-            mae_without_do_nothing: summary["mae_without_do_nothing"].as_f64(),
-            parameters: summary["parameters"].as_u64().unwrap_or(0) as usize,
-            us_per_decision: summary["us_per_decision"].as_f64(),
+            mae: Some(summary.mae),
+            mae_without_do_nothing: Some(summary.mae_without_do_nothing),
+            parameters: summary.parameters,
+            us_per_decision: summary.us_per_decision,
         }
     }
 }

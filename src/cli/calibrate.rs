@@ -7,11 +7,11 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::json;
 
 use mrldm::calibrate::data::Interaction;
 use mrldm::calibrate::fit::{self, Calibrated};
 use mrldm::calibrate::labels::Label;
+use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
 use mrldm::model::{MergerSpacing, MrLdmParams};
 use mrldm::rglc::RglcParams;
 
@@ -144,29 +144,25 @@ fn global<C: Calibrated>(
     };
     std::fs::write(&args.out, header + &usage + &to_toml(&f.params)?)
         .with_context(|| format!("writing {}", args.out.display()))?;
-    let report = json!({
-        "model": args.model.name(),
-        "data": args.input.display().to_string(),
-        "mae": score.mae,
-        "mae_without_do_nothing": score.mae_without_do_nothing,
-        "observations": score.observations,
-        "per_label": score.per_label,
-        "interactions": refs.len(),
-        "parameters": C::NAMES.len(),
-        "evaluations": f.evaluations,
-        "time_s": time_s,
-        "us_per_decision": decision_time_us(&f.params, refs, score.observations)?,
-        "params": named(&f.params),
-    });
+    let report = GlobalSummary {
+        model: args.model.name().into(),
+        data: args.input.display().to_string(),
+        mae: score.mae,
+        mae_without_do_nothing: score.mae_without_do_nothing,
+        observations: score.observations,
+        per_label: score.per_label.clone(),
+        interactions: refs.len(),
+        parameters: C::NAMES.len(),
+        evaluations: f.evaluations,
+        time_s,
+        us_per_decision: Some(decision_time_us(&f.params, refs, score.observations)?),
+        params: C::NAMES.iter().map(|n| n.to_string()).zip(f.params.values()).collect(),
+    };
     write_json(&args.out, &report)
 }
 
-fn named<C: Calibrated>(params: &C) -> serde_json::Map<String, serde_json::Value> {
-    C::NAMES.iter().zip(params.values()).map(|(n, v)| (n.to_string(), json!(v))).collect()
-}
-
 /// Writes the JSON summary next to `out` and prints it.
-fn write_json(out: &Path, report: &serde_json::Value) -> Result<()> {
+fn write_json(out: &Path, report: &impl serde::Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(report)? + "\n";
     let path = out.with_extension("json");
     std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
@@ -204,15 +200,15 @@ fn per_lag<C: Calibrated>(
         n += score.observations;
     }
     w.flush()?;
-    let report = json!({
-        "model": args.model.name(),
-        "data": args.input.display().to_string(),
-        "mae": if n > 0 { total / n as f64 } else { 0.0 },
-        "mae_without_do_nothing": if n_no_dn > 0 { total_no_dn / n_no_dn as f64 } else { 0.0 },
-        "observations": n,
-        "interactions": fits.len(),
-        "parameters": C::NAMES.len(),
-        "time_s": started.elapsed().as_secs_f64(),
-    });
+    let report = PerLagSummary {
+        model: args.model.name().into(),
+        data: args.input.display().to_string(),
+        mae: if n > 0 { total / n as f64 } else { 0.0 },
+        mae_without_do_nothing: if n_no_dn > 0 { total_no_dn / n_no_dn as f64 } else { 0.0 },
+        observations: n,
+        interactions: fits.len(),
+        parameters: C::NAMES.len(),
+        time_s: started.elapsed().as_secs_f64(),
+    };
     write_json(&args.out, &report)
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use mrldm::calibrate::report::{self, Row};
+use mrldm::calibrate::report::{self, GlobalSummary, Row};
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
@@ -24,16 +24,12 @@ pub struct ReportArgs {
 }
 
 /// Reads a `calibrate --global` JSON summary of `model`.
-fn summary(path: &Path, model: &str) -> Result<serde_json::Value> {
+fn summary(path: &Path, model: &str) -> Result<GlobalSummary> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    v["mae"]
-        .as_f64()
-        .with_context(|| format!("{}: no \"mae\"; is it a calibrate --global summary?", path.display()))?;
-    // Summaries written before the model was recorded are MR-LDM's.
-    let found = v["model"].as_str().unwrap_or("mrldm");
-    if found != model {
-        bail!("{}: a calibration of {found}, where one of {model} was expected", path.display());
+    let v: GlobalSummary =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a calibrate --global summary", path.display()))?;
+    if v.model != model {
+        bail!("{}: a calibration of {}, where one of {model} was expected", path.display(), v.model);
     }
     Ok(v)
 }
@@ -58,16 +54,12 @@ pub fn run(args: ReportArgs) -> Result<()> {
         if let Some(s) = s {
             md += &format!(
                 "{name} global calibration on {}: {} observations of {} interactions, {:.1} s.\n",
-                s["data"].as_str().unwrap_or("(data not recorded)"),
-                s["observations"],
-                s["interactions"],
-                s["time_s"].as_f64().unwrap_or(0.0)
+                s.data, s.observations, s.interactions, s.time_s
             );
         }
     }
-    if let Some(labels) = g["per_label"].as_object() {
-        let counts: Vec<String> =
-            labels.iter().map(|(l, v)| format!("{l} {}", v["observations"].as_u64().unwrap_or(0))).collect();
+    if !g.per_label.is_empty() {
+        let counts: Vec<String> = g.per_label.iter().map(|(l, v)| format!("{l} {}", v.observations)).collect();
         md += &format!("Observations per ground-truth label: {}.\n", counts.join(", "));
     }
     md += "\n";
