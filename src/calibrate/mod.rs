@@ -1,6 +1,7 @@
 //! Calibration of MR-LDM on trajectory data: the data format ([`data`]),
-//! extraction from mock-host runs ([`extract`]) and the ground-truth labels
-//! ([`labels`]). The bi-level optimiser, the RGLC
+//! extraction from mock-host runs ([`extract`]), the ground-truth labels
+//! ([`labels`]) and per-sample label and decision files ([`samples`]). The
+//! bi-level optimiser, the RGLC
 //! baseline and the report build on these.
 
 pub mod data;
@@ -9,4 +10,5 @@ pub mod fit;
 pub mod labels;
 pub mod objective;
 pub mod report;
+pub mod samples;
 pub mod synth;

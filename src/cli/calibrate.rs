@@ -58,7 +58,7 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     }
     let started = Instant::now();
     let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
-    let labelled = super::labelled(&data.interactions, args.labels.as_deref())?;
+    let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
     if labelled.is_empty() {
         bail!("no interaction of {} could be labelled (each needs 3 s and a leader)", args.input.display());
     }

@@ -58,7 +58,7 @@ fn read_rglc(path: &Path) -> Result<Rglc> {
 
 pub fn run(args: EvaluateArgs) -> Result<()> {
     let data = data::read(&args.input, args.skip_invalid)?;
-    let labelled = super::labelled(&data.interactions, args.labels.as_deref())?;
+    let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
     let refs: Vec<(&data::Interaction, &[Label])> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
     let score = match args.model {
         ModelKind::Mrldm => {

@@ -28,10 +28,10 @@ pub struct LabelArgs {
 
 /// Reads `interaction_id,t,decision` (empty: no decision yet).
 fn read_decisions(path: &Path) -> Result<HashMap<(String, u64), Option<LagAction>>> {
-    super::read_by_sample(path, "decision", |d| match d {
+    Ok(mrldm::calibrate::samples::read(path, "decision", |d| match d {
         "" => Some(None),
         name => LagAction::ALL.into_iter().find(|a| a.name() == name).map(Some),
-    })
+    })?)
 }
 
 pub fn run(args: LabelArgs) -> Result<()> {

@@ -16,14 +16,10 @@ mod serve;
 mod simulate;
 mod synth;
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
-
-use mrldm::calibrate::data::Interaction;
-use mrldm::calibrate::labels::{self, Label};
 
 /// Which decision model a calibration command works on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -105,54 +101,6 @@ pub fn output_dir(path: &Path) -> Result<()> {
         }
         _ => Ok(()),
     }
-}
-
-/// Reads a per-sample CSV `interaction_id,t,<what>` (as `mrldm label` and
-/// `mrldm synth --decisions` write them) into a map by interaction and time
-/// (the bits of `t`); `parse` reads the third column. Errors name file and line.
-pub fn read_by_sample<T>(
-    path: &Path,
-    what: &str,
-    parse: impl Fn(&str) -> Option<T>,
-) -> Result<HashMap<(String, u64), T>> {
-    use anyhow::{bail, Context};
-    let mut r = csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut out = HashMap::new();
-    for (k, rec) in r.records().enumerate() {
-        let at = format!("{}:{}", path.display(), k + 2);
-        let rec = rec.with_context(|| at.clone())?;
-        let (Some(id), Some(t), Some(v)) = (rec.get(0), rec.get(1), rec.get(2)) else {
-            bail!("{at}: expected interaction_id,t,{what}");
-        };
-        let t: f64 = t.parse().with_context(|| format!("{at}: column t"))?;
-        let v = parse(v).with_context(|| format!("{at}: unknown {what} {v:?}"))?;
-        out.insert((id.to_string(), t.to_bits()), v);
-    }
-    Ok(out)
-}
-
-fn read_labels(path: &Path) -> Result<HashMap<(String, u64), Label>> {
-    read_by_sample(path, "label", Label::parse)
-}
-
-/// The interactions that have a label for every sample: from `labels`
-/// (a `mrldm label` CSV) when given, otherwise computed.
-pub fn labelled<'a>(
-    interactions: &'a [Interaction],
-    labels: Option<&Path>,
-) -> Result<Vec<(&'a Interaction, Vec<Label>)>> {
-    let given = labels.map(read_labels).transpose()?;
-    let mut out = Vec::new();
-    for it in interactions {
-        let ls = match &given {
-            Some(map) => it.samples.iter().map(|s| map.get(&(it.id.clone(), s.t.to_bits())).copied()).collect(),
-            None => labels::label(it),
-        };
-        if let Some(ls) = ls {
-            out.push((it, ls));
-        }
-    }
-    Ok(out)
 }
 
 /// Logs to stderr; `RUST_LOG` filters (default `info`).
