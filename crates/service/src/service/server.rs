@@ -9,8 +9,9 @@ use mrldm_ipc::channels::{self, Channels};
 use mrldm_ipc::{AgentStatus, SnapshotStatus, TransportError, WaitMode};
 use tracing::{info, warn};
 
-use crate::service::stepper::{StepFaults, AGENT_STATUS_CODES};
+use crate::service::stepper::StepFaults;
 use crate::service::{ServiceConfig, Stepper};
+use mrldm_ipc::AGENT_STATUS_COUNT;
 
 /// How often the housekeeping thread looks for dead nodes (crashed peers).
 const CLEANUP_INTERVAL: Duration = Duration::from_millis(250);
@@ -117,7 +118,7 @@ impl FaultLog {
             return;
         }
         let snapshot: Vec<&str> = SnapshotStatus::from_bits_retain(self.pending.snapshot).names().collect();
-        let agents: Vec<String> = (1..AGENT_STATUS_CODES)
+        let agents: Vec<String> = (1..AGENT_STATUS_COUNT)
             .filter(|&i| self.pending.agents[i] > 0)
             .filter_map(|i| {
                 Some(format!("{}={}", AgentStatus::try_from(i as u32).ok()?.name(), self.pending.agents[i]))
@@ -130,9 +131,9 @@ impl FaultLog {
 }
 
 fn zip3<'a>(
-    a: &'a mut [u32; AGENT_STATUS_CODES],
-    b: &'a mut [u32; AGENT_STATUS_CODES],
-    c: &'a [u32; AGENT_STATUS_CODES],
+    a: &'a mut [u32; AGENT_STATUS_COUNT],
+    b: &'a mut [u32; AGENT_STATUS_COUNT],
+    c: &'a [u32; AGENT_STATUS_COUNT],
 ) -> impl Iterator<Item = (&'a mut u32, &'a mut u32, u32)> {
     a.iter_mut().zip(b.iter_mut()).zip(c.iter()).map(|((a, b), c)| (a, b, *c))
 }

@@ -24,16 +24,13 @@ use rustc_hash::{FxHashMap, FxHashSet};
 
 use mrldm_ipc::{
     AgentCommand, AgentFlags, AgentState, AgentStatus, Decision, Lane, LaneKind, ResponseHeader, SnapshotHeader,
-    SnapshotStatus, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
+    SnapshotStatus, AGENT_STATUS_COUNT, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
 use crate::scene::{Road, Scene, NONE};
 use mrldm_model::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
 use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
 use mrldm_model::profile::{Profile, ProfileError};
-
-/// Number of distinct agent status codes.
-pub const AGENT_STATUS_CODES: usize = mrldm_ipc::AGENT_STATUS_COUNT;
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -50,7 +47,7 @@ pub struct StepFaults {
     /// The snapshot status bits.
     pub snapshot: u32,
     /// Agents per status code (index = code; index 0 counts OK agents).
-    pub agents: [u32; AGENT_STATUS_CODES],
+    pub agents: [u32; AGENT_STATUS_COUNT],
 }
 
 /// A prepared driver profile.
