@@ -100,7 +100,7 @@ fn bench(c: &mut Criterion) {
     let (mut s, mut v) = (0.0, 20.0);
     c.bench_function("IDM step (acceleration + ballistic update)", |b| {
         b.iter(|| {
-            let a = idm.acceleration(black_box(v), Some((black_box(30.0), 19.0)));
+            let a = idm.acceleration(black_box(v), Some(LeaderGap::new(black_box(30.0), 19.0)));
             (s, v) = integrate(s, v, a, 0.01);
             if v < 1.0 {
                 v = 20.0;

@@ -43,6 +43,6 @@
 pub use mrldm_model::{dynamics, model, profile, rglc};
 pub use mrldm_service::{scene, service};
 
-pub mod calibrate;
-pub mod host;
-pub mod scenario;
+pub use mrldm_calibrate as calibrate;
+pub use mrldm_mock_host as host;
+pub use mrldm_scenario as scenario;

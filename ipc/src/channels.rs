@@ -5,7 +5,9 @@
 use core::fmt;
 use core::str::FromStr;
 
-use iceoryx2::port::listener::Listener;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -68,7 +70,8 @@ pub fn node(prefix: &str, name: &str) -> Result<Node<ipc::Service>, IpcError> {
 }
 
 /// How a side waits for the other.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum WaitMode {
     /// Busy polling: lowest latency, one core at 100 %.
@@ -168,14 +171,63 @@ pub fn listener(factory: &event::PortFactory<ipc::Service>) -> Result<Listener<i
     factory.listener_builder().create().map_err(|e| TransportError::new("creating a listener", e).into())
 }
 
-/// Waits on `listener` until a notification arrives, `timeout` passes or a
-/// signal interrupts the wait (all three return `Ok`: the caller looks at its
-/// stop flags and its samples either way), draining what arrived so that
-/// the next wait sleeps again.
-pub fn wait_for_event(listener: &Listener<ipc::Service>, timeout: core::time::Duration) -> Result<(), IpcError> {
-    match listener.timed_wait(|_| {}, timeout) {
-        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(TransportError::new("waiting on an event", e).into()),
+/// How one side waits for the other, in one place for both: a spin hint
+/// (spin), polling for `hybrid_spin` after the last activity and then short
+/// sleeps (hybrid), or a sleep on the other side's event (event).
+pub(crate) struct Waiter {
+    mode: WaitMode,
+    listener: Option<Listener<ipc::Service>>,
+    hybrid_spin: Duration,
+    hybrid_sleep: Duration,
+    active_since: Instant,
+}
+
+impl Waiter {
+    /// A waiter in `mode`; in event mode it listens on `event`. Hybrid mode
+    /// sleeps `hybrid_sleep` at a time once `hybrid_spin` has passed.
+    pub(crate) fn new(
+        mode: WaitMode,
+        event: &event::PortFactory<ipc::Service>,
+        hybrid_spin: Duration,
+        hybrid_sleep: Duration,
+    ) -> Result<Self, IpcError> {
+        let listener = match mode {
+            WaitMode::Event => Some(listener(event)?),
+            _ => None,
+        };
+        Ok(Self { mode, listener, hybrid_spin, hybrid_sleep, active_since: Instant::now() })
+    }
+
+    /// Something arrived or was sent: hybrid mode polls again for a while.
+    pub(crate) fn active(&mut self) {
+        self.active_since = Instant::now();
+    }
+
+    /// Forgets notifications that arrived before now.
+    pub(crate) fn drain(&self) {
+        if let Some(l) = &self.listener {
+            let _ = l.try_wait(|_| {});
+        }
+    }
+
+    /// Waits once, at most `left`. A notification, a signal or the timeout
+    /// all return `Ok`: the caller looks at its samples and its flags either
+    /// way.
+    pub(crate) fn pause(&self, left: Duration) -> Result<(), TransportError> {
+        match (self.mode, &self.listener) {
+            (WaitMode::Event, Some(l)) => match l.timed_wait(|_| {}, left) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+                Err(e) => Err(TransportError::new("waiting on an event", e)),
+            },
+            (WaitMode::Hybrid, _) if self.active_since.elapsed() >= self.hybrid_spin => {
+                std::thread::sleep(left.min(self.hybrid_sleep));
+                Ok(())
+            }
+            _ => {
+                core::hint::spin_loop();
+                Ok(())
+            }
+        }
     }
 }
 

@@ -3,14 +3,13 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 
-use crate::channels::{self, Channels, WaitMode};
+use crate::channels::{self, Channels, WaitMode, Waiter};
 use crate::wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader, PROTOCOL_VERSION};
 use crate::{IpcError, TransportError};
 
@@ -87,10 +86,9 @@ pub struct HostClient {
     publisher: Publisher<ipc::Service, [AgentState], SnapshotHeader>,
     subscriber: Subscriber<ipc::Service, [AgentCommand], ResponseHeader>,
     notifier: Notifier<ipc::Service>,
-    listener: Option<Listener<ipc::Service>>,
+    waiter: Waiter,
     channels: Channels,
     node: Node<ipc::Service>,
-    options: ClientOptions,
     session: u64,
     /// Must stay the last field (dropped last).
     _release: PrefixRelease,
@@ -123,18 +121,14 @@ impl HostClient {
             .create()
             .map_err(TransportError::while_("creating the response subscriber"))?;
         let notifier = channels::notifier(&channels.snapshot_event)?;
-        let listener = match options.wait {
-            WaitMode::Event => Some(channels::listener(&channels.response_event)?),
-            _ => None,
-        };
+        let waiter = Waiter::new(options.wait, &channels.response_event, options.hybrid_spin, HYBRID_SLEEP)?;
         Ok(Self {
             publisher,
             subscriber,
             notifier,
-            listener,
+            waiter,
             channels,
             node,
-            options,
             session: new_session(),
             _release: PrefixRelease(prefix.to_string()),
         })
@@ -192,9 +186,7 @@ impl HostClient {
     ) -> Result<Response, StepError> {
         // Drop what earlier, timed-out steps left behind.
         while let Ok(Some(_)) = self.subscriber.receive() {}
-        if let Some(listener) = &self.listener {
-            let _ = listener.try_wait(|_| {});
-        }
+        self.waiter.drain();
         if !self.service_connected() {
             return Err(StepError::ServiceGone);
         }
@@ -218,7 +210,7 @@ impl HostClient {
     }
 
     fn await_response(&mut self, sequence: u64, deadline: Instant) -> Result<Response, StepError> {
-        let started = Instant::now();
+        self.waiter.active();
         loop {
             loop {
                 match self.subscriber.receive() {
@@ -236,19 +228,7 @@ impl HostClient {
             if now >= deadline {
                 return Err(StepError::Timeout);
             }
-            let left = deadline - now;
-            match (self.options.wait, &self.listener) {
-                (WaitMode::Event, Some(listener)) => match listener.timed_wait(|_| {}, left) {
-                    Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
-                    Err(e) => {
-                        return Err(StepError::Transport(TransportError::new("waiting on the response event", e)))
-                    }
-                },
-                (WaitMode::Hybrid, _) if now - started >= self.options.hybrid_spin => {
-                    std::thread::sleep(left.min(Duration::from_micros(50)));
-                }
-                _ => core::hint::spin_loop(),
-            }
+            self.waiter.pause(deadline - now).map_err(StepError::Transport)?;
         }
     }
 }
@@ -256,6 +236,10 @@ impl HostClient {
 /// A session id that differs between runs and processes: 64 bits from the
 /// operating system's random source (the time and process id as a fallback,
 /// should that ever fail, so that a host never refuses to start over it).
+/// In hybrid mode, the longest sleep once polling has stopped: short, so a
+/// response is seen soon after it arrives.
+const HYBRID_SLEEP: Duration = Duration::from_micros(50);
+
 fn new_session() -> u64 {
     getrandom::u64().unwrap_or_else(|_| {
         let nanos =

@@ -7,9 +7,13 @@
 //!   and their settings, shared by both sides;
 //! - [`client`]: [`HostClient`], publish a snapshot and get the response
 //!   without ever waiting past a deadline;
+//! - [`endpoint`]: [`ServiceEndpoint`], the service's side: the newest
+//!   snapshot, its answer, and the wait for the next;
 //! - [`signals`]: SIGINT and SIGTERM once iceoryx2 owns them.
 //!
-//! It is not for model code: nothing here knows about MR-LDM or IDM.
+//! It is the only crate of mrldm that uses iceoryx2; it may depend on
+//! iceoryx2, serde and small crates, and is not for model code: nothing
+//! here knows about MR-LDM or IDM.
 //!
 //! ```
 //! // A host refuses a service that speaks another protocol.
@@ -21,11 +25,13 @@
 
 pub mod channels;
 pub mod client;
+pub mod endpoint;
 pub mod signals;
 pub mod wire;
 
 pub use channels::WaitMode;
 pub use client::{ClientOptions, HostClient, Response, StepError};
+pub use endpoint::{EndpointOptions, Received, ServiceEndpoint, Snapshot};
 pub use wire::*;
 
 /// The iceoryx2 version every process on a prefix must run.

@@ -57,8 +57,11 @@ bitflags::bitflags! {
     strum::Display,
     strum::EnumIter,
     strum::EnumCount,
+    Serialize,
+    Deserialize,
 )]
 #[strum(serialize_all = "snake_case")]
+#[serde(rename_all = "snake_case")]
 pub enum Decision {
     /// Not a lag this step: plain car-following.
     #[default]

@@ -8,7 +8,6 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use plotters::prelude::*;
 use serde::Serialize;
 
 use mrldm::host::bench::{measure, BenchRun, Machine};
@@ -158,54 +157,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.plot {
-        plot(path, &report.runs).with_context(|| format!("drawing {}", path.display()))?;
+        mrldm::host::plot::bench_percentiles(path, &report.runs)?;
     }
-    Ok(())
-}
-
-fn plot(path: &std::path::Path, runs: &[BenchRun]) -> Result<()> {
-    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let xs: Vec<f64> = runs.iter().map(|r| r.agents as f64).collect();
-    let all = runs.iter().flat_map(|r| [r.service.p50_ns, r.service.p999_ns, r.raw.p50_ns, r.raw.p999_ns]);
-    let (lo, hi) = all.fold((u64::MAX, 0), |(a, b), x| (a.min(x), b.max(x)));
-    let (x_lo, x_hi) = (xs.iter().copied().fold(f64::INFINITY, f64::min), xs.iter().copied().fold(1.0, f64::max));
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("round trip, host publish to response ({} mode)", runs.first().map_or("", |r| r.mode.as_str())),
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(
-            (x_lo * 0.8..x_hi * 1.25).log_scale(),
-            (lo as f64 / 1e3 * 0.7..hi as f64 / 1e3 * 1.4).log_scale(),
-        )?;
-    chart.configure_mesh().x_desc("agents").y_desc("µs").draw()?;
-    type Pick = fn(&BenchRun) -> u64;
-    let series: [(&str, Pick, RGBColor); 6] = [
-        ("service p50", |r| r.service.p50_ns, RGBColor(0, 114, 178)),
-        ("service p99", |r| r.service.p99_ns, RGBColor(86, 180, 233)),
-        ("service p99.9", |r| r.service.p999_ns, RGBColor(0, 60, 120)),
-        ("raw p50", |r| r.raw.p50_ns, RGBColor(213, 94, 0)),
-        ("raw p99", |r| r.raw.p99_ns, RGBColor(230, 159, 0)),
-        ("raw p99.9", |r| r.raw.p999_ns, RGBColor(150, 60, 0)),
-    ];
-    for (name, pick, color) in series {
-        let pts: Vec<(f64, f64)> = runs.iter().map(|r| (r.agents as f64, pick(r) as f64 / 1e3)).collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))?;
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
-    root.present()?;
     Ok(())
 }

@@ -7,9 +7,8 @@ use clap::Args;
 
 use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::{data, objective};
-use mrldm::model::{MergerSpacing, MrLdm, MrLdmParams};
+use mrldm::model::MrLdm;
 use mrldm::rglc::{Rglc, RglcParams};
-use mrldm::service::ServiceConfig;
 
 use super::ModelKind;
 
@@ -33,22 +32,6 @@ pub struct EvaluateArgs {
     skip_invalid: bool,
 }
 
-/// Reads MR-LDM parameters from either form `--params` accepts.
-pub fn read_params(path: &Path) -> Result<(MrLdmParams, MergerSpacing)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let table: toml::Table = toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    let (params, idm) = if table.contains_key("profile") {
-        let config = ServiceConfig::from_toml(&text).with_context(|| format!("in {}", path.display()))?;
-        let p = config.profiles.first().map(|(_, p)| *p).context("no [[profile]]")?;
-        (p.mrldm, p.mr_idm.idm)
-    } else {
-        let p: MrLdmParams = toml::from_str(&text).with_context(|| format!("in {}", path.display()))?;
-        (p, mrldm::dynamics::IdmParams::default())
-    };
-    MrLdm::new(params).with_context(|| format!("in {}", path.display()))?;
-    Ok((params, MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s }))
-}
-
 /// Reads RGLC parameters (a TOML table of [`RglcParams`] fields).
 fn read_rglc(path: &Path) -> Result<Rglc> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -62,7 +45,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     let refs: Vec<(&data::Interaction, &[Label])> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
     let score = match args.model {
         ModelKind::Mrldm => {
-            let (params, spacing) = read_params(&args.params)?;
+            let (params, spacing) = mrldm::calibrate::params::read(&args.params)?;
             objective::score(&MrLdm::new(params)?, &spacing, &refs)
         }
         ModelKind::Rglc => objective::score_rglc(&read_rglc(&args.params)?, &refs)?,

@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use mrldm::calibrate::extract;
+use mrldm::calibrate::data;
 use mrldm::host::traffic::RoadLayout;
+use mrldm::host::trajectory;
 
 #[derive(Debug, Args)]
 pub struct ExtractArgs {
@@ -21,9 +22,9 @@ pub struct ExtractArgs {
 }
 
 pub fn run(args: ExtractArgs) -> Result<()> {
-    let interactions = extract::from_mock_host(&args.input, args.ramp_end_s)?;
+    let interactions = trajectory::interactions(&args.input, args.ramp_end_s)?;
     super::output_dir(&args.out)?;
-    extract::write(&args.out, &interactions)?;
+    data::write(&args.out, &interactions)?;
     let rows: usize = interactions.iter().map(|i| i.samples.len()).sum();
     super::emit(&format!("{} interactions, {rows} rows -> {}\n", interactions.len(), args.out.display()))
 }

@@ -6,6 +6,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context, Result};
 use clap::Args;
 
+use mrldm::service::config::Overrides;
 use mrldm::service::record::RecordMode;
 use mrldm::service::{server, ServiceConfig};
 use mrldm_ipc::WaitMode;
@@ -46,25 +47,17 @@ pub struct ServeArgs {
 
 /// Reads the configuration with the command line's overrides applied.
 pub fn load_config(args: &ServeArgs) -> Result<ServiceConfig> {
-    let text = match &args.config {
-        Some(path) => std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
-        None => String::new(),
+    let (text, what) = match &args.config {
+        Some(path) => (
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+            path.display().to_string(),
+        ),
+        None => (String::new(), "the configuration".to_string()),
     };
-    let mut table: toml::Table = toml::from_str(&text).context("parsing the configuration")?;
-    if let Some(p) = &args.prefix {
-        table.insert("prefix".into(), p.clone().into());
-    }
-    if let Some(w) = args.wait_mode {
-        table.insert("wait_mode".into(), w.name().into());
-    }
-    if let Some(c) = args.capacity {
-        table.insert("capacity".into(), i64::try_from(c).unwrap_or(i64::MAX).into());
-    }
-    if let Some(s) = args.seed {
-        table.insert("seed".into(), i64::try_from(s).context("--seed must fit in a signed 64-bit integer")?.into());
-    }
-    let what = args.config.as_ref().map_or("the configuration".to_string(), |p| p.display().to_string());
-    let mut config = ServiceConfig::from_toml(&toml::to_string(&table)?).with_context(|| format!("in {what}"))?;
+    let mut config = ServiceConfig::from_toml(&text).with_context(|| format!("in {what}"))?;
+    let overrides =
+        Overrides { prefix: args.prefix.clone(), wait_mode: args.wait_mode, capacity: args.capacity, seed: args.seed };
+    config.apply(&overrides).context("on the command line")?;
     config.echo = args.echo;
     config.record = args.record.clone();
     let budget_bytes = args.record_buffer_mib.saturating_mul(1 << 20);

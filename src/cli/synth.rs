@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use mrldm::calibrate::{extract, synth};
+use mrldm::calibrate::{data, synth};
 use mrldm::profile::Profile;
 
 #[derive(Debug, Args)]
@@ -42,7 +42,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         bail!("--noise {}: must be finite and >= 0", args.noise);
     }
     let profiles = match &args.params {
-        Some(path) => vec![Profile { mrldm: super::evaluate::read_params(path)?.0, ..Profile::default() }],
+        Some(path) => vec![Profile { mrldm: mrldm::calibrate::params::read(path)?.0, ..Profile::default() }],
         None => args
             .profile
             .iter()
@@ -67,7 +67,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         w.flush()?;
     }
     let data: Vec<_> = generated.into_iter().map(|(it, _)| it).collect();
-    extract::write(&args.out, &data)?;
+    data::write(&args.out, &data)?;
     let rows: usize = data.iter().map(|i| i.samples.len()).sum();
     super::emit(&format!("{} interactions, {rows} rows -> {}\n", data.len(), args.out.display()))
 }

@@ -35,6 +35,130 @@ pub enum ProfileError {
     Dynamics(#[from] DynamicsError),
 }
 
+/// One `[[profile]]` table of a configuration file: a name, the built-in
+/// profile it starts from (`default` when absent) and the fields it
+/// overrides, table by table.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileEntry {
+    /// The profile's name.
+    pub name: String,
+    /// The built-in profile to start from.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base: Option<String>,
+    /// Overrides of [`Profile::mrldm`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mrldm: Option<toml::Table>,
+    /// Overrides of [`Profile::mr_idm`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mr_idm: Option<toml::Table>,
+    /// Overrides of [`Profile::execution`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub execution: Option<toml::Table>,
+}
+
+/// Why a `[[profile]]` table was refused; each names the profile.
+#[derive(Debug, thiserror::Error)]
+pub enum ProfileSpecError {
+    /// Two tables share a name.
+    #[error("profile.name: {0:?} is defined twice")]
+    Duplicate(String),
+    /// The base is not a built-in profile.
+    #[error("profile.base: {base:?} of profile {name:?} is not built in (use one of {})", BUILTIN.join(", "))]
+    UnknownBase {
+        /// The profile.
+        name: String,
+        /// Its base.
+        base: String,
+    },
+    /// A field is unknown or of the wrong type.
+    #[error("profile {name:?}: {source}")]
+    Field {
+        /// The profile.
+        name: String,
+        /// The TOML decoder's error.
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// A parameter is outside its domain.
+    #[error("profile {name:?}: {source}")]
+    Invalid {
+        /// The profile.
+        name: String,
+        /// Which parameter and why.
+        #[source]
+        source: ProfileError,
+    },
+}
+
+/// Merges `over` into `base`, table by table (values in `over` win).
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+impl ProfileEntry {
+    /// The entry that reproduces `profile` exactly under `name` (every field
+    /// written out), for writing an effective configuration.
+    pub fn of(name: &str, profile: &Profile) -> Self {
+        let table = |v: Result<toml::Table, toml::ser::Error>| v.ok();
+        Self {
+            name: name.into(),
+            base: None,
+            mrldm: table(toml::Table::try_from(profile.mrldm)),
+            mr_idm: table(toml::Table::try_from(profile.mr_idm)),
+            execution: table(toml::Table::try_from(profile.execution)),
+        }
+    }
+
+    /// The validated profile: the base with the overrides applied.
+    pub fn resolve(&self) -> Result<Profile, ProfileSpecError> {
+        let base_name = self.base.as_deref().unwrap_or("default");
+        let unknown = || ProfileSpecError::UnknownBase { name: self.name.clone(), base: base_name.into() };
+        let base = Profile::builtin(base_name).ok_or_else(unknown)?;
+        let field = |e| ProfileSpecError::Field { name: self.name.clone(), source: Box::new(e) };
+        let section = |mut table: toml::Table, over: &Option<toml::Table>| {
+            if let Some(over) = over {
+                merge(&mut table, over.clone());
+            }
+            table
+        };
+        // A parameter struct always serialises to a table.
+        let as_table = |v: Result<toml::Table, toml::ser::Error>| v.unwrap_or_default();
+        let profile = Profile {
+            mrldm: section(as_table(toml::Table::try_from(base.mrldm)), &self.mrldm).try_into().map_err(field)?,
+            mr_idm: section(as_table(toml::Table::try_from(base.mr_idm)), &self.mr_idm).try_into().map_err(field)?,
+            execution: section(as_table(toml::Table::try_from(base.execution)), &self.execution)
+                .try_into()
+                .map_err(field)?,
+        };
+        profile.prepare().map_err(|source| ProfileSpecError::Invalid { name: self.name.clone(), source })?;
+        Ok(profile)
+    }
+}
+
+/// The profiles of a configuration's `[[profile]]` tables, by index, with
+/// names; the built-ins, in [`BUILTIN`] order, when there are none.
+pub fn resolve_all(entries: &[ProfileEntry]) -> Result<Vec<(String, Profile)>, ProfileSpecError> {
+    if entries.is_empty() {
+        return Ok(BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?))).collect());
+    }
+    let mut out: Vec<(String, Profile)> = Vec::with_capacity(entries.len());
+    for entry in entries {
+        if out.iter().any(|(n, _)| *n == entry.name) {
+            return Err(ProfileSpecError::Duplicate(entry.name.clone()));
+        }
+        out.push((entry.name.clone(), entry.resolve()?));
+    }
+    Ok(out)
+}
+
 /// The names of the built-in profiles, in a fixed order.
 pub const BUILTIN: [&str; 5] = ["default", "polite", "cooperative", "aggressive", "passive"];
 
@@ -85,5 +209,44 @@ mod tests {
         p.prepare().unwrap();
         let bad: Profile = toml::from_str("[mr_idm.idm]\nb_mps2 = -1.0\n").unwrap();
         assert!(bad.prepare().unwrap_err().to_string().contains("b_mps2"));
+    }
+
+    #[test]
+    fn an_entry_starts_from_its_base_and_overrides_fields() {
+        let entry: ProfileEntry =
+            toml::from_str("name = \"mine\"\nbase = \"polite\"\n[mrldm]\nbeta = 0.3\n[mr_idm.idm]\nv0_mps = 22.0\n")
+                .unwrap();
+        let p = entry.resolve().unwrap();
+        assert_eq!(p.mrldm.phi1, 1.2);
+        assert_eq!(p.mrldm.beta, 0.3);
+        assert_eq!(p.mr_idm.idm.v0_mps, 22.0);
+        assert_eq!(p.mr_idm.idm.s0_m, 2.0);
+    }
+
+    #[test]
+    fn an_entry_written_out_resolves_to_the_same_profile() {
+        for name in BUILTIN {
+            let p = Profile::builtin(name).unwrap();
+            let entry = ProfileEntry::of(name, &p);
+            let text = toml::to_string(&entry).unwrap();
+            let back: ProfileEntry = toml::from_str(&text).unwrap();
+            assert_eq!(back.resolve().unwrap(), p, "{text}");
+        }
+    }
+
+    #[test]
+    fn entry_errors_name_the_profile_and_the_field() {
+        for (text, needle) in [
+            ("name = \"x\"\n[mrldm]\nphi1 = 0.5", "phi1"),
+            ("name = \"x\"\n[mrldm]\nphi99 = 2", "phi99"),
+            ("name = \"x\"\nbase = \"rude\"", "rude"),
+        ] {
+            let entry: ProfileEntry = toml::from_str(text).unwrap();
+            let err = entry.resolve().unwrap_err().to_string();
+            assert!(err.contains(needle) && err.contains("\"x\""), "{text}: {err}");
+        }
+        let twice = vec![ProfileEntry { name: "a".into(), ..Default::default() }; 2];
+        assert!(resolve_all(&twice).unwrap_err().to_string().contains("twice"));
+        assert_eq!(resolve_all(&[]).unwrap().len(), BUILTIN.len());
     }
 }

@@ -149,7 +149,7 @@ impl Executor {
     /// happens). Entering do nothing from another decision captures the
     /// preserved parameters; entering any other decision drops them.
     pub fn acceleration(&self, state: &mut ExecutionState, action: LagAction, input: &FollowingInput) -> f64 {
-        let leader = input.leader.map(|l| (l.gap_m, l.v_mps));
+        let leader = input.leader;
         let a = match action {
             LagAction::YieldBehind => self.mr_idm.acceleration_with(&self.mr_idm.idm, input),
             LagAction::YieldAhead | LagAction::Block => {

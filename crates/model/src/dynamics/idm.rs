@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::{CarFollowing, DynamicsError, FollowingInput};
+use crate::dynamics::{CarFollowing, DynamicsError, FollowingInput, LeaderGap};
 
 /// Smallest gap the interaction term divides by, m: a gap at or below zero
 /// (touching or overlapping) still gives a finite, maximal braking demand.
@@ -95,9 +95,9 @@ impl IdmParams {
     /// IDM acceleration behind a leader `gap_m` ahead (bumper to bumper) at
     /// `v_lead_mps`, or on a free road. Bounded below by `-b_max`.
     #[inline]
-    pub fn acceleration(&self, v_mps: f64, leader: Option<(f64, f64)>) -> f64 {
+    pub fn acceleration(&self, v_mps: f64, leader: Option<LeaderGap>) -> f64 {
         let interaction = match leader {
-            Some((gap_m, v_lead_mps)) => {
+            Some(LeaderGap { gap_m, v_mps: v_lead_mps }) => {
                 let ratio = self.desired_gap(v_mps, v_mps - v_lead_mps) / gap_m.max(GAP_FLOOR_M);
                 ratio * ratio
             }
@@ -119,7 +119,7 @@ pub struct Idm(pub IdmParams);
 
 impl CarFollowing for Idm {
     fn acceleration(&self, input: &FollowingInput) -> f64 {
-        self.0.acceleration(input.v_mps, input.leader.map(|l| (l.gap_m, l.v_mps)))
+        self.0.acceleration(input.v_mps, input.leader)
     }
 }
 
@@ -147,10 +147,10 @@ mod tests {
         let p = IdmParams::default();
         for v in [5.0, 15.0, 25.0] {
             let gap = p.equilibrium_gap(v);
-            let a = p.acceleration(v, Some((gap, v)));
+            let a = p.acceleration(v, Some(LeaderGap::new(gap, v)));
             assert!(a.abs() < 1e-12, "v={v}: a={a}");
-            assert!(p.acceleration(v, Some((gap * 1.1, v))) > 0.0);
-            assert!(p.acceleration(v, Some((gap * 0.9, v))) < 0.0);
+            assert!(p.acceleration(v, Some(LeaderGap::new(gap * 1.1, v))) > 0.0);
+            assert!(p.acceleration(v, Some(LeaderGap::new(gap * 0.9, v))) < 0.0);
         }
     }
 
@@ -160,7 +160,7 @@ mod tests {
         let (mut s, mut v) = (0.0, 20.0);
         let (mut sl, vl) = (40.0, 20.0);
         for _ in 0..20_000 {
-            let a = p.acceleration(v, Some((sl - 5.0 - s, vl)));
+            let a = p.acceleration(v, Some(LeaderGap::new(sl - 5.0 - s, vl)));
             (s, v) = integrate(s, v, a, 0.05);
             sl += vl * 0.05;
         }
@@ -175,7 +175,7 @@ mod tests {
         assert!(p.desired_gap(30.0, -30.0) >= p.s0_m);
         assert!(p.desired_gap(-5.0, 0.0) == p.s0_m);
         for gap in [0.0, -3.0, 1e-300] {
-            let a = p.acceleration(20.0, Some((gap, 0.0)));
+            let a = p.acceleration(20.0, Some(LeaderGap::new(gap, 0.0)));
             assert_eq!(a, -p.b_max_mps2);
         }
         assert_eq!(p.acceleration(0.0, None), p.a_mps2);

@@ -2,7 +2,7 @@
 //! that takes it there, a safety-based gap acceptance, and a smooth lateral
 //! motion. Used by the scripted scenes and the mock host.
 
-use crate::dynamics::IdmParams;
+use crate::dynamics::{IdmParams, LeaderGap};
 
 /// The gap-acceptance rule (a MOBIL-style safety criterion): the merger takes
 /// the gap when the gaps to its new leader and new follower are at least
@@ -22,12 +22,13 @@ impl GapAcceptance {
     /// `lead`: gap from the merger's front to the new leader's rear and the
     /// leader's speed; `follower`: gap from the follower's front to the
     /// merger's rear and the follower's speed (None: no such vehicle).
-    pub fn accepts(&self, merger_v_mps: f64, lead: Option<(f64, f64)>, follower: Option<(f64, f64)>) -> bool {
-        let own_ok = lead.is_none_or(|(gap, _)| gap >= self.merger.s0_m)
+    pub fn accepts(&self, merger_v_mps: f64, lead: Option<LeaderGap>, follower: Option<LeaderGap>) -> bool {
+        let own_ok = lead.is_none_or(|l| l.gap_m >= self.merger.s0_m)
             && self.merger.acceleration(merger_v_mps, lead) >= -self.safe_decel_mps2;
-        let follower_ok = follower.is_none_or(|(gap, v)| {
-            gap >= self.follower.s0_m
-                && self.follower.acceleration(v, Some((gap, merger_v_mps))) >= -self.safe_decel_mps2
+        let follower_ok = follower.is_none_or(|f| {
+            f.gap_m >= self.follower.s0_m
+                && self.follower.acceleration(f.v_mps, Some(LeaderGap::new(f.gap_m, merger_v_mps)))
+                    >= -self.safe_decel_mps2
         });
         own_ok && follower_ok
     }
@@ -156,11 +157,12 @@ mod tests {
     #[test]
     fn accepts_wide_gaps_and_refuses_tight_ones() {
         let r = rule();
-        assert!(r.accepts(25.0, Some((80.0, 25.0)), Some((60.0, 25.0))));
+        let at = |gap, v| Some(LeaderGap::new(gap, v));
+        assert!(r.accepts(25.0, at(80.0, 25.0), at(60.0, 25.0)));
         assert!(r.accepts(25.0, None, None));
-        assert!(!r.accepts(25.0, Some((1.0, 25.0)), None));
-        assert!(!r.accepts(20.0, None, Some((5.0, 30.0))), "a fast follower close behind");
-        assert!(!r.accepts(25.0, None, Some((-2.0, 25.0))), "overlapping");
+        assert!(!r.accepts(25.0, at(1.0, 25.0), None));
+        assert!(!r.accepts(20.0, None, at(5.0, 30.0)), "a fast follower close behind");
+        assert!(!r.accepts(25.0, None, at(-2.0, 25.0)), "overlapping");
     }
 
     #[test]

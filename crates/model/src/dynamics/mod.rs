@@ -7,11 +7,13 @@
 pub mod execution;
 pub mod idm;
 pub mod lane_change;
+pub mod merger;
 pub mod mr_idm;
 
 pub use execution::{ExecutionParams, ExecutionState, Executor};
 pub use idm::{integrate, Idm, IdmParams};
 pub use lane_change::{lateral_progress, Gap, GapAcceptance, GapSeeking};
+pub use merger::{ramp_end_accel, Body, MergerDriver, MergerSituation, Urgency};
 pub use mr_idm::{MrIdm, MrIdmParams};
 
 use thiserror::Error;
@@ -31,13 +33,22 @@ pub enum DynamicsError {
     },
 }
 
-/// The vehicle directly ahead in the follower's lane.
+/// The vehicle directly ahead in the follower's lane, as car-following
+/// sees it (also a follower behind a merger: the gap from its front to the
+/// merger's rear, and its speed).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LeaderGap {
     /// Bumper-to-bumper gap: leader's rear minus follower's front, m.
     pub gap_m: f64,
     /// Leader's speed, m/s.
     pub v_mps: f64,
+}
+
+impl LeaderGap {
+    /// A leader `gap_m` ahead at `v_mps`.
+    pub const fn new(gap_m: f64, v_mps: f64) -> Self {
+        Self { gap_m, v_mps }
+    }
 }
 
 /// A merging vehicle as the lag's car-following sees it.

@@ -72,7 +72,7 @@ impl MrIdmParams {
     /// behaviour may have adjusted them).
     #[inline]
     pub fn acceleration_with(&self, idm: &IdmParams, input: &FollowingInput) -> f64 {
-        let lead = idm.acceleration(input.v_mps, input.leader.map(|l| (l.gap_m, l.v_mps)));
+        let lead = idm.acceleration(input.v_mps, input.leader);
         let Some(m) = input.merger else {
             return lead;
         };
@@ -120,7 +120,7 @@ mod tests {
         let p = MrIdmParams::default();
         let lead = Some(LeaderGap { gap_m: 40.0, v_mps: 20.0 });
         let plain = FollowingInput { v_mps: 22.0, leader: lead, merger: None };
-        let idm = p.idm.acceleration(22.0, Some((40.0, 20.0)));
+        let idm = p.idm.acceleration(22.0, Some(LeaderGap::new(40.0, 20.0)));
         assert_eq!(MrIdm(p).acceleration(&plain), idm);
         let far = FollowingInput { merger: Some(merger(10.0, 10.0, 1e4)), ..plain };
         assert_eq!(MrIdm(p).acceleration(&far), idm);

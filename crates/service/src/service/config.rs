@@ -2,11 +2,11 @@
 
 use std::time::Duration;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use mrldm_ipc::WaitMode;
 
-use mrldm_model::profile::{Profile, ProfileError, BUILTIN};
+use mrldm_model::profile::{self, Profile, ProfileEntry, ProfileSpecError, BUILTIN};
 
 /// Most agents a service may be configured for.
 pub const MAX_CAPACITY: usize = 65_536;
@@ -15,8 +15,8 @@ pub const MAX_CAPACITY: usize = 65_536;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// Not valid TOML, an unknown field, or a value of the wrong type.
-    #[error("{0}")]
-    Parse(String),
+    #[error(transparent)]
+    Parse(Box<toml::de::Error>),
     /// A value outside its domain.
     #[error("{field}: {message}")]
     Invalid {
@@ -25,38 +25,24 @@ pub enum ConfigError {
         /// What is wrong and what to do.
         message: String,
     },
-    /// A profile's parameters.
-    #[error("profile {name:?}: {source}")]
-    Profile {
-        /// The profile's name.
-        name: String,
-        /// Its error.
-        source: ProfileError,
-    },
+    /// A `[[profile]]` table.
+    #[error(transparent)]
+    Profile(#[from] ProfileSpecError),
 }
 
-/// One `[[profile]]` table as written in the file.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ProfileEntry {
-    name: String,
-    /// A built-in profile to start from (default: `default`).
-    #[serde(default)]
-    base: Option<String>,
-    #[serde(default)]
-    mrldm: Option<toml::Table>,
-    #[serde(default)]
-    mr_idm: Option<toml::Table>,
-    #[serde(default)]
-    execution: Option<toml::Table>,
+impl From<toml::de::Error> for ConfigError {
+    fn from(e: toml::de::Error) -> Self {
+        ConfigError::Parse(Box::new(e))
+    }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+/// The file as written: every field optional.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 struct RawConfig {
     prefix: String,
     capacity: usize,
-    wait_mode: String,
+    wait_mode: WaitMode,
     hybrid_spin_us: u64,
     seed: u64,
     log_interval_s: f64,
@@ -69,7 +55,7 @@ impl Default for RawConfig {
         Self {
             prefix: "mrldm".into(),
             capacity: 1024,
-            wait_mode: "spin".into(),
+            wait_mode: WaitMode::Spin,
             hybrid_spin_us: 200,
             seed: 0,
             log_interval_s: 10.0,
@@ -79,7 +65,7 @@ impl Default for RawConfig {
 }
 
 /// A validated service configuration.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ServiceConfig {
     /// The iceoryx2 prefix hosts connect to.
     pub prefix: String,
@@ -102,13 +88,38 @@ pub struct ServiceConfig {
     pub record: Option<std::path::PathBuf>,
     /// What the recorder does when its writer falls behind.
     pub record_mode: crate::service::record::RecordMode,
-    /// The configuration's text, as recorded in a recording's header.
-    pub text: String,
+}
+
+/// Values that replace the configuration file's (the command line's
+/// `--prefix`, `--wait-mode`, `--capacity`, `--seed`); validated like the
+/// file's.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    /// The prefix.
+    pub prefix: Option<String>,
+    /// The wait mode.
+    pub wait_mode: Option<WaitMode>,
+    /// The capacity.
+    pub capacity: Option<usize>,
+    /// The seed.
+    pub seed: Option<u64>,
 }
 
 impl Default for ServiceConfig {
     fn default() -> Self {
-        Self::from_toml("").expect("the built-in configuration is valid")
+        let raw = RawConfig::default();
+        Self {
+            prefix: raw.prefix,
+            capacity: raw.capacity,
+            wait_mode: raw.wait_mode,
+            hybrid_spin: Duration::from_micros(raw.hybrid_spin_us),
+            seed: raw.seed,
+            log_interval: Duration::from_secs_f64(raw.log_interval_s),
+            profiles: BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?))).collect(),
+            echo: false,
+            record: None,
+            record_mode: Default::default(),
+        }
     }
 }
 
@@ -116,75 +127,78 @@ fn invalid(field: &str, message: impl Into<String>) -> ConfigError {
     ConfigError::Invalid { field: field.into(), message: message.into() }
 }
 
-/// Merges `over` into `base`, table by table (values in `over` win).
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
+fn check_prefix(prefix: &str) -> Result<(), ConfigError> {
+    mrldm_ipc::channels::config_for_prefix(prefix).map(|_| ()).map_err(|e| invalid("prefix", e.to_string()))
+}
+
+fn check_capacity(capacity: usize) -> Result<(), ConfigError> {
+    if capacity == 0 || capacity > MAX_CAPACITY {
+        return Err(invalid("capacity", format!("{capacity} is not in 1..={MAX_CAPACITY}")));
     }
+    Ok(())
 }
 
 impl ServiceConfig {
     /// Parses and validates a configuration file's text.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let raw: RawConfig = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        mrldm_ipc::channels::config_for_prefix(&raw.prefix).map_err(|e| invalid("prefix", e.to_string()))?;
-        if raw.capacity == 0 || raw.capacity > MAX_CAPACITY {
-            return Err(invalid("capacity", format!("{} is not in 1..={MAX_CAPACITY}", raw.capacity)));
-        }
-        let wait_mode: WaitMode =
-            raw.wait_mode.parse().map_err(|e: mrldm_ipc::IpcError| invalid("wait_mode", e.to_string()))?;
+        let raw: RawConfig = toml::from_str(text)?;
+        check_prefix(&raw.prefix)?;
+        check_capacity(raw.capacity)?;
         if raw.hybrid_spin_us > 1_000_000 {
             return Err(invalid("hybrid_spin_us", "must be at most 1000000"));
         }
         if !(raw.log_interval_s > 0.0 && raw.log_interval_s <= 86_400.0) {
             return Err(invalid("log_interval_s", "must be in (0, 86400] s"));
         }
-        let mut profiles = Vec::new();
-        if raw.profiles.is_empty() {
-            for name in BUILTIN {
-                profiles.push((name.to_string(), Profile::builtin(name).expect("built in")));
-            }
-        }
-        for entry in raw.profiles {
-            if profiles.iter().any(|(n, _)| *n == entry.name) {
-                return Err(invalid("profile.name", format!("{:?} is defined twice", entry.name)));
-            }
-            let base_name = entry.base.as_deref().unwrap_or("default");
-            let base = Profile::builtin(base_name).ok_or_else(|| {
-                invalid("profile.base", format!("{base_name:?} is not built in (use one of {})", BUILTIN.join(", ")))
-            })?;
-            let mut table = toml::Table::try_from(base).map_err(|e| ConfigError::Parse(e.to_string()))?;
-            for (key, over) in [("mrldm", entry.mrldm), ("mr_idm", entry.mr_idm), ("execution", entry.execution)] {
-                if let Some(over) = over {
-                    let mut wrapped = toml::Table::new();
-                    wrapped.insert(key.to_string(), toml::Value::Table(over));
-                    merge(&mut table, wrapped);
-                }
-            }
-            let profile: Profile = toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| invalid(&format!("profile {:?}", entry.name), e.to_string()))?;
-            profile.prepare().map_err(|source| ConfigError::Profile { name: entry.name.clone(), source })?;
-            profiles.push((entry.name, profile));
-        }
         Ok(Self {
             prefix: raw.prefix,
             capacity: raw.capacity,
-            wait_mode,
+            wait_mode: raw.wait_mode,
             hybrid_spin: Duration::from_micros(raw.hybrid_spin_us),
             seed: raw.seed,
             log_interval: Duration::from_secs_f64(raw.log_interval_s),
-            profiles,
-            echo: false,
-            record: None,
-            record_mode: Default::default(),
-            text: text.to_string(),
+            profiles: profile::resolve_all(&raw.profiles)?,
+            ..Self::default()
         })
+    }
+
+    /// Replaces the fields `overrides` sets, validating them as the file's.
+    pub fn apply(&mut self, overrides: &Overrides) -> Result<(), ConfigError> {
+        if let Some(prefix) = &overrides.prefix {
+            check_prefix(prefix)?;
+            self.prefix = prefix.clone();
+        }
+        if let Some(capacity) = overrides.capacity {
+            check_capacity(capacity)?;
+            self.capacity = capacity;
+        }
+        if let Some(w) = overrides.wait_mode {
+            self.wait_mode = w;
+        }
+        if let Some(s) = overrides.seed {
+            if i64::try_from(s).is_err() {
+                // A configuration file (and so a recording) cannot hold it.
+                return Err(invalid("seed", format!("{s} is above {} (TOML integers are signed)", i64::MAX)));
+            }
+            self.seed = s;
+        }
+        Ok(())
+    }
+
+    /// The effective configuration as a file: [`ServiceConfig::from_toml`]
+    /// of it gives this configuration back (every profile written out in
+    /// full). A recording carries it, so a replay runs what was served.
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        let raw = RawConfig {
+            prefix: self.prefix.clone(),
+            capacity: self.capacity,
+            wait_mode: self.wait_mode,
+            hybrid_spin_us: self.hybrid_spin.as_micros().try_into().unwrap_or(u64::MAX),
+            seed: self.seed,
+            log_interval_s: self.log_interval.as_secs_f64(),
+            profiles: self.profiles.iter().map(|(n, p)| ProfileEntry::of(n, p)).collect(),
+        };
+        toml::to_string(&raw).map_err(|e| invalid("configuration", e.to_string()))
     }
 }
 
@@ -231,6 +245,39 @@ mod tests {
             let err = ServiceConfig::from_toml(text).unwrap_err().to_string();
             assert!(err.contains(needle), "{text}: {err}");
         }
+    }
+
+    #[test]
+    fn the_effective_configuration_reads_back_as_itself() {
+        let mut c = ServiceConfig::from_toml(
+            "capacity = 64\nseed = 9\nhybrid_spin_us = 50\n[[profile]]\nname = \"mine\"\nbase = \"polite\"\n[profile.mrldm]\nbeta = 0.3\n",
+        )
+        .unwrap();
+        let seed = i64::MAX as u64;
+        c.apply(&Overrides { prefix: Some("other".into()), seed: Some(seed), ..Default::default() }).unwrap();
+        let text = c.to_toml().unwrap();
+        let back = ServiceConfig::from_toml(&text).unwrap();
+        assert_eq!(back, c, "{text}");
+        assert_eq!(back.seed, seed);
+        let d = ServiceConfig::default();
+        assert_eq!(ServiceConfig::from_toml(&d.to_toml().unwrap()).unwrap(), d);
+    }
+
+    #[test]
+    fn overrides_are_validated_like_the_file() {
+        let mut c = ServiceConfig::default();
+        let bad = [
+            Overrides { capacity: Some(0), ..Default::default() },
+            Overrides { capacity: Some(MAX_CAPACITY + 1), ..Default::default() },
+            Overrides { prefix: Some("a/b".into()), ..Default::default() },
+            Overrides { seed: Some(u64::MAX), ..Default::default() },
+        ];
+        for o in bad {
+            assert!(c.apply(&o).is_err(), "{o:?}");
+        }
+        assert_eq!(c, ServiceConfig::default(), "a refused override changes nothing");
+        c.apply(&Overrides { wait_mode: Some(WaitMode::Event), capacity: Some(8), ..Default::default() }).unwrap();
+        assert_eq!((c.wait_mode, c.capacity), (WaitMode::Event, 8));
     }
 }
 

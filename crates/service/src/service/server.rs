@@ -5,8 +5,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use mrldm_ipc::channels::{self, Channels};
-use mrldm_ipc::{AgentStatus, SnapshotStatus, TransportError, WaitMode};
+use mrldm_ipc::channels;
+use mrldm_ipc::{AgentStatus, EndpointOptions, ServiceEndpoint, SnapshotStatus, TransportError};
 use tracing::{info, warn};
 
 use crate::service::stepper::StepFaults;
@@ -19,8 +19,6 @@ const CLEANUP_INTERVAL: Duration = Duration::from_millis(250);
 const SIGNAL_CHECK_INTERVAL: Duration = Duration::from_millis(1);
 /// How long an event-mode wait sleeps before looking at the stop flag.
 const EVENT_WAIT: Duration = Duration::from_millis(50);
-/// How long a hybrid-mode sleep lasts.
-const HYBRID_SLEEP: Duration = Duration::from_micros(50);
 /// At most one fault log line per kind per this interval.
 const FAULT_LOG_INTERVAL: Duration = Duration::from_secs(1);
 
@@ -39,6 +37,9 @@ pub enum ServeError {
     /// The recording could not be started.
     #[error(transparent)]
     Record(#[from] crate::service::record::RecordError),
+    /// The configuration could not be written into the recording.
+    #[error(transparent)]
+    Config(#[from] crate::service::ConfigError),
 }
 
 /// What a service run did, reported when it stops.
@@ -194,32 +195,15 @@ impl Housekeeping {
 pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
     let mut summary = ServeSummary::default();
     {
-        // Creating the node removes the nodes of crashed processes (an
-        // earlier service, a host); count them first to say so.
-        let dead = channels::count_dead_nodes(&config.prefix)?;
-        let node = channels::node(&config.prefix, "mrldm-serve")?;
-        let cleaned = channels::cleanup_dead_nodes(&node) + dead as u64;
+        // Opening the endpoint removes what crashed processes (an earlier
+        // service, a host) left under the prefix.
+        let options =
+            EndpointOptions { capacity: config.capacity, wait: config.wait_mode, hybrid_spin: config.hybrid_spin };
+        let (mut endpoint, cleaned) = ServiceEndpoint::open(&config.prefix, options)?;
         if cleaned > 0 {
             info!(cleaned, "removed stale resources of crashed processes under this prefix");
         }
         summary.dead_nodes_cleaned += cleaned;
-        let channels = Channels::open(&node)?;
-        let subscriber = channels
-            .snapshot
-            .subscriber_builder()
-            .create()
-            .map_err(TransportError::while_("creating the snapshot subscriber"))?;
-        let publisher = channels
-            .response
-            .publisher_builder()
-            .initial_max_slice_len(config.capacity)
-            .create()
-            .map_err(TransportError::while_("creating the response publisher"))?;
-        let notifier = channels::notifier(&channels.response_event)?;
-        let listener = match config.wait_mode {
-            WaitMode::Event => Some(channels::listener(&channels.snapshot_event)?),
-            _ => None,
-        };
         let mut stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
         let names: Vec<&str> = config.profiles.iter().map(|(n, _)| n.as_str()).collect();
         info!(
@@ -240,7 +224,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     format_version: crate::service::record::FORMAT_VERSION,
                     mrldm_version: env!("CARGO_PKG_VERSION").into(),
                     iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
-                    config_toml: config.text.clone(),
+                    config_toml: config.to_toml()?,
                     seed: config.seed,
                     echo: config.echo,
                     lossy: false,
@@ -252,7 +236,6 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
         };
         let mut compute = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds");
         let mut faults = FaultLog::default();
-        let mut last_message = Instant::now();
         let mut last_flush = Instant::now();
         let mut last_stats = Instant::now();
         let mut steps_since_stats = 0u64;
@@ -269,63 +252,39 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                 }
             }
             // The newest waiting snapshot; older ones were given up by their host.
-            let mut latest = None;
-            loop {
-                match subscriber.receive() {
-                    Ok(Some(sample)) => {
-                        if latest.replace(sample).is_some() {
-                            summary.skipped += 1;
-                        }
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        if transport_warning.ready() {
-                            warn!(error = ?e, "receiving a snapshot failed");
-                        }
-                        break;
-                    }
+            let received = endpoint.receive_latest();
+            summary.skipped += received.skipped;
+            if let Some(e) = received.error {
+                if transport_warning.ready() {
+                    warn!(error = %e, "receiving a snapshot failed");
                 }
             }
-            if let Some(sample) = latest {
+            if let Some(snapshot) = received.snapshot {
                 let started = Instant::now();
-                if hosts.several(sample.user_header().session) {
+                let (input, agents) = (snapshot.header(), snapshot.agents());
+                if hosts.several(input.session) {
                     warn!(
                         prefix = %config.prefix,
                         "several hosts are using this prefix: their sessions alternate, and each one resets the \
                          other's agents; give each host its own prefix"
                     );
                 }
-                let (mut header, commands, step_faults) = if config.echo {
-                    stepper.echo(sample.user_header(), sample.payload())
-                } else {
-                    stepper.step(sample.user_header(), sample.payload())
-                };
-                match publisher.loan_slice_uninit(commands.len()) {
-                    Ok(mut out) => {
-                        header.compute_ns = started.elapsed().as_nanos() as u64;
-                        if let Some(r) = recorder.as_mut() {
-                            r.record(sample.user_header(), sample.payload(), &header, commands);
-                        }
-                        *out.user_header_mut() = header;
-                        if let Err(e) = out.write_from_slice(commands).send() {
-                            if transport_warning.ready() {
-                                warn!(error = ?e, "sending a response failed");
-                            }
-                        }
-                        let _ = notifier.notify();
-                        let _ = compute.record(header.compute_ns.max(1));
-                    }
-                    Err(e) => {
-                        if transport_warning.ready() {
-                            warn!(error = ?e, "loaning a response failed");
-                        }
+                let (mut header, commands, step_faults) =
+                    if config.echo { stepper.echo(input, agents) } else { stepper.step(input, agents) };
+                header.compute_ns = started.elapsed().as_nanos() as u64;
+                if let Some(r) = recorder.as_mut() {
+                    r.record(input, agents, &header, commands);
+                }
+                if let Err(e) = endpoint.respond(&header, commands) {
+                    if transport_warning.ready() {
+                        warn!(error = %e, "sending a response failed");
                     }
                 }
-                drop(sample);
+                let _ = compute.record(header.compute_ns.max(1));
+                drop(snapshot);
                 summary.steps += 1;
                 steps_since_stats += 1;
                 faults.add(&step_faults);
-                last_message = Instant::now();
                 continue;
             }
 
@@ -350,19 +309,13 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                 last_stats = now;
                 steps_since_stats = 0;
             }
-            match (config.wait_mode, &listener) {
-                // A signal or a notification woke the wait: the loop looks at
-                // the stop flags and the subscriber either way.
-                (WaitMode::Event, Some(l)) => {
-                    if let Err(e) = channels::wait_for_event(l, EVENT_WAIT) {
-                        if transport_warning.ready() {
-                            warn!(error = %e, "waiting on the snapshot event failed");
-                        }
-                        std::thread::sleep(EVENT_WAIT);
-                    }
+            // A notification, a signal or the timeout: the loop looks at the
+            // stop flags and the snapshots either way.
+            if let Err(e) = endpoint.wait(EVENT_WAIT) {
+                if transport_warning.ready() {
+                    warn!(error = %e, "waiting for a snapshot failed");
                 }
-                (WaitMode::Hybrid, _) if now - last_message >= config.hybrid_spin => std::thread::sleep(HYBRID_SLEEP),
-                _ => core::hint::spin_loop(),
+                std::thread::sleep(EVENT_WAIT);
             }
         }
         faults.flush(true);
@@ -390,10 +343,9 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                 Err(e) => warn!(error = %e, "recording failed"),
             }
         }
-        channels::cleanup_dead_nodes(&node);
+        endpoint.cleanup_dead_nodes();
         // Ports, services and the node are dropped here, in that order.
-        drop((subscriber, publisher, notifier, listener, channels));
-        drop(node);
+        drop(endpoint);
     }
     summary.prefix_released = channels::release_prefix(&config.prefix)?;
     if summary.prefix_released {

@@ -28,7 +28,7 @@ use mrldm_ipc::{
 };
 
 use crate::scene::{Road, Scene, NONE};
-use mrldm_model::dynamics::{ExecutionState, Executor, FollowingInput, IdmParams, LeaderGap, MergerView};
+use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, FollowingInput, IdmParams, MergerView};
 use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
 use mrldm_model::profile::{Profile, ProfileError};
 
@@ -153,6 +153,10 @@ fn decision_of(a: LagAction) -> Decision {
 
 fn kin(a: &AgentState) -> Kinematics {
     Kinematics { s: a.s_m, d: a.d_m, v: a.v_mps }
+}
+
+fn body(a: &AgentState) -> Body {
+    Body { s_m: a.s_m, d_m: a.d_m, v_mps: a.v_mps, length_m: a.length_m, width_m: a.width_m }
 }
 
 /// A lane's own fields are sound (its ramp target is checked against the
@@ -453,18 +457,15 @@ impl Stepper {
                 continue;
             };
             let rel = self.scene.relations(i);
-            let gap = |j: u32| {
-                let l = &agents[j as usize];
-                LeaderGap { gap_m: l.s_m - l.length_m - a.s_m, v_mps: l.v_mps }
-            };
-            let leader = (rel.leader != NONE).then(|| gap(rel.leader));
-            let following = idm.acceleration(a.v_mps, leader.map(|l| (l.gap_m, l.v_mps)));
+            let me = body(a);
+            let leader = (rel.leader != NONE).then(|| me.gap_to(&body(&agents[rel.leader as usize])));
+            let following = idm.acceleration(a.v_mps, leader);
             let remembered = (self.slot_of[i] != NONE).then(|| &self.slots[self.slot_of[i] as usize]);
             let merger_slot = if rel.merger == NONE { None } else { self.scene.slot(rel.merger as usize) };
             let (Some(merger_slot), false) = (merger_slot, a.agent_flags().contains(AgentFlags::MERGING)) else {
                 // Not a lag: car-following; a controlled merger also stops
                 // before the end of its ramp.
-                let ramp_stop = road.ramp_end(lane).map(|end| idm.acceleration(a.v_mps, Some((end - a.s_m, 0.0))));
+                let ramp_stop = road.ramp_end(lane).map(|end| ramp_end_accel(a.v_mps, end - a.s_m, idm.s0_m));
                 cmd.accel_mps2 = ramp_stop.map_or(following, |r| following.min(r));
                 if remembered.is_some_and(|r| r.merger != NO_MERGER) {
                     self.change[i] = Change::EndInteraction;
@@ -487,17 +488,8 @@ impl Stepper {
             let ramp_end_s = road.ramp_end(merger_slot).unwrap_or(f64::INFINITY);
             let game_leader = (rel.game_leader != NONE).then(|| &agents[rel.game_leader as usize]);
             let state = GameState { lag: kin(a), merger: kin(m), leader: game_leader.map(kin), ramp_end_s };
-            let input = FollowingInput {
-                v_mps: a.v_mps,
-                leader,
-                merger: Some(MergerView {
-                    gap_m: m.s_m - m.length_m - a.s_m,
-                    v_mps: m.v_mps,
-                    dy_m: (m.d_m - a.d_m).abs(),
-                    dx_ramp_m: (ramp_end_s - m.s_m).max(0.0),
-                    room_ahead_m: game_leader.map(|l| l.s_m - l.length_m - m.s_m),
-                }),
-            };
+            let view = MergerView::of(&me, &body(m), ramp_end_s, game_leader.map(body).as_ref());
+            let input = FollowingInput { v_mps: a.v_mps, leader, merger: Some(view) };
             cmd.merger_id = m.id;
             let decided = if advance {
                 lag_decision

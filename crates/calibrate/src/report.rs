@@ -3,11 +3,11 @@
 //! grouped by each lag's dominant ground-truth behaviour (the paper's
 //! Figure 6).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
-use crate::calibrate::fit::NAMES;
+use crate::fit::NAMES;
 
 /// One per-lag row: the nine parameters and the dominant label.
 #[derive(Debug, Clone, PartialEq)]
@@ -18,27 +18,49 @@ pub struct LagRow {
     pub dominant_label: String,
 }
 
-/// Why the report could not be written.
+/// Why a per-lag file could not be read or a plot drawn.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: {message}")]
-pub struct ReportError {
-    /// The file.
-    pub path: String,
-    /// Why.
-    pub message: String,
+pub enum ReportError {
+    /// Reading the CSV failed.
+    #[error("{}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The CSV reader's error.
+        #[source]
+        source: csv::Error,
+    },
+    /// A column is missing or a value is not a number.
+    #[error("{}: {message}", path.display())]
+    Content {
+        /// The file.
+        path: PathBuf,
+        /// Which column or line, and what is wrong.
+        message: String,
+    },
+    /// Drawing failed.
+    #[error("drawing {}: {source}", path.display())]
+    Draw {
+        /// The image.
+        path: PathBuf,
+        /// The plotting backend's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 /// Reads a `mrldm calibrate --per-lag` CSV.
 pub fn read_per_lag(path: &Path) -> Result<Vec<LagRow>, ReportError> {
-    let err = |m: String| ReportError { path: path.display().to_string(), message: m };
-    let mut r = csv::Reader::from_path(path).map_err(|e| err(e.to_string()))?;
-    let headers = r.headers().map_err(|e| err(e.to_string()))?.clone();
+    let err = |m: String| ReportError::Content { path: path.into(), message: m };
+    let read = |source| ReportError::Read { path: path.into(), source };
+    let mut r = csv::Reader::from_path(path).map_err(read)?;
+    let headers = r.headers().map_err(read)?.clone();
     let col = |n: &str| headers.iter().position(|h| h == n).ok_or_else(|| err(format!("no column {n:?}")));
     let cols: Vec<usize> = NAMES.iter().map(|n| col(n)).collect::<Result<_, _>>()?;
     let cl = col("dominant_label")?;
     let mut out = Vec::new();
     for (k, rec) in r.records().enumerate() {
-        let rec = rec.map_err(|e| err(e.to_string()))?;
+        let rec = rec.map_err(read)?;
         let mut values = [0.0; 9];
         for (v, &c) in values.iter_mut().zip(&cols) {
             *v = rec[c].parse().map_err(|_| err(format!("line {}: {:?} is not a number", k + 2, &rec[c])))?;
@@ -81,7 +103,7 @@ pub struct GlobalSummary {
     pub observations: usize,
     /// MAE and count per label.
     #[serde(default)]
-    pub per_label: std::collections::BTreeMap<String, crate::calibrate::objective::LabelScore>,
+    pub per_label: std::collections::BTreeMap<String, crate::objective::LabelScore>,
     /// Interactions.
     pub interactions: usize,
     /// Calibrated parameters.
@@ -162,9 +184,9 @@ const GROUPS: [&str; 3] = ["do_nothing", "yield_behind", "gap_closing"];
 
 /// Box plots of each parameter by dominant label (3 x 3 panels).
 pub fn box_plots(path: &Path, rows: &[LagRow]) -> Result<(), ReportError> {
-    let err = |m: String| ReportError { path: path.display().to_string(), message: m };
+    let err = |e| ReportError::Draw { path: path.into(), source: Box::new(e) };
     let root = BitMapBackend::new(path, (1200, 1000)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    root.fill(&WHITE).map_err(err)?;
     let panels = root.split_evenly((3, 3));
     for (k, panel) in panels.iter().enumerate() {
         let groups: Vec<Vec<f32>> = GROUPS
@@ -180,7 +202,7 @@ pub fn box_plots(path: &Path, rows: &[LagRow]) -> Result<(), ReportError> {
             .x_label_area_size(30)
             .y_label_area_size(40)
             .build_cartesian_2d(GROUPS[..].into_segmented(), lo..hi)
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(err)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -189,12 +211,12 @@ pub fn box_plots(path: &Path, rows: &[LagRow]) -> Result<(), ReportError> {
                 SegmentValue::Last => String::new(),
             })
             .draw()
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(err)?;
         let boxes =
             GROUPS.iter().zip(&groups).filter(|(_, v)| !v.is_empty()).map(|(g, v)| {
                 Boxplot::new_vertical(SegmentValue::CenterOf(g), &Quartiles::new(v)).width(40).style(BLUE)
             });
-        chart.draw_series(boxes).map_err(|e| err(e.to_string()))?;
+        chart.draw_series(boxes).map_err(err)?;
     }
-    root.present().map_err(|e| err(e.to_string()))
+    root.present().map_err(err)
 }

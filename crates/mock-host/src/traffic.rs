@@ -7,8 +7,11 @@ use rand_chacha::ChaCha8Rng;
 
 use mrldm_ipc::{AgentCommand, AgentFlags, AgentState, Decision, Lane, MAX_LANES};
 
-use crate::dynamics::{integrate, lateral_progress, Gap, GapAcceptance, GapSeeking, IdmParams};
-use crate::model::decision::mix64;
+use mrldm_model::dynamics::{
+    integrate, lateral_progress, Body, Gap, GapAcceptance, GapSeeking, IdmParams, LeaderGap, MergerDriver,
+    MergerSituation, Urgency,
+};
+use mrldm_model::model::decision::mix64;
 
 /// Lane ids of the mock road.
 pub const MAIN_RIGHT: i32 = 0;
@@ -58,7 +61,8 @@ impl RoadLayout {
 }
 
 /// Who drives a vehicle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Kind {
     /// The service (controlled).
     Controlled,
@@ -118,6 +122,13 @@ pub struct Vehicle {
     pub standing_s: f64,
 }
 
+impl Vehicle {
+    /// Its extent on the road.
+    pub fn body(&self) -> Body {
+        Body { s_m: self.s, d_m: self.d, v_mps: self.v, length_m: self.length, width_m: self.width }
+    }
+}
+
 /// A merger slower than this is standing, m/s.
 pub const STANDING_MPS: f64 = 1.0;
 
@@ -170,8 +181,7 @@ pub struct Traffic {
     next_id: u64,
     next_arrival_s: [f64; 3],
     host_idm: IdmParams,
-    merger_idm: IdmParams,
-    gap_rule: GapAcceptance,
+    merger: MergerDriver,
     gap_seeking: GapSeeking,
     /// Vehicles that merged (lane change completed) so far.
     pub merged: u64,
@@ -183,12 +193,6 @@ pub struct Traffic {
     pub main_lane_changes: u64,
 }
 
-/// The last stretch of the ramp, m, where a merger accepts tighter gaps.
-const URGENT_RAMP_M: f64 = 120.0;
-/// A merger brakes for the end of its ramp only once stopping there needs
-/// this deceleration, m/s^2: late and firm, as drivers do, rather than
-/// creeping along the whole ramp.
-const RAMP_END_DECEL_MPS2: f64 = 3.5;
 /// Near the end of the ramp, a follower this close behind a merger that
 /// keeps up with it is taken to block the gap, m.
 const BLOCKED_WITHIN_M: f64 = 20.0;
@@ -203,15 +207,6 @@ const COURTESY_FROM_M: f64 = 50.0;
 const COURTESY_MERGER_AHEAD_M: f64 = 120.0;
 /// ... or this far behind it, m.
 const COURTESY_MERGER_BEHIND_M: f64 = 20.0;
-/// A forced merge at the end of the ramp may make the new follower brake
-/// this hard (kinematically, to stop behind the merger), m/s^2.
-const FORCED_MERGE_DECEL_MPS2: f64 = 4.0;
-/// The new follower's reaction time assumed by a forced merge, s.
-const FORCED_MERGE_REACTION_S: f64 = 0.5;
-/// The hardest a merger brakes for the end of its ramp, m/s^2.
-const RAMP_END_HARD_DECEL_MPS2: f64 = 8.0;
-/// The braking a merger may impose there, m/s^2.
-const URGENT_DECEL_MPS2: f64 = 5.0;
 const SPAWN_LANES: [i32; 3] = [MAIN_RIGHT, MAIN_LEFT, RAMP];
 const SPAWN_CLEARANCE_M: f64 = 30.0;
 const LENGTH_M: f64 = 4.8;
@@ -232,8 +227,11 @@ impl Traffic {
             next_id: 1,
             next_arrival_s: [0.0; 3],
             host_idm,
-            merger_idm,
-            gap_rule: GapAcceptance { merger: merger_idm, follower: IdmParams::default(), safe_decel_mps2: 3.0 },
+            merger: MergerDriver {
+                idm: merger_idm,
+                gap_rule: GapAcceptance { merger: merger_idm, follower: IdmParams::default(), safe_decel_mps2: 3.0 },
+                urgency: Urgency::default(),
+            },
             gap_seeking: GapSeeking::default(),
             merged: 0,
             mergers_spawned: 0,
@@ -333,27 +331,27 @@ impl Traffic {
         o.lane == lane || (o.d - self.layout.center_d(lane)).abs() < 0.5 * (self.layout.lane_width_m + o.width)
     }
 
-    /// The nearest vehicle ahead of `me` occupying `lane`, as (gap, speed).
-    fn ahead_in(&self, me: usize, lane: i32) -> Option<(f64, f64)> {
+    /// The nearest vehicle ahead of `me` occupying `lane`.
+    fn ahead_in(&self, me: usize, lane: i32) -> Option<LeaderGap> {
         let v = &self.vehicles[me];
         self.vehicles
             .iter()
             .enumerate()
             .filter(|(j, o)| *j != me && o.s > v.s && self.occupies(o, lane))
             .min_by(|a, b| a.1.s.total_cmp(&b.1.s))
-            .map(|(_, o)| (o.s - o.length - v.s, o.v))
+            .map(|(_, o)| v.body().gap_to(&o.body()))
     }
 
-    /// The nearest vehicle at or behind `me`'s front occupying `lane`, as
-    /// (gap to me, speed).
-    fn behind_in(&self, me: usize, lane: i32) -> Option<(f64, f64)> {
+    /// The nearest vehicle at or behind `me`'s front occupying `lane`: the
+    /// gap from its front to `me`'s rear, and its speed.
+    fn behind_in(&self, me: usize, lane: i32) -> Option<LeaderGap> {
         let v = &self.vehicles[me];
         self.vehicles
             .iter()
             .enumerate()
             .filter(|(j, o)| *j != me && o.s <= v.s && self.occupies(o, lane))
             .max_by(|a, b| a.1.s.total_cmp(&b.1.s))
-            .map(|(_, o)| (v.s - v.length - o.s, o.v))
+            .map(|(_, o)| LeaderGap::new(o.body().gap_to(&v.body()).gap_m, o.v))
     }
 
     /// The lag pairs `(lag id, merger id)` of this moment, found by brute
@@ -459,33 +457,21 @@ impl Traffic {
 
     fn merger_accel(&mut self, i: usize, t_s: f64) -> f64 {
         let v = self.vehicles[i];
-        let main_lead = self.ahead_in(i, MAIN_RIGHT);
-        if v.lane_change_at.is_none() && v.s >= self.layout.gore_s {
-            let follower = self.behind_in(i, MAIN_RIGHT);
-            // Near the end of the ramp a driver accepts harder braking behind it.
-            let urgent = self.layout.ramp_end_s - v.s < URGENT_RAMP_M;
-            let rule = if urgent {
-                GapAcceptance { safe_decel_mps2: URGENT_DECEL_MPS2, ..self.gap_rule }
-            } else {
-                self.gap_rule
-            };
-            let forced = urgent && forced_merge_fits(v.v, main_lead, follower, self.gap_rule.follower.s0_m);
-            if rule.accepts(v.v, main_lead, follower) || forced {
-                self.vehicles[i].lane_change_at = Some(t_s);
-            }
+        let situation = MergerSituation {
+            v_mps: v.v,
+            to_ramp_end_m: self.layout.ramp_end_s - v.s,
+            past_gore: v.s >= self.layout.gore_s,
+            main_lead: self.ahead_in(i, MAIN_RIGHT),
+            main_follower: self.behind_in(i, MAIN_RIGHT),
+            ramp_lead: self.ahead_in(i, RAMP),
+        };
+        if v.lane_change_at.is_none() && self.merger.takes_gap(&situation) {
+            self.vehicles[i].lane_change_at = Some(t_s);
         }
-        let idm = &self.merger_idm;
         match self.vehicles[i].lane_change_at {
-            // Changing lanes: behind its new leader, and behind the old one
-            // until it has left the ramp.
-            Some(_) => idm.acceleration(v.v, main_lead).min(idm.acceleration(v.v, self.ahead_in(i, RAMP))),
-            // On the ramp: at about the main lane's speed (gap seeking),
-            // behind the ramp's leader, and stopping before the ramp's end.
-            None => {
-                let seeking = IdmParams { v0_mps: self.gap_seeking_speed(i), ..*idm };
-                let follow = seeking.acceleration(v.v, self.ahead_in(i, RAMP));
-                follow.min(ramp_end_accel(v.v, self.layout.ramp_end_s - v.s, idm.s0_m))
-            }
+            Some(_) => self.merger.changing(&situation),
+            // On the ramp: at about the main lane's speed (gap seeking).
+            None => self.merger.on_ramp(&situation, self.gap_seeking_speed(i)),
         }
     }
 
@@ -508,7 +494,7 @@ impl Traffic {
         // ahead, or blocking); near the end of the ramp neither can one whose
         // follower sits close behind and keeps up. Give such a gap up and aim
         // behind that follower instead.
-        let urgent = self.layout.ramp_end_s - me.s < URGENT_RAMP_M;
+        let urgent = self.layout.ramp_end_s - me.s < self.merger.urgency.within_m;
         let blocked = |follower: Option<(f64, f64, f64)>| {
             follower.is_some_and(|(_, front, v)| {
                 let behind = me.s - me.length - front;
@@ -524,7 +510,7 @@ impl Traffic {
                 follower: follower.map(|(_, front, v)| (front, v)),
             })
         });
-        let v0 = self.merger_idm.v0_mps;
+        let v0 = self.merger.idm.v0_mps;
         self.gap_seeking.aim(me.s, me.length, v0, gaps).map_or(v0, |(_, v)| v)
     }
 
@@ -550,8 +536,8 @@ impl Traffic {
                 continue;
             }
             let (lead, follower) = (self.ahead_in(i, MAIN_LEFT), self.behind_in(i, MAIN_LEFT));
-            let not_much_slower = lead.is_none_or(|(_, v_lead)| v_lead >= v.v - COURTESY_SLOWER_MPS);
-            if not_much_slower && self.gap_rule.accepts(v.v, lead, follower) {
+            let not_much_slower = lead.is_none_or(|l| l.v_mps >= v.v - COURTESY_SLOWER_MPS);
+            if not_much_slower && self.merger.gap_rule.accepts(v.v, lead, follower) {
                 let vm = &mut self.vehicles[i];
                 vm.lane_change_at = Some(t_s);
                 vm.from_lane = MAIN_RIGHT;
@@ -593,8 +579,7 @@ impl Traffic {
             occ.sort_by(|a, b| a.s.total_cmp(&b.s).then(a.id.cmp(&b.id)));
             for w in occ.windows(2) {
                 let (back, front) = (w[0], w[1]);
-                let lateral = (back.d - front.d).abs() < 0.5 * (back.width + front.width);
-                if lateral && front.s - front.length < back.s {
+                if back.body().overlaps(&front.body()) {
                     out.push((back.id.min(front.id), back.id.max(front.id)));
                 }
             }
@@ -602,40 +587,6 @@ impl Traffic {
         out.sort_unstable();
         out.dedup();
         out
-    }
-}
-
-/// A forced merge near the end of the ramp (drivers who run out of ramp
-/// squeeze in): the new leader is at least `s0` ahead, and the new follower,
-/// after a reaction time, can brake to the merger's speed at
-/// [`FORCED_MERGE_DECEL_MPS2`] without closing the gap below `s0`. IDM's
-/// own acceptance asks much more of a gap when the merger is slow (its
-/// desired gap grows with the square of the speed difference), so without
-/// this rule a merger that reached the end of the ramp slowly waits for a
-/// gap of 100 m or more.
-fn forced_merge_fits(v_mps: f64, lead: Option<(f64, f64)>, follower: Option<(f64, f64)>, s0_m: f64) -> bool {
-    let lead_ok = lead.is_none_or(|(gap, _)| gap >= s0_m);
-    let follower_ok = follower.is_none_or(|(gap, v_f)| {
-        let closing = (v_f * v_f - v_mps * v_mps).max(0.0) / (2.0 * FORCED_MERGE_DECEL_MPS2);
-        gap >= s0_m + v_f * FORCED_MERGE_REACTION_S + closing
-    });
-    lead_ok && follower_ok
-}
-
-/// The acceleration that stops a merger at `to_end_m` before the end of its
-/// ramp (keeping `s0_m` to it): none (infinite) while a stop there needs
-/// less than [`RAMP_END_DECEL_MPS2`], then the deceleration it needs.
-fn ramp_end_accel(v_mps: f64, to_end_m: f64, s0_m: f64) -> f64 {
-    let room = to_end_m - s0_m;
-    if room <= 0.0 {
-        // At the stop line: stand (the integration does not reverse).
-        return -RAMP_END_HARD_DECEL_MPS2;
-    }
-    let needed = v_mps * v_mps / (2.0 * room);
-    if needed < RAMP_END_DECEL_MPS2 {
-        f64::INFINITY
-    } else {
-        -needed.min(RAMP_END_HARD_DECEL_MPS2)
     }
 }
 

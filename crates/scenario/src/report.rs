@@ -1,13 +1,13 @@
 //! The paper's Figure 4 (four parameter sets, one scene) and Figure 5 (mode
 //! behaviour against beta) as CSV files and PNG plots.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
-use crate::model::LagAction;
-use crate::profile::Profile;
-use crate::scenario::merge::{Agent, MergeScene, Run, SceneError};
+use crate::merge::{Agent, MergeScene, Run, SceneError};
+use mrldm_model::model::LagAction;
+use mrldm_model::profile::Profile;
 
 /// The four Figure 4 parameter sets: built-in profiles, one per behaviour.
 pub const FIGURE4_PROFILES: [&str; 4] = ["polite", "cooperative", "aggressive", "passive"];
@@ -25,20 +25,22 @@ pub enum ReportError {
     #[error(transparent)]
     Scene(#[from] SceneError),
     /// Writing the CSV failed.
-    #[error("writing {path}: {source}")]
+    #[error("writing {}: {source}", path.display())]
     Csv {
         /// The file.
-        path: String,
-        /// Why.
+        path: PathBuf,
+        /// The CSV writer's error.
+        #[source]
         source: csv::Error,
     },
     /// Drawing the plot failed.
-    #[error("drawing {path}: {message}")]
+    #[error("drawing {}: {source}", path.display())]
     Plot {
-        /// The file.
-        path: String,
-        /// Why.
-        message: String,
+        /// The image.
+        path: PathBuf,
+        /// The plotting backend's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
@@ -64,7 +66,7 @@ pub fn figure4(scene: &MergeScene, seed: u64) -> Result<Vec<(&'static str, Run)>
 
 /// Writes `run,t,agent,s,d,v,a,decision,p_yield_behind,p_yield_ahead,p_block,p_do_nothing`.
 pub fn write_runs_csv(path: &Path, runs: &[(&str, Run)]) -> Result<(), ReportError> {
-    let err = |source| ReportError::Csv { path: path.display().to_string(), source };
+    let err = |source| ReportError::Csv { path: path.into(), source };
     let mut w = csv::Writer::from_path(path).map_err(err)?;
     w.write_record([
         "run",
@@ -114,7 +116,8 @@ pub struct SweepRow {
 impl SweepRow {
     /// The most frequent mode over the runs (ties: earlier column).
     pub fn mode(&self) -> LagAction {
-        crate::model::most_frequent(LagAction::ALL, |a| self.mode_counts[a.index()]).unwrap_or(LagAction::YieldBehind)
+        mrldm_model::model::most_frequent(LagAction::ALL, |a| self.mode_counts[a.index()])
+            .unwrap_or(LagAction::YieldBehind)
     }
 }
 
@@ -139,7 +142,7 @@ pub fn beta_sweep(scene: &MergeScene, profile: &Profile, seed: u64) -> Result<Ve
 
 /// Writes `beta,runs,mode,yield_behind,yield_ahead,block,do_nothing`.
 pub fn write_sweep_csv(path: &Path, rows: &[SweepRow]) -> Result<(), ReportError> {
-    let err = |source| ReportError::Csv { path: path.display().to_string(), source };
+    let err = |source| ReportError::Csv { path: path.into(), source };
     let mut w = csv::Writer::from_path(path).map_err(err)?;
     w.write_record(["beta", "runs", "mode", "yield_behind", "yield_ahead", "block", "do_nothing"]).map_err(err)?;
     for r in rows {
@@ -154,8 +157,8 @@ pub fn write_sweep_csv(path: &Path, rows: &[SweepRow]) -> Result<(), ReportError
 const COLORS: [RGBColor; 4] =
     [RGBColor(0, 114, 178), RGBColor(0, 158, 115), RGBColor(213, 94, 0), RGBColor(120, 120, 120)];
 
-fn plot_err(path: &Path) -> impl Fn(String) -> ReportError + '_ {
-    move |message| ReportError::Plot { path: path.display().to_string(), message }
+fn plot_err<E: std::error::Error + Send + Sync + 'static>(path: &Path) -> impl Fn(E) -> ReportError + '_ {
+    move |e| ReportError::Plot { path: path.into(), source: Box::new(e) }
 }
 
 /// Three panels over time for each run: the lag's distance to the merger
@@ -163,15 +166,14 @@ fn plot_err(path: &Path) -> impl Fn(String) -> ReportError + '_ {
 pub fn plot_figure4(path: &Path, runs: &[(&str, Run)]) -> Result<(), ReportError> {
     let e = plot_err(path);
     let root = BitMapBackend::new(path, (1000, 900)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    root.fill(&WHITE).map_err(&e)?;
     let panels = root.split_evenly((3, 1));
     let t_max = runs.iter().flat_map(|(_, r)| r.samples.last()).map(|s| s.t).fold(1.0, f64::max);
 
-    let series =
-        |run: &Run, f: &dyn Fn(&crate::scenario::Sample, &crate::scenario::Sample) -> f64| -> Vec<(f64, f64)> {
-            let merger: Vec<_> = run.samples.iter().filter(|s| s.agent == Agent::Merger).collect();
-            run.lag().zip(merger).map(|(l, m)| (l.t, f(l, m))).collect()
-        };
+    let series = |run: &Run, f: &dyn Fn(&crate::Sample, &crate::Sample) -> f64| -> Vec<(f64, f64)> {
+        let merger: Vec<_> = run.samples.iter().filter(|s| s.agent == Agent::Merger).collect();
+        run.lag().zip(merger).map(|(l, m)| (l.t, f(l, m))).collect()
+    };
     let gaps: Vec<Vec<(f64, f64)>> = runs.iter().map(|(_, r)| series(r, &|l, m| m.s - l.s)).collect();
     let speeds: Vec<Vec<(f64, f64)>> = runs.iter().map(|(_, r)| series(r, &|l, _| l.v)).collect();
     let range = |data: &[Vec<(f64, f64)>]| {
@@ -189,22 +191,17 @@ pub fn plot_figure4(path: &Path, runs: &[(&str, Run)]) -> Result<(), ReportError
             .x_label_area_size(30)
             .y_label_area_size(50)
             .build_cartesian_2d(0.0..t_max, range(data))
-            .map_err(|x| e(x.to_string()))?;
-        chart.configure_mesh().x_desc("t (s)").draw().map_err(|x| e(x.to_string()))?;
+            .map_err(&e)?;
+        chart.configure_mesh().x_desc("t (s)").draw().map_err(&e)?;
         for (i, ((name, _), points)) in runs.iter().zip(data.iter()).enumerate() {
             let color = COLORS[i % 4];
             chart
                 .draw_series(LineSeries::new(points.iter().copied(), color.stroke_width(2)))
-                .map_err(|x| e(x.to_string()))?
+                .map_err(&e)?
                 .label(*name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|x| e(x.to_string()))?;
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(&e)?;
     }
 
     let mut chart = ChartBuilder::on(&panels[2])
@@ -213,7 +210,7 @@ pub fn plot_figure4(path: &Path, runs: &[(&str, Run)]) -> Result<(), ReportError
         .x_label_area_size(30)
         .y_label_area_size(100)
         .build_cartesian_2d(0.0..t_max, -0.5..3.5)
-        .map_err(|x| e(x.to_string()))?;
+        .map_err(&e)?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
@@ -224,21 +221,21 @@ pub fn plot_figure4(path: &Path, runs: &[(&str, Run)]) -> Result<(), ReportError
             action.map(|a| a.name().to_string()).unwrap_or_default()
         })
         .draw()
-        .map_err(|x| e(x.to_string()))?;
+        .map_err(&e)?;
     for (i, (_, run)) in runs.iter().enumerate() {
         let color = COLORS[i % 4];
         let offset = (i as f64 - 1.5) * 0.08;
         let points = run.lag().filter_map(|s| s.decision.map(|d| (s.t, d.index() as f64 + offset)));
-        chart.draw_series(points.map(|p| Circle::new(p, 2, color.filled()))).map_err(|x| e(x.to_string()))?;
+        chart.draw_series(points.map(|p| Circle::new(p, 2, color.filled()))).map_err(&e)?;
     }
-    root.present().map_err(|x| e(x.to_string()))
+    root.present().map_err(&e)
 }
 
 /// Share of runs per mode decision against beta (log axis).
 pub fn plot_sweep(path: &Path, rows: &[SweepRow]) -> Result<(), ReportError> {
     let e = plot_err(path);
     let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    root.fill(&WHITE).map_err(&e)?;
     let (lo, hi) = rows.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), r| (a.min(r.beta), b.max(r.beta)));
     let mut chart = ChartBuilder::on(&root)
         .caption("mode behaviour over runs against beta", ("sans-serif", 20))
@@ -246,8 +243,8 @@ pub fn plot_sweep(path: &Path, rows: &[SweepRow]) -> Result<(), ReportError> {
         .x_label_area_size(40)
         .y_label_area_size(50)
         .build_cartesian_2d((lo * 0.8..hi * 1.25).log_scale(), 0.0..1.0)
-        .map_err(|x| e(x.to_string()))?;
-    chart.configure_mesh().x_desc("beta").y_desc("share of runs").draw().map_err(|x| e(x.to_string()))?;
+        .map_err(&e)?;
+    chart.configure_mesh().x_desc("beta").y_desc("share of runs").draw().map_err(&e)?;
     for a in LagAction::ALL {
         let color = COLORS[a.index()];
         let pts: Vec<(f64, f64)> = rows
@@ -256,16 +253,11 @@ pub fn plot_sweep(path: &Path, rows: &[SweepRow]) -> Result<(), ReportError> {
             .collect();
         chart
             .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-            .map_err(|x| e(x.to_string()))?
+            .map_err(&e)?
             .label(a.name())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled()))).map_err(|x| e(x.to_string()))?;
+        chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled()))).map_err(&e)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
-    root.present().map_err(|x| e(x.to_string()))
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(&e)?;
+    root.present().map_err(&e)
 }

@@ -1,7 +1,7 @@
 //! A grid of plausible merge states, for checking the model's findings and
 //! comparing design choices over many situations at once.
 
-use crate::model::{GameState, Kinematics};
+use mrldm_model::model::{GameState, Kinematics};
 
 /// Merge states a lag meets: lag at 15 or 25 m/s; merger from 20 m behind to
 /// 60 m ahead (front to front, 5 m steps), 5 m/s slower, level or 3 m/s

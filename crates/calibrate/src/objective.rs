@@ -7,10 +7,10 @@ use std::convert::Infallible;
 
 use serde::Serialize;
 
-use crate::calibrate::data::{Interaction, Sample};
-use crate::calibrate::labels::Label;
-use crate::model::{Equilibrium, LagAction, MergerSpacing, ModelError, MrLdm};
-use crate::rglc::{Rglc, RglcHistory};
+use crate::data::{Interaction, Sample};
+use crate::labels::Label;
+use mrldm_model::model::{Equilibrium, LagAction, MergerSpacing, ModelError, MrLdm};
+use mrldm_model::rglc::{Rglc, RglcHistory};
 
 /// The probability the model gives a label: `q_DN`, `q_YB`, or for gap
 /// closing (yield ahead and block are not separable longitudinally) the

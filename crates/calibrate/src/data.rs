@@ -1,10 +1,10 @@
 //! Lag-merger interaction data (docs/DATA.md): reading and validating the CSV.
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use crate::model::{GameState, Kinematics};
-use crate::rglc::{LeaderGaps, RglcState};
+use mrldm_model::model::{GameState, Kinematics};
+use mrldm_model::rglc::{LeaderGaps, RglcState};
 
 /// The columns, all required in the header (in any order).
 pub const COLUMNS: [&str; 15] = [
@@ -108,27 +108,28 @@ pub struct Dataset {
 /// Why a file was refused; every variant names the place.
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
-    /// The file could not be read.
-    #[error("{file}: {message}")]
+    /// The file could not be read or written.
+    #[error("{}: {source}", file.display())]
     Io {
         /// The file.
-        file: String,
-        /// Why.
-        message: String,
+        file: PathBuf,
+        /// The CSV reader's or writer's error.
+        #[source]
+        source: csv::Error,
     },
     /// A header problem.
-    #[error("{file}:1: {message}")]
+    #[error("{}:1: {message}", file.display())]
     Header {
         /// The file.
-        file: String,
+        file: PathBuf,
         /// What is wrong and what to do.
         message: String,
     },
     /// A row problem.
-    #[error("{file}:{line}: column {column}: {message}")]
+    #[error("{}:{line}: column {column}: {message}", file.display())]
     Row {
         /// The file.
-        file: String,
+        file: PathBuf,
         /// 1-based line number.
         line: u64,
         /// The column's name.
@@ -141,12 +142,12 @@ pub enum DataError {
 /// Reads a data file. With `skip_invalid`, malformed rows are dropped and
 /// counted; otherwise the first one is an error naming file, line and column.
 pub fn read(path: &Path, skip_invalid: bool) -> Result<Dataset, DataError> {
-    let file = path.display().to_string();
+    let file = path.to_path_buf();
     let mut reader = csv::ReaderBuilder::new()
         .flexible(true)
         .from_path(path)
-        .map_err(|e| DataError::Io { file: file.clone(), message: e.to_string() })?;
-    let headers = reader.headers().map_err(|e| DataError::Io { file: file.clone(), message: e.to_string() })?.clone();
+        .map_err(|source| DataError::Io { file: file.clone(), source })?;
+    let headers = reader.headers().map_err(|source| DataError::Io { file: file.clone(), source })?.clone();
     for h in headers.iter() {
         if !COLUMNS.contains(&h) {
             return Err(DataError::Header {
@@ -168,7 +169,7 @@ pub fn read(path: &Path, skip_invalid: bool) -> Result<Dataset, DataError> {
     for (row_no, record) in reader.records().enumerate() {
         let line = row_no as u64 + 2;
         let parsed = record
-            .map_err(|e| DataError::Row { file: file.clone(), line, column: "-".into(), message: e.to_string() })
+            .map_err(|source| DataError::Io { file: file.clone(), source })
             .and_then(|r| parse_row(&r, &index, &file, line));
         let parsed = parsed.and_then(|(id, sample)| {
             let previous = by_id.get(&id).and_then(|&k| data.interactions[k].samples.last());
@@ -197,7 +198,35 @@ pub fn read(path: &Path, skip_invalid: bool) -> Result<Dataset, DataError> {
     Ok(data)
 }
 
-fn parse_row(r: &csv::StringRecord, index: &[usize; 15], file: &str, line: u64) -> Result<(String, Sample), DataError> {
+/// Writes interactions in the data format (docs/DATA.md), one row per
+/// sample, the leader's columns empty where there is none.
+pub fn write(path: &Path, interactions: &[Interaction]) -> Result<(), DataError> {
+    let err = |source| DataError::Io { file: path.into(), source };
+    let mut w = csv::Writer::from_path(path).map_err(err)?;
+    w.write_record(COLUMNS).map_err(err)?;
+    for it in interactions {
+        for s in &it.samples {
+            let v = |x: &Vehicle| [x.kin.s, x.kin.d, x.kin.v, x.len].map(|f| f.to_string());
+            let mut row = vec![it.id.clone(), s.t.to_string()];
+            row.extend(v(&s.lag));
+            row.extend(v(&s.merger));
+            match &s.leader {
+                Some(l) => row.extend(v(l)),
+                None => row.extend(std::iter::repeat_n(String::new(), 4)),
+            }
+            row.push(s.ramp_end_s.to_string());
+            w.write_record(&row).map_err(err)?;
+        }
+    }
+    w.flush().map_err(|e| err(e.into()))
+}
+
+fn parse_row(
+    r: &csv::StringRecord,
+    index: &[usize; 15],
+    file: &Path,
+    line: u64,
+) -> Result<(String, Sample), DataError> {
     let err =
         |column: &str, message: String| DataError::Row { file: file.into(), line, column: column.into(), message };
     let field = |k: usize| r.get(index[k]).map(str::trim);

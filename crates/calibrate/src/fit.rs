@@ -13,12 +13,12 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::calibrate::data::Interaction;
-use crate::calibrate::labels::Label;
-use crate::calibrate::objective::{self, Score};
-use crate::model::decision::mix64;
-use crate::model::{MergerSpacing, ModelError, MrLdm, MrLdmParams};
-use crate::rglc::{Rglc, RglcParams};
+use crate::data::Interaction;
+use crate::labels::Label;
+use crate::objective::{self, Score};
+use mrldm_model::model::decision::mix64;
+use mrldm_model::model::{MergerSpacing, ModelError, MrLdm, MrLdmParams};
+use mrldm_model::rglc::{Rglc, RglcParams};
 
 /// A parameter set the calibration can fit: its calibrated values as a
 /// vector, their bounds, and the objective.
@@ -325,7 +325,7 @@ pub fn calibrate_per_lag<C: Calibrated>(
             progress.advance(1);
             let count = |l: Label| labels.iter().filter(|x| **x == l).count();
             let dominant_label =
-                crate::model::most_frequent([Label::DoNothing, Label::YieldBehind, Label::GapClosing], count)
+                mrldm_model::model::most_frequent([Label::DoNothing, Label::YieldBehind, Label::GapClosing], count)
                     .unwrap_or(Label::DoNothing);
             Ok(LagFit { interaction_id: it.id.clone(), fit, dominant_label })
         })

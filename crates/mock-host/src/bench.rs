@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use mrldm_ipc::{ClientOptions, HostClient, StepError, WaitMode};
 
-use crate::host::synthetic::SyntheticScene;
+use crate::synthetic::SyntheticScene;
 
 /// Percentiles of a latency distribution, ns, and deadline misses.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]

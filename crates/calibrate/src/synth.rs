@@ -6,11 +6,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use crate::calibrate::data::{Interaction, Sample, Vehicle};
-use crate::model::decision::mix64;
-use crate::model::{Kinematics, LagAction};
-use crate::profile::Profile;
-use crate::scenario::merge::{Agent, MergeScene, SceneError, Start};
+use crate::data::{Interaction, Sample, Vehicle};
+use mrldm_model::model::decision::mix64;
+use mrldm_model::model::{Kinematics, LagAction};
+use mrldm_model::profile::Profile;
+use mrldm_scenario::merge::{Agent, MergeScene, SceneError, Start};
 
 /// `n` interactions of `profile`'s lag, seeds `seed, seed + 1, ...`. `noise`
 /// is the standard deviation of Gaussian noise added to every position (m)
@@ -62,7 +62,7 @@ pub fn population_with_decisions(
         for group in &mut by_t {
             let find = |agent| group.iter().find(|s| s.agent == agent);
             let (Some(l), Some(m)) = (find(Agent::Lag), find(Agent::Merger)) else { continue };
-            let mut veh = |s: &crate::scenario::Sample| Vehicle {
+            let mut veh = |s: &mrldm_scenario::Sample| Vehicle {
                 kin: Kinematics { s: jitter(s.s), d: s.d, v: jitter(s.v).max(0.0) },
                 len,
             };

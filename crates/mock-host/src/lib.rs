@@ -10,6 +10,7 @@ pub mod in_process;
 pub mod plot;
 pub mod synthetic;
 pub mod traffic;
+pub mod trajectory;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
@@ -169,22 +170,33 @@ pub enum HostError {
     #[error(transparent)]
     Ipc(#[from] mrldm_ipc::IpcError),
     /// No service appeared.
-    #[error("no mrldm service answered under prefix {0:?} (start `mrldm serve --prefix {0}` first)")]
+    #[error("no mrldm service answered under prefix {0:?} (is one running under that prefix?)")]
     NoService(String),
     /// The client failed.
     #[error("host client: {0}")]
     Step(StepError),
-    /// Writing the CSV or the summary failed.
-    #[error("writing {path}: {message}")]
-    Output {
+    /// Writing the trajectory failed.
+    #[error("writing the trajectory: {0}")]
+    Trajectory(#[from] trajectory::TrajectoryError),
+    /// Writing the summary failed.
+    #[error("writing {}: {source}", path.display())]
+    Summary {
         /// The file.
-        path: String,
-        /// Why.
-        message: String,
+        path: PathBuf,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
     },
-    /// Bad options.
-    #[error("{0}")]
-    Options(String),
+    /// The options are impossible.
+    #[error("{field} = {value}: {rule}")]
+    Options {
+        /// The option ([`MockHostOptions`] field).
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// What it must be.
+        rule: &'static str,
+    },
 }
 
 fn decision_name(code: u32) -> Option<&'static str> {
@@ -254,17 +266,14 @@ fn inject(
     Some(Injection { fault, command })
 }
 
-const CSV_HEADER: [&str; 13] =
-    ["step", "t", "id", "kind", "lane", "s", "d", "v", "a", "length", "decision", "status", "merger_id"];
-
 /// Runs the mock host against a service. `progress` is called every 100
 /// steps with the summary so far.
 pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Result<Summary, HostError> {
     if !(options.dt_s > 0.0 && options.dt_s <= 1.0) {
-        return Err(HostError::Options(format!("--dt {}: must be in (0, 1] s", options.dt_s)));
+        return Err(HostError::Options { field: "dt_s", value: options.dt_s.to_string(), rule: "in (0, 1] s" });
     }
     if options.agents < 2 {
-        return Err(HostError::Options("--agents: at least 2".into()));
+        return Err(HostError::Options { field: "agents", value: options.agents.to_string(), rule: "at least 2" });
     }
     let layout = RoadLayout::default();
     let traffic_config = TrafficConfig {
@@ -279,18 +288,7 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
     let mut client = HostClient::connect(&options.prefix, client_options)?;
     client.wait_for_service(options.connect_timeout).map_err(|_| HostError::NoService(options.prefix.clone()))?;
 
-    let out_err = |path: &PathBuf| {
-        let path = path.display().to_string();
-        move |e: csv::Error| HostError::Output { path: path.clone(), message: e.to_string() }
-    };
-    let mut csv = match &options.csv {
-        Some(p) => {
-            let mut w = csv::Writer::from_path(p).map_err(out_err(p))?;
-            w.write_record(CSV_HEADER).map_err(out_err(p))?;
-            Some((w, p.clone()))
-        }
-        None => None,
-    };
+    let mut csv = options.csv.as_deref().map(trajectory::TrajectoryWriter::create).transpose()?;
 
     let (lanes, lane_count) = layout.lanes();
     let mut summary = Summary { mergers: traffic.mergers_spawned, ..Summary::default() };
@@ -405,24 +403,9 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
         summary.collisions += now_colliding.difference(&colliding).count() as u64;
         colliding = now_colliding;
 
-        if let Some((w, p)) = csv.as_mut() {
+        if let Some(w) = csv.as_mut() {
             for v in &traffic.vehicles {
-                let row = [
-                    step.to_string(),
-                    (t + options.dt_s).to_string(),
-                    v.id.to_string(),
-                    v.kind.name().to_string(),
-                    v.lane.to_string(),
-                    v.s.to_string(),
-                    v.d.to_string(),
-                    v.v.to_string(),
-                    v.a.to_string(),
-                    v.length.to_string(),
-                    decision_name(v.decision).unwrap_or("").to_string(),
-                    v.status.to_string(),
-                    if v.merger_id == mrldm_ipc::NO_MERGER { String::new() } else { v.merger_id.to_string() },
-                ];
-                w.write_record(&row).map_err(out_err(p))?;
+                w.write(&trajectory::TrajectoryRow::of(step, t + options.dt_s, v))?;
             }
         }
         if (step + 1) % 100 == 0 {
@@ -431,13 +414,13 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
         }
     }
     finish(&mut summary, &round_trip, &compute, &candidates, &decided);
-    if let Some((mut w, p)) = csv {
-        w.flush().map_err(|e| HostError::Output { path: p.display().to_string(), message: e.to_string() })?;
+    if let Some(mut w) = csv {
+        w.flush()?;
     }
     if let Some(p) = &options.summary {
-        let text = serde_json::to_string_pretty(&summary).expect("the summary serialises");
-        std::fs::write(p, text + "\n")
-            .map_err(|e| HostError::Output { path: p.display().to_string(), message: e.to_string() })?;
+        // Plain numbers, strings and maps with string keys: it serialises.
+        let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+        std::fs::write(p, text + "\n").map_err(|source| HostError::Summary { path: p.clone(), source })?;
     }
     Ok(summary)
 }

@@ -5,8 +5,8 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use crate::calibrate::data::Interaction;
-use crate::calibrate::labels::{self, Label};
+use crate::data::Interaction;
+use crate::labels::{self, Label};
 
 /// A sample: its interaction id and the bits of its time `t`.
 pub type SampleKey = (String, u64);

@@ -18,10 +18,9 @@ use mrldm_ipc::{AgentStatus, SnapshotStatus};
     strum::EnumString,
     strum::Display,
     strum::EnumIter,
-    clap::ValueEnum,
 )]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum), value(rename_all = "snake_case"))]
 #[strum(serialize_all = "snake_case")]
-#[value(rename_all = "snake_case")]
 pub enum Fault {
     /// An agent's position is NaN.
     Nan,

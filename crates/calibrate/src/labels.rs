@@ -5,9 +5,9 @@
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-use crate::calibrate::data::Interaction;
-use crate::model::pth::SPEED_FLOOR_MPS;
-use crate::model::LagAction;
+use crate::data::Interaction;
+use mrldm_model::model::pth::SPEED_FLOOR_MPS;
+use mrldm_model::model::LagAction;
 
 /// Length of the smoothing window, s.
 pub const SMOOTHING_WINDOW_S: f64 = 2.0;
@@ -178,8 +178,8 @@ pub fn label(interaction: &Interaction) -> Option<Vec<Label>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::data::{Sample, Vehicle};
-    use crate::model::Kinematics;
+    use crate::data::{Sample, Vehicle};
+    use mrldm_model::model::Kinematics;
 
     #[test]
     fn matches_scipy() {

@@ -5,9 +5,9 @@
 
 use mrldm_ipc::{SnapshotHeader, PROTOCOL_VERSION};
 
-use crate::host::traffic::{RoadLayout, Traffic, TrafficConfig};
-use crate::profile::ProfileError;
-use crate::service::{ServiceConfig, Stepper};
+use crate::traffic::{RoadLayout, Traffic, TrafficConfig};
+use mrldm_model::profile::ProfileError;
+use mrldm_service::service::{ServiceConfig, Stepper};
 
 /// What an in-process run did.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -2,17 +2,22 @@
 //! of the paper's Figure 4.
 //!
 //! The lag runs MR-LDM and executes its decisions with MR-IDM; the merger is
-//! driven as a host would drive it (IDM on the ramp, a gap-acceptance lane
-//! change with a smooth lateral motion); the leader drives at constant speed.
+//! driven by the one merging driver of the dynamics
+//! ([`mrldm_model::dynamics::merger`]: gap acceptance, urgency near the end
+//! of the ramp, a smooth lateral motion); the leader drives at constant
+//! speed.
 //! A run ends when the merger has completed its lane change, or at the
 //! scene's duration.
 
 use serde::{Deserialize, Serialize};
 
-use crate::dynamics::idm::{integrate, IdmParams};
-use crate::dynamics::{lateral_progress, ExecutionState, FollowingInput, GapAcceptance, LeaderGap, MergerView};
-use crate::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing};
-use crate::profile::{Profile, ProfileError};
+use mrldm_model::dynamics::idm::{integrate, IdmParams};
+use mrldm_model::dynamics::{
+    lateral_progress, Body, ExecutionState, FollowingInput, GapAcceptance, LeaderGap, MergerDriver, MergerSituation,
+    MergerView, Urgency,
+};
+use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing};
+use mrldm_model::profile::{Profile, ProfileError};
 
 /// The agents of the scene.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -142,7 +147,7 @@ impl Run {
                 counts[d.index()] += 1;
             }
         }
-        let best = crate::model::most_frequent(LagAction::ALL, |a| counts[a.index()])?;
+        let best = mrldm_model::model::most_frequent(LagAction::ALL, |a| counts[a.index()])?;
         (counts[best.index()] > 0).then_some(best)
     }
 
@@ -173,10 +178,10 @@ pub enum SceneError {
     Profile(#[from] ProfileError),
     /// The lag's state became invalid (a bug in the scene, reported).
     #[error(transparent)]
-    Model(#[from] crate::model::ModelError),
+    Model(#[from] mrldm_model::model::ModelError),
     /// The merger's parameters were refused.
     #[error("merger_idm: {0}")]
-    Dynamics(#[from] crate::dynamics::DynamicsError),
+    Dynamics(#[from] mrldm_model::dynamics::DynamicsError),
     /// The scene itself is impossible.
     #[error("scene: {0}")]
     Scene(&'static str),
@@ -203,12 +208,25 @@ impl MergeScene {
         Ok(())
     }
 
+    /// A vehicle's extent in this scene (all vehicles share length and width).
+    fn body(&self, v: Vehicle) -> Body {
+        Body { s_m: v.s, d_m: v.d, v_mps: v.v, length_m: self.vehicle_length_m, width_m: self.vehicle_width_m }
+    }
+
     /// Runs the scene for one lag profile and seed.
     pub fn run(&self, profile: &Profile, seed: u64) -> Result<Run, SceneError> {
         self.validate()?;
         let (model, executor) = profile.prepare()?;
         let spacing = MergerSpacing { s0_m: self.merger_idm.s0_m, time_headway_s: self.merger_idm.time_headway_s };
-        let len = self.vehicle_length_m;
+        let driver = MergerDriver {
+            idm: self.merger_idm,
+            gap_rule: GapAcceptance {
+                merger: self.merger_idm,
+                follower: executor.mr_idm.idm,
+                safe_decel_mps2: self.safe_decel_mps2,
+            },
+            urgency: Urgency::default(),
+        };
         let (d_main, d_ramp) = (0.0, -self.lane_width_m);
 
         let mut lag = Vehicle { s: self.lag.s, d: d_main, v: self.lag.v };
@@ -233,43 +251,41 @@ impl MergeScene {
                 ramp_end_s: self.ramp_end_s,
             };
             let step_out = decision.step(&model, &state, &spacing, self.dt_s)?;
-            let game_leader_gap = leader.map(|l| LeaderGap { gap_m: l.s - len - lag.s, v_mps: l.v });
+            let (lag_b, merger_b, leader_b) = (self.body(lag), self.body(merger), leader.map(|l| self.body(l)));
+            let game_leader_gap = leader_b.map(|l| lag_b.gap_to(&l));
+            let merger_gap = lag_b.gap_to(&merger_b);
             let merger_ahead = merger.s > lag.s;
             let near_leader = match (merger_in_lane && merger_ahead, game_leader_gap) {
-                (true, Some(l)) if l.gap_m < merger.s - len - lag.s => Some(l),
-                (true, _) => Some(LeaderGap { gap_m: merger.s - len - lag.s, v_mps: merger.v }),
+                (true, Some(l)) if l.gap_m < merger_gap.gap_m => Some(l),
+                (true, _) => Some(merger_gap),
                 (false, l) => l,
             };
-            let view = MergerView {
-                gap_m: merger.s - len - lag.s,
-                v_mps: merger.v,
-                dy_m: (merger.d - lag.d).abs(),
-                dx_ramp_m: (self.ramp_end_s - merger.s).max(0.0),
-                room_ahead_m: leader.map(|l| l.s - len - merger.s),
-            };
+            let view = MergerView::of(&lag_b, &merger_b, self.ramp_end_s, leader_b.as_ref());
             let input = FollowingInput { v_mps: lag.v, leader: near_leader, merger: Some(view) };
             let a_lag = executor.acceleration(&mut exec_state, step_out.action, &input);
 
             // --- the merger: gap acceptance, lateral motion, IDM ---
-            let main_lane = [Some(lag), leader];
-            let lead = main_lane.iter().flatten().filter(|v| v.s > merger.s).min_by(|a, b| a.s.total_cmp(&b.s));
-            let follower = main_lane.iter().flatten().filter(|v| v.s <= merger.s).max_by(|a, b| a.s.total_cmp(&b.s));
-            let idm_m = &self.merger_idm;
-            let behind_lead = lead.map(|l| (l.s - len - merger.s, l.v));
-            let rule =
-                GapAcceptance { merger: *idm_m, follower: executor.mr_idm.idm, safe_decel_mps2: self.safe_decel_mps2 };
-            if lane_change_started.is_none()
-                && merger.s >= self.gore_s
-                && rule.accepts(merger.v, behind_lead, follower.map(|f| (merger.s - len - f.s, f.v)))
-            {
+            let main_lane = [Some(lag_b), leader_b];
+            let lead = main_lane.iter().flatten().filter(|v| v.s_m > merger.s).min_by(|a, b| a.s_m.total_cmp(&b.s_m));
+            let follower =
+                main_lane.iter().flatten().filter(|v| v.s_m <= merger.s).max_by(|a, b| a.s_m.total_cmp(&b.s_m));
+            let behind_lead = lead.map(|l| merger_b.gap_to(l));
+            let situation = MergerSituation {
+                v_mps: merger.v,
+                to_ramp_end_m: self.ramp_end_s - merger.s,
+                past_gore: merger.s >= self.gore_s,
+                main_lead: behind_lead,
+                main_follower: follower.map(|f| LeaderGap::new(f.gap_to(&merger_b).gap_m, f.v_mps)),
+                // No vehicle on the ramp: it keeps behind the main lane's
+                // vehicle ahead until it has merged.
+                ramp_lead: behind_lead,
+            };
+            if lane_change_started.is_none() && driver.takes_gap(&situation) {
                 lane_change_started = Some(t);
             }
             let a_merger = match lane_change_started {
-                Some(_) => idm_m.acceleration(merger.v, behind_lead),
-                None => {
-                    let to_end = idm_m.acceleration(merger.v, Some((self.ramp_end_s - merger.s, 0.0)));
-                    to_end.min(idm_m.acceleration(merger.v, behind_lead))
-                }
+                Some(_) => driver.changing(&situation),
+                None => driver.on_ramp(&situation, self.merger_idm.v0_mps),
             };
             let a_leader = 0.0;
 
@@ -306,10 +322,8 @@ impl MergeScene {
                     probabilities: None,
                 });
             }
-            let overlaps =
-                |a: &Vehicle, b: &Vehicle| (a.d - b.d).abs() < self.vehicle_width_m && (a.s - b.s).abs() < len;
-            let pairs = [Some((lag, merger)), leader.map(|l| (lag, l)), leader.map(|l| (merger, l))];
-            run.collisions += pairs.iter().flatten().filter(|(a, b)| overlaps(a, b)).count();
+            let pairs = [Some((lag_b, merger_b)), leader_b.map(|l| (lag_b, l)), leader_b.map(|l| (merger_b, l))];
+            run.collisions += pairs.iter().flatten().filter(|(a, b)| a.overlaps(b)).count();
             if let Some(t0) = lane_change_started {
                 if t - t0 >= self.lane_change_s {
                     run.merged_at_s = Some(t);
