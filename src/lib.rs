@@ -8,6 +8,13 @@
 //! - [`rglc`]: the RGLC baseline (yield or block only), for comparison.
 //! - [`scenario`]: scripted scenes (the paper's Figure 4 merge) that run the
 //!   model and the dynamics together.
+//! - [`scene`], [`service`]: the traffic service (`mrldm-service`).
+//! - [`calibrate`]: calibration on trajectory data (`mrldm-calibrate`).
+//! - [`host`]: the mock host and the round-trip benchmark (`mrldm-mock-host`).
+//!
+//! Each is its own crate (README, "Layout"); this one re-exports them under
+//! one name and holds the `mrldm` command line, which parses, calls them and
+//! prints. Embed `mrldm-model` alone for the model without any of the rest.
 //!
 //! One lag decision, executed:
 //!

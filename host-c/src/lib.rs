@@ -7,7 +7,12 @@
 //! copies the response into caller-owned memory and allocates nothing of
 //! its own. The wire structs are those of `mrldm-ipc` (ipc/README.md), laid
 //! out identically in `include/mrldm_host.h`.
+//!
+//! What it may depend on: `mrldm-ipc` alone (and bitflags for its
+//! compile-time checks); a C host links nothing of the model or the
+//! service.
 
+#![warn(missing_docs)]
 #![allow(clippy::missing_safety_doc)]
 
 use std::ffi::{c_char, CStr, CString};

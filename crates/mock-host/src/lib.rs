@@ -2,7 +2,18 @@
 //! tests and demos. It drives an on-ramp merge ([`traffic`]), publishes a
 //! snapshot per step through the host client, integrates the controlled
 //! vehicles with the accelerations it gets back, injects faults on request
-//! ([`faults`]), and counts what happened.
+//! ([`faults`]), writes its trajectory ([`trajectory`]) and counts what
+//! happened. Also here: the raw round-trip benchmark ([`mod@bench`]) and the
+//! plots of both ([`plot`]), and a closed loop without a transport
+//! ([`in_process`]).
+//!
+//! What it may depend on: the model (its drivers), ipc (its client), the
+//! service (the in-process loop), calibration (its trajectories become
+//! calibration data), CSV, serde, histograms and plotting. It is a tool,
+//! not part of the service: nothing in the model or the service depends on
+//! it.
+
+#![warn(missing_docs)]
 
 pub mod bench;
 pub mod faults;

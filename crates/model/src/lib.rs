@@ -16,6 +16,10 @@
 //! for transport (`mrldm-ipc`), scenes of many vehicles (the service), or
 //! fitting parameters (the calibration): those depend on it, never the other
 //! way round.
+//!
+//! What it may depend on: rand (seeded, reproducible sampling), serde and
+//! toml (parameters and profile tables from text), strum, thiserror and
+//! arrayvec. No I/O, no transport, no plotting, no optimiser.
 
 #![warn(missing_docs)]
 

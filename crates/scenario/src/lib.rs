@@ -1,5 +1,12 @@
 //! Scripted scenes that run MR-LDM and the dynamics together, without a host:
-//! the paper's Figure 4 merge and its bounded-rationality sweep (Figure 5).
+//! the paper's Figure 4 merge ([`merge`]), its bounded-rationality sweep
+//! (Figure 5, [`grid`]) and their CSV files and plots ([`report`]).
+//!
+//! What it may depend on: the model, CSV, serde and plotting. It knows
+//! nothing of the transport, the service or calibration (calibration uses
+//! it for synthetic data, not the other way round).
+
+#![warn(missing_docs)]
 
 pub mod grid;
 pub mod merge;
