@@ -1,42 +1,19 @@
 //! The Python host kit: its ctypes structures have the Rust layout, and the
 //! example host drives a real `mrldm serve` for a few hundred steps.
 //!
-//! Python comes from a venv with the pinned `iceoryx2` package and
-//! `ipc/python` installed: `$MRLDM_PYTHON` if set (`.ci/run` sets it), else
-//! one this test creates under `target/pyvenv` (needs `python3` and PyPI).
+//! Python comes from the test venv (`common::python`).
 
 mod common;
 
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
-use std::sync::OnceLock;
+use std::process::Command;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The venv's python, created once per test binary.
 fn python() -> &'static PathBuf {
-    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
-    PYTHON.get_or_init(|| {
-        if let Ok(p) = std::env::var("MRLDM_PYTHON") {
-            return PathBuf::from(p);
-        }
-        let venv = root().join("target").join("pyvenv");
-        let py = venv.join("bin").join("python");
-        let ok = |c: &mut Command| c.status().map(|s| s.success()).unwrap_or(false);
-        if !py.exists() {
-            assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
-        }
-        let installed = ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2"]).stderr(Stdio::null()));
-        if !installed {
-            assert!(
-                ok(Command::new(&py).args(["-m", "pip", "install", "-q"]).arg(root().join("ipc/python"))),
-                "pip install ./ipc/python (iceoryx2==0.10.0 from PyPI) failed"
-            );
-        }
-        py
-    })
+    common::python()
 }
 
 #[test]

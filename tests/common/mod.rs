@@ -74,3 +74,36 @@ impl Drop for Served {
         }
     }
 }
+
+/// The Python of the tests' venv, with the wire kit (`ipc/python`, pinned
+/// `iceoryx2`) and the SUMO host (`hosts/sumo`, pinned SUMO) installed:
+/// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
+/// once under `target/pyvenv` (needs `python3` and PyPI).
+pub fn python() -> &'static std::path::PathBuf {
+    use std::path::PathBuf;
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(|| {
+        if let Ok(p) = std::env::var("MRLDM_PYTHON") {
+            return PathBuf::from(p);
+        }
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        let venv = root.join("target").join("pyvenv");
+        let py = venv.join("bin").join("python");
+        let ok = |c: &mut Command| c.status().map(|s| s.success()).unwrap_or(false);
+        if !py.exists() {
+            assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
+        }
+        let installed =
+            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, mrldm_sumo, libsumo"]).stderr(Stdio::null()));
+        if !installed {
+            assert!(
+                ok(Command::new(&py)
+                    .args(["-m", "pip", "install", "-q"])
+                    .arg(root.join("ipc/python"))
+                    .arg(root.join("hosts/sumo"))),
+                "pip install ./ipc/python ./hosts/sumo (pinned iceoryx2 and SUMO from PyPI) failed"
+            );
+        }
+        py
+    })
+}

@@ -297,8 +297,9 @@ class Host:
     def step(self, header: SnapshotHeader, agents, deadline_s: float):
         """Sends a snapshot; returns (ResponseHeader, [AgentCommand]) or raises Timeout.
 
-        ``agents`` is a ctypes array of AgentState (copied in one memmove) or
-        any sequence of AgentState."""
+        ``agents`` is a ctypes array of AgentState or a numpy array with
+        its layout (each copied in one memmove), or any sequence of
+        AgentState."""
         while self.subscriber.receive() is not None:
             pass  # stale responses of earlier, timed-out steps
         header.protocol_version = PROTOCOL_VERSION
@@ -309,6 +310,11 @@ class Host:
         size = ctypes.sizeof(AgentState)
         if isinstance(agents, ctypes.Array):
             ctypes.memmove(sample.payload_ptr, ctypes.addressof(agents), n * size)
+        elif hasattr(agents, "__array_interface__"):
+            # A contiguous numpy array with AgentState's layout.
+            if agents.dtype.itemsize != size or not agents.flags["C_CONTIGUOUS"]:
+                raise ValueError("agents: a numpy array must be C-contiguous with AgentState's item size")
+            ctypes.memmove(sample.payload_ptr, agents.ctypes.data, n * size)
         else:
             for i, a in enumerate(agents):
                 ctypes.memmove(sample.payload_ptr + i * size, ctypes.addressof(a), size)

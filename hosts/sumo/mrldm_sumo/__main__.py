@@ -1,0 +1,103 @@
+"""``python -m mrldm_sumo``: SUMO drives the scene, mrldm drives the lags.
+
+    python -m mrldm_sumo example ramp2 out/ramp2          # an on-ramp scenario to start from
+    python -m mrldm_sumo run out/ramp2/ramp2.sumocfg --out out/run --profile polite
+    python -m mrldm_sumo compare out/ramp2/ramp2.sumocfg --out out/compare
+    python -m mrldm_sumo export out/ramp2/ramp2.sumocfg --out out/data.csv
+
+See docs/SUMO.md.
+"""
+
+import argparse
+import json
+import os
+import sys
+
+from . import export, report, scenarios
+from .network import NetworkError
+from .run import RunOptions, run
+from .service import BUILTIN_PROFILES, ServiceError
+
+
+def _common(p):
+    p.add_argument("sumocfg", help="the scenario's .sumocfg")
+    p.add_argument("--steps", type=int, default=600, help="SUMO steps to run (default 600)")
+    p.add_argument("--seed", type=int, default=1, help="SUMO's random seed")
+    p.add_argument("--prefix", default=None, help="mrldm service prefix (default: mrldm-sumo-<pid>)")
+    p.add_argument("--config", default=None, help="a mrldm serve configuration (its profiles)")
+    p.add_argument("--mrldm", dest="mrldm_bin", default=None, help="the mrldm executable")
+    p.add_argument("--deadline-ms", type=float, default=5.0, help="per-step deadline for the service's answer")
+    p.add_argument("--wait-mode", default="event", choices=["spin", "hybrid", "event"],
+                   help="wait mode of a service this command starts")
+    p.add_argument("--traci", action="store_true", help="TraCI to a sumo process instead of libsumo in process")
+    p.add_argument("--gui", action="store_true", help="run sumo-gui (implies --traci)")
+    p.add_argument("--ramp-lane", default=None, help="the acceleration lane (SUMO lane id) when several exist")
+    p.add_argument("--main-lane", default=None, help="the lane the ramp merges into (default: its left neighbour)")
+    p.add_argument("--upstream-m", type=float, default=400.0, help="zone before the merge edge, m")
+    p.add_argument("--downstream-m", type=float, default=200.0, help="zone after the acceleration lane, m")
+    p.add_argument("--apply", default="lags", choices=["lags", "all"],
+                   help="apply answers to the lags only (default) or to every controlled vehicle")
+    p.add_argument("--sumo-arg", action="append", default=[], help="an extra SUMO option (repeatable)")
+
+
+def _options(a, **over):
+    o = RunOptions(
+        steps=a.steps, seed=a.seed, prefix=a.prefix or f"mrldm-sumo-{os.getpid()}", config=a.config,
+        mrldm_bin=a.mrldm_bin, deadline_ms=a.deadline_ms, wait_mode=a.wait_mode, traci=a.traci or a.gui, gui=a.gui,
+        ramp_lane=a.ramp_lane, main_lane=a.main_lane, upstream_m=a.upstream_m, downstream_m=a.downstream_m,
+        apply=a.apply, sumo_args=[x for arg in a.sumo_arg for x in arg.split()],
+    )
+    for k, v in over.items():
+        setattr(o, k, v)
+    return o
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m mrldm_sumo", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    ex = sub.add_parser("example", help="write an example on-ramp scenario")
+    ex.add_argument("name", choices=sorted(scenarios.SCENARIOS))
+    ex.add_argument("out")
+    ex.add_argument("--demand-scale", type=float, default=1.0, help="scale both flows")
+    ex.add_argument("--end-s", type=float, default=3600.0, help="when the flows stop, s")
+    r = sub.add_parser("run", help="one run with mrldm lags (or --sumo-only)")
+    _common(r)
+    r.add_argument("--profile", default="default", help="the lags' driver profile")
+    r.add_argument("--sumo-only", action="store_true", help="SUMO alone (no service), same outputs")
+    r.add_argument("--out", required=True, help="output directory")
+    c = sub.add_parser("compare", help="SUMO alone beside SUMO with mrldm lags, one run per profile")
+    _common(c)
+    c.add_argument("--profiles", default=",".join(BUILTIN_PROFILES), help="comma list of profiles")
+    c.add_argument("--out", required=True, help="output directory (report.md and its PNGs)")
+    e = sub.add_parser("export", help="a run's merges as calibration data (docs/DATA.md format)")
+    _common(e)
+    e.add_argument("--profile", default="default")
+    e.add_argument("--sumo-only", action="store_true", help="export SUMO's own merging")
+    e.add_argument("--out", required=True, help="the data file to write")
+    a = ap.parse_args(argv)
+    try:
+        if a.cmd == "example":
+            cfg = scenarios.write(a.name, a.out, demand_scale=a.demand_scale, end_s=a.end_s)
+            print(cfg)
+        elif a.cmd == "run":
+            s, _ = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=a.out))
+            print(json.dumps({k: s[k] for k in ("merges", "collisions", "teleports", "timeouts", "decision_share")}))
+        elif a.cmd == "compare":
+            runs = {"sumo": run(a.sumocfg, _options(a, mrldm=False, out=os.path.join(a.out, "sumo")))}
+            for p in [x for x in a.profiles.split(",") if x]:
+                runs[p] = run(a.sumocfg, _options(a, profile=p, out=os.path.join(a.out, p)))
+            print(report.write(a.out, os.path.basename(a.sumocfg), runs))
+        elif a.cmd == "export":
+            s, host = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=None))
+            found, without_lag = export.interactions(host.rows, set(host.merged_at), host.merge.end_s)
+            rows = export.write(a.out, found)
+            print(json.dumps({"merges": s["merges"], "interactions": len(found), "merges_without_lag": without_lag,
+                              "rows": rows, "out": a.out}))
+    except (NetworkError, ServiceError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

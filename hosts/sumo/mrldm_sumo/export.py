@@ -1,0 +1,68 @@
+"""SUMO runs as calibration data: the interaction format of docs/DATA.md.
+
+One interaction per merge that had a lag (docs/SUMO.md, "Export"):
+
+- the **merger** is a vehicle that entered the zone on the ramp and
+  completed its lane change into the target main lane during the run;
+- its **lag** is the vehicle it merged in front of: the lag (``lag_of``,
+  the service's rule) at the merger's last step on the ramp;
+- the **window** is the steps, up to and including that last step, in
+  which that same vehicle was the merger's lag without a break (going back
+  from the merge, it ends where another vehicle was the lag, or the merger
+  entered the zone);
+- the **leader** at a step is the vehicle nearest ahead of the lag in the
+  lag's lane other than the merger (empty when none);
+- ``ramp_end_s`` is where the acceleration lane ends, in the same frame.
+"""
+
+import csv
+
+from .run import by_time, lag_of
+
+COLUMNS = ["interaction_id", "t", "lag_s", "lag_d", "lag_v", "lag_len", "merger_s", "merger_d", "merger_v",
+           "merger_len", "leader_s", "leader_d", "leader_v", "leader_len", "ramp_end_s"]
+
+
+def interactions(rows, merged, end_s):
+    """(id, [sample rows]) per merge with a lag, and the number of merges
+    without one; ``rows`` are a run's zone rows, ``merged`` the SUMO ids
+    that completed their merge."""
+    steps = by_time(rows)
+    # Per merger, the steps it was merging, with its lag and leader.
+    track = {}
+    for t, rs in steps:
+        for m in (r for r in rs if r[2] == "merging" and r[1] in merged):
+            lag = lag_of(rs, m)
+            leader = None
+            if lag is not None:
+                ahead = [r for r in rs if r[2] == "main" and r[3] == lag[3] and r[4] > lag[4] and r[1] != m[1]]
+                leader = min(ahead, key=lambda r: r[4]) if ahead else None
+            track.setdefault(m[1], []).append((t, m, lag, leader))
+    out, without_lag = [], 0
+    for mid, seq in track.items():
+        final = seq[-1][2]
+        if final is None:
+            without_lag += 1
+            continue
+        window = []
+        for t, m, lag, leader in reversed(seq):
+            if lag is None or lag[1] != final[1]:
+                break
+            window.append((t, m, lag, leader))
+        window.reverse()
+        veh = lambda r: [r[4], r[5], r[6], r[7]] if r is not None else ["", "", "", ""]
+        samples = [[f"{mid}|{final[1]}", t] + veh(lag) + veh(m) + veh(leader) + [end_s] for t, m, lag, leader in window]
+        out.append((f"{mid}|{final[1]}", samples))
+    return out, without_lag
+
+
+def write(path, found):
+    """Writes ``interactions`` output as a data file; returns the row count."""
+    n = 0
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        for _, samples in found:
+            w.writerows(samples)
+            n += len(samples)
+    return n

@@ -1,0 +1,268 @@
+"""The SUMO host: SUMO drives the scene, mrldm drives the lags.
+
+Each step (docs/SUMO.md, "One step"):
+
+1. SUMO advances one step (libsumo in process, or TraCI to a ``sumo`` or
+   ``sumo-gui`` process: the same calls).
+2. One context subscription around the merge junction returns every
+   vehicle near the merge with the variables the wire needs.
+3. Vehicles on the road of the merge (``network.Merge``) within the zone
+   become agents: ramp vehicles (and vehicles still moving over from the
+   ramp) ``MERGING``; main-lane vehicles ``CONTROLLED``.
+4. The snapshot goes to ``mrldm serve`` with a deadline; the answer's
+   accelerations are applied with ``vehicle.setAcceleration(id, a, dt)``
+   for one step, to the lags (vehicles reacting to a merger) or, with
+   ``apply="all"``, to every controlled vehicle. SUMO's safe-speed checks
+   stay on (the default speed mode), so an answer can never drive a vehicle
+   into its leader. Everyone else, and every vehicle on a step without an
+   answer, is driven by SUMO as usual; a vehicle leaving the zone is simply
+   not commanded again, and continues from its current speed.
+"""
+
+import math
+import time
+
+import numpy as np
+
+import mrldm_ipc as ipc
+
+from .network import RAMP_LANE_ID
+
+import traci.constants as tc
+
+VARS = [
+    tc.VAR_LANE_ID,
+    tc.VAR_LANEPOSITION,
+    tc.VAR_LANEPOSITION_LAT,
+    tc.VAR_SPEED,
+    tc.VAR_ACCELERATION,
+    tc.VAR_LENGTH,
+    tc.VAR_WIDTH,
+]
+
+# The numpy view of ipc.AgentState (same layout; checked at import).
+AGENT_DTYPE = np.dtype(
+    {
+        "names": [f for f, _ in ipc.AgentState._fields_],
+        "formats": ["<u8", "<i4", "<u4", "<u4", "<u4", "<f8", "<f8", "<f8", "<f8", "<f8", "<f8"],
+        "offsets": [getattr(ipc.AgentState, f).offset for f, _ in ipc.AgentState._fields_],
+        "itemsize": ipc.ctypes.sizeof(ipc.AgentState),
+    }
+)
+assert AGENT_DTYPE.itemsize == ipc.ctypes.sizeof(ipc.AgentState)
+
+# Decision colours (RGBA) for sumo-gui, colour-blind safe; the same as the
+# mock host's plots.
+COLOURS = {
+    "yield_behind": (0, 114, 178, 255),
+    "yield_ahead": (0, 158, 115, 255),
+    "block": (213, 94, 0, 255),
+    "do_nothing": (230, 159, 0, 255),
+}
+NEUTRAL = (200, 200, 200, 255)
+# A lane change counts as complete when the vehicle is this close to its
+# lane's centre, m.
+LANE_CHANGE_DONE_M = 0.1
+
+
+def sumo_module(traci):
+    """libsumo (in process) or traci (a socket to sumo or sumo-gui)."""
+    if traci:
+        import traci as sim
+    else:
+        import libsumo as sim
+    return sim
+
+
+class Counters(dict):
+    """Named counts, zero by default."""
+
+    def __missing__(self, key):
+        return 0
+
+
+class SumoHost:
+    """One SUMO run, optionally paired with a service through ``client``.
+
+    ``client`` is an ``mrldm_ipc.Host`` (None: SUMO alone, the same
+    observation and bookkeeping without commands)."""
+
+    def __init__(
+        self,
+        sim,
+        merge,
+        client=None,
+        profile=0,
+        deadline_s=0.005,
+        upstream_m=400.0,
+        downstream_m=200.0,
+        apply="lags",
+        record_every=1,
+    ):
+        self.sim = sim
+        self.merge = merge
+        self.client = client
+        self.profile = profile
+        self.deadline_s = deadline_s
+        self.zone = (-upstream_m, merge.end_s + downstream_m)
+        self.apply_all = apply == "all"
+        self.record_every = max(1, record_every)
+        self.dt = sim.simulation.getDeltaT()
+        radius = max(upstream_m, merge.end_s + downstream_m) + 50.0
+        sim.junction.subscribeContext(merge.junction, tc.CMD_GET_VEHICLE_VARIABLE, radius, VARS)
+        self.ids = {}  # SUMO id -> wire id
+        self.names = {}  # wire id -> SUMO id
+        self.merging = set()  # SUMO ids that entered from the ramp and have not finished
+        self.merged_at = {}  # SUMO id -> (t, s) of the end of its lane change
+        self.ramp_seen = {}  # SUMO id -> first time on the ramp
+        self.decision = {}  # SUMO id -> decision name in force
+        self.counts = Counters()
+        self.timing = {"sumo": [], "host": [], "service": []}
+        self.rows = []  # per step: (t, sumo id, kind, lane, s, d, v, length, decision)
+        self.commands = []  # controlled vehicles' answers: dicts
+        self.lead_header = ipc.SnapshotHeader()
+        self._lanes()
+        self.step_index = 0
+        self.collisions = set()
+
+    def _lanes(self):
+        h = self.lead_header
+        h.lane_count = len(self.merge.lanes)
+        for k, lane in enumerate(self.merge.lanes):
+            w = h.lanes[k]
+            w.id = lane.id
+            w.kind = ipc.LANE_RAMP if lane.kind == "ramp" else ipc.LANE_MAIN
+            w.merges_into = lane.merges_into
+            w.center_d_m = lane.center_d
+            w.width_m = lane.width
+            w.end_s_m = lane.end_s if lane.kind == "ramp" else 0.0
+
+    def wire_id(self, vid):
+        n = self.ids.get(vid)
+        if n is None:
+            n = self.ids[vid] = len(self.ids) + 1
+            self.names[n] = vid
+        return n
+
+    def observe(self):
+        """The agents of this step (a numpy array of AgentState) and the SUMO
+        ids in the same order."""
+        results = self.sim.junction.getContextSubscriptionResults(self.merge.junction)
+        lo, hi = self.zone
+        lane_map, lanes = self.merge.lane_map, self.merge.lanes
+        vids, rows = [], []
+        for vid, r in results.items():
+            m = lane_map.get(r[tc.VAR_LANE_ID])
+            if m is None:
+                continue
+            lane = lanes[m[0]]
+            s = m[1] + r[tc.VAR_LANEPOSITION]
+            if not lo <= s <= hi:
+                continue
+            lat = r[tc.VAR_LANEPOSITION_LAT]
+            d = lane.center_d + lat
+            if lane.kind == "ramp":
+                self.merging.add(vid)
+                self.ramp_seen.setdefault(vid, self.sim.simulation.getTime())
+                flags, lane_id = ipc.MERGING, RAMP_LANE_ID
+            elif vid in self.merging and abs(lat) > LANE_CHANGE_DONE_M:
+                flags, lane_id = ipc.MERGING, RAMP_LANE_ID  # still moving over
+            else:
+                if vid in self.merging:
+                    self.merging.discard(vid)
+                    self.merged_at[vid] = (self.sim.simulation.getTime(), s)
+                flags, lane_id = ipc.CONTROLLED, lane.id
+            vids.append(vid)
+            rows.append(
+                (self.wire_id(vid), lane_id, flags, self.profile, 0, s, d, r[tc.VAR_SPEED], r[tc.VAR_ACCELERATION],
+                 r[tc.VAR_LENGTH], r[tc.VAR_WIDTH])
+            )
+        agents = np.array(rows, dtype=AGENT_DTYPE) if rows else np.zeros(0, dtype=AGENT_DTYPE)
+        return agents, vids
+
+    def step(self):
+        """One SUMO step with its mrldm exchange."""
+        t0 = time.perf_counter()
+        self.sim.simulationStep()
+        t1 = time.perf_counter()
+        self.counts["teleports"] += self.sim.simulation.getStartingTeleportNumber()
+        for c in self.sim.simulation.getCollisions():
+            self.collisions.add((min(c.collider, c.victim), max(c.collider, c.victim)))
+        agents, vids = self.observe()
+        t = self.sim.simulation.getTime()
+        answers = {}
+        service_s = 0.0
+        if self.client is not None:
+            h = self.lead_header
+            h.sequence = self.step_index + 1
+            h.time_s = t
+            h.dt_s = self.dt
+            ts = time.perf_counter()
+            try:
+                header, cmds = self.client.step(h, agents, self.deadline_s)
+                service_s = time.perf_counter() - ts
+                if header.status != 0:
+                    self.counts["snapshot_not_ok"] += 1
+                answers = {c.id: c for c in cmds}
+            except ipc.Timeout:
+                service_s = time.perf_counter() - ts
+                self.counts["timeouts"] += 1
+        self.apply(agents, vids, answers, t)
+        t2 = time.perf_counter()
+        self.timing["sumo"].append(t1 - t0)
+        self.timing["service"].append(service_s)
+        self.timing["host"].append(t2 - t1 - service_s)
+        self.step_index += 1
+
+    def apply(self, agents, vids, answers, t):
+        controlled = ipc.CONTROLLED
+        record = self.step_index % self.record_every == 0
+        for k, vid in enumerate(vids):
+            a = agents[k]
+            flags = int(a["flags"])
+            decision = ""
+            if flags & controlled:
+                self.counts["controlled_agent_steps"] += 1
+                c = answers.get(int(a["id"]))
+                if c is None:
+                    if self.client is not None:
+                        self.counts["unanswered_agent_steps"] += 1
+                elif c.status != 0:
+                    self.counts["not_ok_agent_steps"] += 1
+                else:
+                    decision = ipc.DECISIONS.get(c.decision, "none")
+                    if decision == "none":
+                        decision = ""
+                    lag = c.merger_id != ipc.NO_MERGER
+                    if (lag or self.apply_all) and math.isfinite(c.accel_mps2):
+                        self.sim.vehicle.setAcceleration(vid, c.accel_mps2, self.dt)
+                        self.counts["commands_applied"] += 1
+                    if record:
+                        self.commands.append(
+                            {
+                                "t": t,
+                                "vehicle": vid,
+                                "s": float(a["s_m"]),
+                                "d": float(a["d_m"]),
+                                "v": float(a["v_mps"]),
+                                "accel": c.accel_mps2,
+                                "decision": decision or "none",
+                                "p_yield_behind": c.probabilities[0],
+                                "p_yield_ahead": c.probabilities[1],
+                                "p_block": c.probabilities[2],
+                                "p_do_nothing": c.probabilities[3],
+                                "merger": self.names.get(c.merger_id, "") if lag else "",
+                            }
+                        )
+            if decision != self.decision.get(vid, ""):
+                self.decision[vid] = decision
+                self.sim.vehicle.setColor(vid, COLOURS.get(decision, NEUTRAL))
+                self.sim.vehicle.setParameter(vid, "mrldm.decision", decision or "none")
+            if decision:
+                self.counts["decision_" + decision] += 1
+            if record:
+                kind = "merging" if flags & ipc.MERGING else "main"
+                self.rows.append(
+                    (t, vid, kind, int(a["lane"]), float(a["s_m"]), float(a["d_m"]), float(a["v_mps"]),
+                     float(a["length_m"]), decision)
+                )

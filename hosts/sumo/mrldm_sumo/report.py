@@ -1,0 +1,131 @@
+"""The comparison report: a Markdown table of what each run measured, a
+space-time diagram of the merge zone per run coloured by decision, and
+histograms of merge position and of the lag's minimum time gap."""
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from .host import COLOURS  # noqa: E402
+from .network import MAIN_LANE_ID0  # noqa: E402
+from .run import lag_gaps  # noqa: E402
+
+
+def _rgb(c):
+    return tuple(x / 255.0 for x in c[:3])
+
+
+def space_time(path, host, title):
+    """Target main lane and ramp: position over time, lags coloured by
+    their decision, mergers black, other vehicles grey."""
+    fig, ax = plt.subplots(figsize=(10, 6))
+    groups = {"other": ([], []), "merger": ([], [])}
+    for d in COLOURS:
+        groups[d] = ([], [])
+    for t, _vid, kind, lane, s, _d, _v, _len, decision in host.rows:
+        if kind == "merging":
+            key = "merger"
+        elif lane != MAIN_LANE_ID0:
+            continue
+        else:
+            key = decision or "other"
+        groups[key][0].append(t)
+        groups[key][1].append(s)
+    ax.scatter(*groups["other"], s=1, color=(0.75, 0.75, 0.75), label="target lane, no merger to react to")
+    ax.scatter(*groups["merger"], s=1, color="black", label="merger (ramp, or moving over)")
+    for d, c in COLOURS.items():
+        if groups[d][0]:
+            ax.scatter(*groups[d], s=2, color=_rgb(c), label=f"lag: {d}")
+    ax.axhline(host.merge.end_s, color="black", lw=0.8, ls="--")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("s (m, 0 at the start of the merge edge)")
+    ax.set_title(title)
+    ax.legend(loc="upper left", markerscale=6, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def histograms(path, runs):
+    """Merge position and the lag's minimum time gap, one line per run."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for name, (summary, host) in runs.items():
+        pos = [s for (_, s) in host.merged_at.values()]
+        gaps = [g for g in lag_gaps(host.rows, host.merge, host.merged_at)[0].values() if g < 10]
+        a1.hist(pos, bins=20, range=(0, host.merge.end_s), histtype="step", lw=1.5, label=name)
+        a2.hist(gaps, bins=20, range=(0, 5), histtype="step", lw=1.5, label=name)
+    a1.set_xlabel("merge position along the acceleration lane (m)")
+    a1.set_ylabel("merges")
+    a2.set_xlabel("lag's minimum time gap to the merger (s)")
+    a2.set_ylabel("mergers")
+    for a in (a1, a2):
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+ROWS = [
+    ("ramp vehicles", lambda s: s["ramp_vehicles"]),
+    ("merges completed", lambda s: s["merges"]),
+    ("merges in the last 10 m", lambda s: s["merges_at_end"]),
+    ("still on the ramp at the end", lambda s: s["still_merging_at_end"]),
+    ("never merged (left or removed)", lambda s: s["never_merged"]),
+    ("teleports", lambda s: s["teleports"]),
+    ("collisions", lambda s: s["collisions"]),
+    ("emergency braking (SUMO warnings)", lambda s: s["emergency_braking"]),
+    ("lag min time gap p50 (s)", lambda s: s["min_time_gap_s"]["p50"]),
+    ("mergers whose lag came within 1 s", lambda s: s["min_time_gap_below_1s"]),
+    ("lag min TTC p50 (s)", lambda s: s["min_ttc_s"]["p50"]),
+    ("merge position p50 (m)", lambda s: s["merge_position_m"]["p50"]),
+    ("throughput past the merge (veh/h)", lambda s: s["throughput_veh_per_h"]),
+    ("lag decisions", lambda s: ", ".join(f"{k} {v:.0%}" for k, v in s["decision_share"].items()) or "-"),
+    ("steps without an answer", lambda s: s["timeouts"]),
+    ("SUMO step p50 (ms)", lambda s: s["step_ms"]["sumo"]["p50"]),
+    ("host read+write p50 (ms)", lambda s: s["step_ms"]["host"]["p50"]),
+    ("service round trip p50 (ms)", lambda s: s["step_ms"]["service"]["p50"]),
+]
+
+
+def _fmt(x):
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return f"{x:.3g}" if abs(x) < 1000 else f"{x:.0f}"
+    return str(x)
+
+
+def write(out_dir, scenario, runs):
+    """Writes ``report.md`` and its PNGs into ``out_dir``; ``runs`` maps a
+    run's name to (summary, host)."""
+    os.makedirs(out_dir, exist_ok=True)
+    names = list(runs)
+    lines = [f"# SUMO alone and with mrldm lags: {scenario}", ""]
+    first = runs[names[0]][0]
+    lines.append(
+        f"Seed {first['seed']}, {first['steps']} steps of {first['dt_s']} s; merge edge `{first['merge']['edge']}`, "
+        f"acceleration lane `{first['merge']['ramp_lane']}` ({first['merge']['end_s']:.0f} m) into "
+        f"`{first['merge']['main_lane']}`. Every number below was measured in this run."
+    )
+    lines += ["", "| | " + " | ".join(names) + " |", "| --- |" + " ---: |" * len(names)]
+    for label, get in ROWS:
+        vals = []
+        for n in names:
+            try:
+                vals.append(_fmt(get(runs[n][0])))
+            except (KeyError, TypeError):
+                vals.append("-")
+        lines.append(f"| {label} | " + " | ".join(vals) + " |")
+    lines.append("")
+    histograms(os.path.join(out_dir, "histograms.png"), runs)
+    lines += ["![merge position and minimum time gap](histograms.png)", ""]
+    for n in names:
+        png = f"space_time_{n}.png"
+        space_time(os.path.join(out_dir, png), runs[n][1], f"{scenario}: {n}")
+        lines += [f"![{n}]({png})", ""]
+    with open(os.path.join(out_dir, "report.md"), "w") as f:
+        f.write("\n".join(lines))
+    return os.path.join(out_dir, "report.md")

@@ -1,0 +1,232 @@
+"""One SUMO run, with or without mrldm lags, and what it measured."""
+
+import csv
+import json
+import os
+import statistics
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import mrldm_ipc as ipc
+
+from . import network
+from .host import SumoHost, sumo_module
+from .service import Service, ServiceError, profile_index, wait_for
+
+# A merge this close to the end of the acceleration lane counts as "at the
+# very end", m.
+END_MERGE_M = 10.0
+
+
+@dataclass
+class RunOptions:
+    """How a run is set up (the command line's options)."""
+
+    steps: int = 600
+    seed: int = 1
+    mrldm: bool = True
+    prefix: str = "mrldm-sumo"
+    profile: str = "default"
+    config: str = None
+    mrldm_bin: str = None
+    deadline_ms: float = 5.0
+    wait_mode: str = "event"
+    traci: bool = False
+    gui: bool = False
+    ramp_lane: str = None
+    main_lane: str = None
+    upstream_m: float = 400.0
+    downstream_m: float = 200.0
+    apply: str = "lags"
+    sumo_args: list = field(default_factory=list)
+    out: str = None
+
+
+def net_file(sumocfg):
+    """The network file a ``.sumocfg`` names (relative to it)."""
+    root = ET.parse(sumocfg).getroot()
+    node = root.find("./input/net-file")
+    if node is None:
+        node = root.find(".//net-file")
+    if node is None or not node.get("value"):
+        raise network.NetworkError(f"{sumocfg}: no <net-file>")
+    return os.path.join(os.path.dirname(os.path.abspath(sumocfg)), node.get("value").split(",")[0])
+
+
+def _percentiles(xs):
+    if not xs:
+        return {"p50": None, "p90": None, "p99": None, "mean": None}
+    xs = sorted(xs)
+    q = lambda p: xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
+    return {"p50": q(0.5), "p90": q(0.9), "p99": q(0.99), "mean": statistics.fmean(xs)}
+
+
+def by_time(rows):
+    """The zone rows of each step, in time order."""
+    steps = {}
+    for r in rows:
+        steps.setdefault(r[0], []).append(r)
+    return sorted(steps.items())
+
+
+def lag_of(rows_at_t, merger):
+    """The lag of ``merger`` among one step's rows: the target-lane vehicle
+    whose front is nearest behind (or level with) the merger's front, as the
+    service chooses it; None without one."""
+    behind = [r for r in rows_at_t if r[2] == "main" and r[3] == network.MAIN_LANE_ID0 and r[4] <= merger[4]]
+    return max(behind, key=lambda r: r[4]) if behind else None
+
+
+# After its lane change, a merger's new follower is still watched for this long, s.
+AFTER_MERGE_S = 5.0
+
+
+def lag_gaps(rows, merge, merged_at):
+    """Per merger: the minimum time gap and time-to-collision of its lag
+    from the moment it starts moving over until ``AFTER_MERGE_S`` after its
+    lane change (on the ramp, alongside, the two do not interact). The lag
+    at a step is ``lag_of`` (the service's rule); the time gap is the gap
+    from the lag's front to the merger's rear over the lag's speed (0 when
+    they overlap); TTC that gap over the closing speed, when closing."""
+    ramp = next(l for l in merge.lanes if l.kind == "ramp")
+    moving = ramp.center_d + 0.2 * ramp.width
+    gaps, ttcs = {}, {}
+    for t, rs in by_time(rows):
+        for m in rs:
+            if m[2] == "merging":
+                if m[5] < moving:
+                    continue
+            elif not (m[1] in merged_at and m[3] == network.MAIN_LANE_ID0 and t <= merged_at[m[1]][0] + AFTER_MERGE_S):
+                continue
+            lag = lag_of([r for r in rs if r[1] != m[1]], m)
+            if lag is None:
+                continue
+            gap = m[4] - m[7] - lag[4]
+            if lag[6] > 0.1:
+                gaps[m[1]] = min(gaps.get(m[1], float("inf")), max(gap, 0.0) / lag[6])
+            closing = lag[6] - m[6]
+            if closing > 0.01 and gap > 0:
+                ttcs[m[1]] = min(ttcs.get(m[1], float("inf")), gap / closing)
+    return gaps, ttcs
+
+
+def run(sumocfg, opts):
+    """Runs ``sumocfg`` for ``opts.steps`` steps; returns the summary dict
+    (and writes summary.json, controlled.csv, zone.csv and sumo.log into
+    ``opts.out`` when given)."""
+    merge = network.find_merge(net_file(sumocfg), opts.ramp_lane, opts.main_lane, opts.upstream_m, opts.downstream_m)
+    out = opts.out
+    if out:
+        os.makedirs(out, exist_ok=True)
+    log = os.path.join(out, "sumo.log") if out else os.devnull
+    sim = sumo_module(opts.traci)
+    binary = "sumo-gui" if opts.gui else "sumo"
+    args = [binary, "-c", sumocfg, "--seed", str(opts.seed), "--no-step-log", "true", "--log", log]
+    args += ["--collision.action", "warn", "--collision.check-junctions", "true"] + list(opts.sumo_args)
+    client = service = None
+    try:
+        if opts.mrldm:
+            profile = profile_index(opts.profile, opts.config)
+            client = ipc.Host(opts.prefix, max_agents=2048)
+            if not client.service_connected():
+                slog = os.path.join(out, "serve.log") if out else None
+                service = Service(opts.prefix, opts.mrldm_bin, opts.config, wait_mode=opts.wait_mode, log=slog)
+            wait_for(client, service)
+        else:
+            profile = 0
+        sim.start(args)
+        host = SumoHost(
+            sim, merge, client, profile, opts.deadline_ms / 1e3, opts.upstream_m, opts.downstream_m, opts.apply
+        )
+        started = time.perf_counter()
+        for _ in range(opts.steps):
+            if sim.simulation.getMinExpectedNumber() == 0:
+                break
+            host.step()
+        wall = time.perf_counter() - started
+        still_merging = set(host.merging)
+        sim.close()
+    finally:
+        if client is not None:
+            client.close()
+        if service is not None:
+            service.close()
+    summary = summarize(host, merge, opts, wall, still_merging, log)
+    if out:
+        write_outputs(out, host, summary)
+    return summary, host
+
+
+def summarize(host, merge, opts, wall, still_merging, log):
+    c = host.counts
+    merged = host.merged_at
+    end_merges = sum(1 for (_, s) in merged.values() if s >= merge.end_s - END_MERGE_M)
+    never = [v for v in host.ramp_seen if v not in merged and v not in still_merging]
+    gaps, ttcs = lag_gaps(host.rows, merge, host.merged_at)
+    emergency = 0
+    if log != os.devnull and os.path.exists(log):
+        with open(log, errors="replace") as f:
+            emergency = sum(1 for line in f if "emergency braking" in line)
+    cross = merge.end_s + 0.5 * opts.downstream_m
+    passed, seen_before = set(), set()
+    for r in host.rows:
+        if r[2] == "main":
+            if r[4] < cross:
+                seen_before.add(r[1])
+            elif r[1] in seen_before:
+                passed.add(r[1])
+    duration_s = host.step_index * host.dt
+    decisions = {k[len("decision_"):]: v for k, v in c.items() if k.startswith("decision_")}
+    total_dec = sum(decisions.values())
+    ms = lambda xs: {k: (v * 1e3 if v is not None else None) for k, v in _percentiles(xs).items()}
+    return {
+        "scenario": opts.out and os.path.basename(os.path.normpath(opts.out)),
+        "mrldm": opts.mrldm,
+        "profile": opts.profile if opts.mrldm else None,
+        "seed": opts.seed,
+        "steps": host.step_index,
+        "dt_s": host.dt,
+        "merge": {"edge": merge.edge, "ramp_lane": merge.ramp_lane, "main_lane": merge.main_lane, "end_s": merge.end_s},
+        "ramp_vehicles": len(host.ramp_seen),
+        "merges": len(merged),
+        "merges_at_end": end_merges,
+        "still_merging_at_end": len(still_merging),
+        "never_merged": len(never),
+        "teleports": c["teleports"],
+        "collisions": len(host.collisions),
+        "emergency_braking": emergency,
+        "min_time_gap_s": _percentiles(list(gaps.values())),
+        "min_time_gap_below_1s": sum(1 for g in gaps.values() if g < 1.0),
+        "min_ttc_s": _percentiles([x for x in ttcs.values() if x != float("inf")]),
+        "merge_position_m": _percentiles([s for (_, s) in merged.values()]),
+        "throughput_veh_per_h": len(passed) / duration_s * 3600 if duration_s > 0 else 0.0,
+        "decision_share": {k: v / total_dec for k, v in sorted(decisions.items())} if total_dec else {},
+        "timeouts": c["timeouts"],
+        "snapshot_not_ok": c["snapshot_not_ok"],
+        "not_ok_agent_steps": c["not_ok_agent_steps"],
+        "unanswered_agent_steps": c["unanswered_agent_steps"],
+        "commands_applied": c["commands_applied"],
+        "controlled_agent_steps": c["controlled_agent_steps"],
+        "wall_s": wall,
+        "step_ms": {"sumo": ms(host.timing["sumo"]), "host": ms(host.timing["host"]), "service": ms(host.timing["service"])},
+    }
+
+
+def write_outputs(out, host, summary):
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+        f.write("\n")
+    fields = ["t", "vehicle", "s", "d", "v", "accel", "decision", "p_yield_behind", "p_yield_ahead", "p_block",
+              "p_do_nothing", "merger"]
+    with open(os.path.join(out, "controlled.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(host.commands)
+    with open(os.path.join(out, "zone.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "vehicle", "kind", "lane", "s", "d", "v", "length", "decision"])
+        w.writerows(host.rows)
+
+
+__all__ = ["RunOptions", "run", "net_file", "lag_gaps", "lag_of", "by_time", "ServiceError"]

@@ -1,0 +1,97 @@
+"""Example on-ramp scenarios, written as SUMO plain XML and built with
+``netconvert``: a user's first run, and the networks the tests use.
+
+Each is a main road, an on-ramp joining it at a junction, a merge edge
+whose rightmost lane is the acceleration lane (it has no connection onward),
+and the main road after the merge. They differ in what a host must not
+assume: the number of main lanes, the acceleration lane's length, where
+the merge lies and which way the road runs (``ramp3`` is rotated, offset
+from the origin and curved).
+"""
+
+import math
+import os
+import subprocess
+
+# name: (main lanes, acceleration lane length m, rotation deg, origin, curve m, demand veh/h main, ramp)
+SCENARIOS = {
+    "ramp2": dict(lanes=2, acc_m=250.0, angle=0.0, origin=(0.0, 0.0), bend_m=0.0, main_vph=2400, ramp_vph=500),
+    "ramp3": dict(lanes=3, acc_m=120.0, angle=35.0, origin=(5000.0, -3000.0), bend_m=40.0, main_vph=3600, ramp_vph=600),
+}
+
+# Heterogeneous drivers: car-following and LC2013 cooperation differ.
+VTYPES = [
+    ("calm", 'accel="2.0" decel="4.0" sigma="0.3" tau="1.4" lcCooperative="1.0" lcCooperativeSpeed="1.0" speedFactor="0.95"'),
+    ("typical", 'accel="2.6" decel="4.5" sigma="0.5" tau="1.0" lcCooperative="0.7" lcCooperativeSpeed="0.7" speedFactor="1.0"'),
+    ("hurried", 'accel="3.0" decel="5.0" sigma="0.6" tau="0.8" lcCooperative="0.3" lcCooperativeSpeed="0.2" speedFactor="1.1"'),
+]
+
+
+def _xy(x, y, angle, origin):
+    a = math.radians(angle)
+    return origin[0] + x * math.cos(a) - y * math.sin(a), origin[1] + x * math.sin(a) + y * math.cos(a)
+
+
+def write(name, out_dir, netconvert="netconvert", demand_scale=1.0, end_s=3600):
+    """Writes scenario ``name`` into ``out_dir`` and builds its network;
+    returns the path of its ``.sumocfg``."""
+    p = SCENARIOS[name]
+    os.makedirs(out_dir, exist_ok=True)
+    ang, org = p["angle"], p["origin"]
+    pt = lambda x, y: "%.2f,%.2f" % _xy(x, y, ang, org)
+    nodes = {"A": (-1200.0, 0.0), "J1": (0.0, 0.0), "J2": (p["acc_m"], 0.0), "B": (p["acc_m"] + 1200.0, 0.0),
+             "R": (-400.0, -60.0)}
+    with open(os.path.join(out_dir, f"{name}.nod.xml"), "w") as f:
+        f.write("<nodes>\n")
+        for k, (x, y) in nodes.items():
+            X, Y = _xy(x, y, ang, org)
+            f.write(f'  <node id="{k}" x="{X:.2f}" y="{Y:.2f}"/>\n')
+        f.write("</nodes>\n")
+    n = p["lanes"]
+    bend = p["bend_m"]
+    # The main road upstream bends sideways by bend_m over its length (a curve).
+    main_shape = " ".join(pt(-1200.0 + 100.0 * k, bend * math.sin(math.pi * k / 12.0)) for k in range(13))
+    with open(os.path.join(out_dir, f"{name}.edg.xml"), "w") as f:
+        f.write("<edges>\n")
+        f.write(f'  <edge id="main_in" from="A" to="J1" numLanes="{n}" speed="33.33" shape="{main_shape}"/>\n')
+        f.write('  <edge id="ramp" from="R" to="J1" numLanes="1" speed="25"/>\n')
+        f.write(f'  <edge id="merge" from="J1" to="J2" numLanes="{n + 1}" speed="33.33"/>\n')
+        f.write(f'  <edge id="main_out" from="J2" to="B" numLanes="{n}" speed="33.33"/>\n')
+        f.write("</edges>\n")
+    with open(os.path.join(out_dir, f"{name}.con.xml"), "w") as f:
+        f.write("<connections>\n")
+        f.write('  <connection from="ramp" to="merge" fromLane="0" toLane="0"/>\n')
+        for i in range(n):
+            f.write(f'  <connection from="main_in" to="merge" fromLane="{i}" toLane="{i + 1}"/>\n')
+            f.write(f'  <connection from="merge" to="main_out" fromLane="{i + 1}" toLane="{i}"/>\n')
+        f.write("</connections>\n")
+    net = os.path.join(out_dir, f"{name}.net.xml")
+    subprocess.run(
+        [netconvert, "-n", f"{name}.nod.xml", "-e", f"{name}.edg.xml", "-x", f"{name}.con.xml", "-o", f"{name}.net.xml",
+         "--no-warnings", "true", "--offset.disable-normalization", "true"],
+        cwd=out_dir, check=True, stdout=subprocess.DEVNULL,
+    )
+    share = 1.0 / len(VTYPES)
+    with open(os.path.join(out_dir, f"{name}.rou.xml"), "w") as f:
+        f.write("<routes>\n")
+        for vt, attrs in VTYPES:
+            f.write(f'  <vType id="{vt}" length="4.8" width="1.9" maxSpeed="36" {attrs}/>\n')
+        f.write('  <route id="r_main" edges="main_in merge main_out"/>\n')
+        f.write('  <route id="r_ramp" edges="ramp merge main_out"/>\n')
+        for vt, _ in VTYPES:
+            mv = p["main_vph"] * share * demand_scale
+            rv = p["ramp_vph"] * share * demand_scale
+            f.write(f'  <flow id="main_{vt}" type="{vt}" route="r_main" begin="0" end="{end_s}" vehsPerHour="{mv:.1f}" '
+                    'departLane="best" departSpeed="desired"/>\n')
+            f.write(f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" vehsPerHour="{rv:.1f}" '
+                    'departLane="best" departSpeed="desired"/>\n')
+        f.write("</routes>\n")
+    cfg = os.path.join(out_dir, f"{name}.sumocfg")
+    with open(cfg, "w") as f:
+        f.write(f"""<configuration>
+  <input><net-file value="{name}.net.xml"/><route-files value="{name}.rou.xml"/></input>
+  <time><step-length value="0.1"/></time>
+  <processing><lanechange.duration value="3"/></processing>
+</configuration>
+""")
+    return cfg

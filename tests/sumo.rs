@@ -1,0 +1,138 @@
+//! The SUMO host (hosts/sumo) against a real `mrldm serve`, on two example
+//! networks of different geometry: closed loop, the frame mapping against
+//! SUMO's own geometry, and the export into calibration data.
+//!
+//! Python and SUMO come from the test venv (`common::python`; `.ci/run`
+//! installs the pinned `eclipse-sumo` into it).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `python -m mrldm_sumo ARGS` with the venv's SUMO binaries on PATH.
+fn mrldm_sumo(args: &[&str]) -> Output {
+    python_cmd().arg("-m").arg("mrldm_sumo").args(args).output().expect("python runs")
+}
+
+fn python_cmd() -> Command {
+    let py = common::python();
+    let bin = py.parent().expect("venv bin");
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let mut c = Command::new(py);
+    c.env("PATH", path).env("MRLDM_BIN", env!("CARGO_BIN_EXE_mrldm")).current_dir(root());
+    c
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn example(name: &str, dir: &Path, end_s: &str) -> String {
+    ok(&mrldm_sumo(&["example", name, dir.to_str().unwrap(), "--end-s", end_s])).trim().to_string()
+}
+
+fn shm_files(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| d.filter_map(|e| e.ok()?.file_name().into_string().ok()).filter(|n| n.starts_with(prefix)).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
+    for name in ["ramp2", "ramp3"] {
+        let dir = tempfile::tempdir().unwrap();
+        // Demand stops at 35 s, so every ramp vehicle has time to merge in 60 s.
+        let cfg = example(name, dir.path(), "35");
+        let prefix = format!("mrldmtest_sumo_{name}_{}", std::process::id());
+        let out = dir.path().join("run");
+        ok(&mrldm_sumo(&[
+            "run",
+            &cfg,
+            "--steps",
+            "600",
+            "--deadline-ms",
+            "100",
+            "--prefix",
+            &prefix,
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
+        assert!(n("ramp_vehicles") >= 5, "{name}: {s}");
+        assert_eq!(n("merges"), n("ramp_vehicles"), "{name}: every ramp vehicle merges: {s}");
+        assert_eq!((n("still_merging_at_end"), n("never_merged")), (0, 0), "{name}: {s}");
+        assert_eq!((n("collisions"), n("teleports")), (0, 0), "{name}: {s}");
+        assert_eq!((n("timeouts"), n("unanswered_agent_steps"), n("not_ok_agent_steps")), (0, 0, 0), "{name}: {s}");
+        assert!(n("commands_applied") > 0, "{name}: {s}");
+        let kinds = s["decision_share"].as_object().unwrap();
+        assert!(kinds.len() >= 2, "{name}: at least two kinds of lag decision: {s}");
+        let csv = std::fs::read_to_string(out.join("controlled.csv")).unwrap();
+        assert!(csv.lines().count() > 100 && csv.contains("yield_behind"), "{name}");
+        assert_eq!(shm_files(&prefix), Vec::<String>::new(), "{name}: shared memory left behind");
+    }
+}
+
+#[test]
+fn the_frame_mapping_matches_sumo_geometry() {
+    let o = python_cmd().arg(root().join("hosts/sumo/tests/frame_check.py")).output().unwrap();
+    let text = ok(&o);
+    let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(rows.len(), 14, "{text}");
+    assert!(rows.iter().all(|r| r["ok"] == true), "{text}");
+    for net in ["ramp2", "ramp3"] {
+        assert!(rows.iter().any(|r| r["network"] == net && r["lane"] == 100), "a ramp probe on {net}");
+    }
+}
+
+#[test]
+fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = example("ramp3", dir.path(), "60");
+    let data = dir.path().join("data.csv");
+    let lc = dir.path().join("lanechanges.xml");
+    let lc_arg = format!("--lanechange-output {}", lc.display());
+    let out = ok(&mrldm_sumo(&[
+        "export",
+        &cfg,
+        "--sumo-only",
+        "--steps",
+        "900",
+        "--sumo-arg",
+        &lc_arg,
+        "--out",
+        data.to_str().unwrap(),
+    ]));
+    let e: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let reported = std::fs::read_to_string(&lc).unwrap().matches("from=\"merge_0\" to=\"merge_1\"").count() as u64;
+    let (found, without) = (e["interactions"].as_u64().unwrap(), e["merges_without_lag"].as_u64().unwrap());
+    assert!(found >= 5, "{e}");
+    assert_eq!(found + without, reported, "interactions + merges without a lag = SUMO's merges: {e}");
+    let labels = dir.path().join("labels.csv");
+    let mrldm = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_mrldm")).args(args).output().unwrap();
+    ok(&mrldm(&["label", data.to_str().unwrap(), "--out", labels.to_str().unwrap()]));
+    let params = root().join("examples/serve.toml");
+    let ev = ok(&mrldm(&[
+        "evaluate",
+        data.to_str().unwrap(),
+        "--params",
+        params.to_str().unwrap(),
+        "--labels",
+        labels.to_str().unwrap(),
+    ]));
+    let ev: serde_json::Value = serde_json::from_str(&ev).unwrap();
+    let mae = ev["mae"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&mae), "{ev}");
+}
