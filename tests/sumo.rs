@@ -23,8 +23,10 @@ fn python_cmd() -> Command {
     let py = common::python();
     let bin = py.parent().expect("venv bin");
     let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    // The repository's sources, not an installed copy that may be older.
+    let pythonpath = format!("{}:{}", root().join("hosts/sumo").display(), root().join("ipc/python").display());
     let mut c = Command::new(py);
-    c.env("PATH", path).env("MRLDM_BIN", env!("CARGO_BIN_EXE_mrldm")).current_dir(root());
+    c.env("PATH", path).env("PYTHONPATH", pythonpath).env("MRLDM_BIN", env!("CARGO_BIN_EXE_mrldm")).current_dir(root());
     c
 }
 
@@ -115,7 +117,8 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
         "--out",
         data.to_str().unwrap(),
     ]));
-    let e: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    // SUMO may print its warnings first; the result is the last line.
+    let e: serde_json::Value = serde_json::from_str(out.trim().lines().last().unwrap()).unwrap();
     let reported = std::fs::read_to_string(&lc).unwrap().matches("from=\"merge_0\" to=\"merge_1\"").count() as u64;
     let (found, without) = (e["interactions"].as_u64().unwrap(), e["merges_without_lag"].as_u64().unwrap());
     assert!(found >= 5, "{e}");
@@ -135,4 +138,29 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
     let ev: serde_json::Value = serde_json::from_str(&ev).unwrap();
     let mae = ev["mae"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&mae), "{ev}");
+}
+
+#[test]
+fn libsumo_and_traci_give_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = example("ramp2", dir.path(), "30");
+    let mut zones = Vec::new();
+    for (k, flag) in ["", "--traci"].into_iter().enumerate() {
+        let prefix = format!("mrldmtest_sumo_api{k}_{}", std::process::id());
+        let out = dir.path().join(format!("run{k}"));
+        let mut args = vec!["run", &cfg, "--steps", "300", "--deadline-ms", "100", "--prefix", &prefix];
+        let out_s = out.to_str().unwrap().to_string();
+        args.extend(["--out", &out_s]);
+        if !flag.is_empty() {
+            args.push(flag);
+        }
+        ok(&mrldm_sumo(&args));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(s["timeouts"], 0, "{s}");
+        zones.push(std::fs::read_to_string(out.join("zone.csv")).unwrap());
+        assert_eq!(shm_files(&prefix), Vec::<String>::new());
+    }
+    assert!(zones[0].lines().count() > 1000);
+    assert!(zones[0] == zones[1], "the same scenario, seed and answers give the same trajectories");
 }

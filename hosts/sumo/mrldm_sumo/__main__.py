@@ -4,6 +4,7 @@
     python -m mrldm_sumo run out/ramp2/ramp2.sumocfg --out out/run --profile polite
     python -m mrldm_sumo compare out/ramp2/ramp2.sumocfg --out out/compare
     python -m mrldm_sumo export out/ramp2/ramp2.sumocfg --out out/data.csv
+    python -m mrldm_sumo bench --vehicles 20,100,1000 [--traci]
 
 See docs/SUMO.md.
 """
@@ -74,6 +75,13 @@ def main(argv=None):
     e.add_argument("--profile", default="default")
     e.add_argument("--sumo-only", action="store_true", help="export SUMO's own merging")
     e.add_argument("--out", required=True, help="the data file to write")
+    b = sub.add_parser("bench", help="cost per step: SUMO, the host, the service round trip")
+    b.add_argument("--vehicles", default="20,100,1000", help="comma list of vehicle counts")
+    b.add_argument("--steps", type=int, default=300, help="measured steps per count")
+    b.add_argument("--traci", action="store_true", help="TraCI instead of libsumo")
+    b.add_argument("--mrldm", dest="mrldm_bin", default=None, help="the mrldm executable")
+    b.add_argument("--wait-mode", default="event", choices=["spin", "hybrid", "event"])
+    b.add_argument("--json", default=None, help="write the results as JSON")
     a = ap.parse_args(argv)
     try:
         if a.cmd == "example":
@@ -87,6 +95,11 @@ def main(argv=None):
             for p in [x for x in a.profiles.split(",") if x]:
                 runs[p] = run(a.sumocfg, _options(a, profile=p, out=os.path.join(a.out, p)))
             print(report.write(a.out, os.path.basename(a.sumocfg), runs))
+        elif a.cmd == "bench":
+            from . import bench
+
+            counts = [int(x) for x in a.vehicles.split(",") if x]
+            bench.main(counts, a.steps, a.traci, a.mrldm_bin, a.wait_mode, a.json)
         elif a.cmd == "export":
             s, host = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=None))
             found, without_lag = export.interactions(host.rows, set(host.merged_at), host.merge.end_s)

@@ -51,6 +51,21 @@ AGENT_DTYPE = np.dtype(
 )
 assert AGENT_DTYPE.itemsize == ipc.ctypes.sizeof(ipc.AgentState)
 
+# The numpy view of ipc.AgentCommand, and the positions of its fields in a
+# ``tolist()`` tuple.
+COMMAND_DTYPE = np.dtype(
+    {
+        "names": ["id", "accel_mps2", "probabilities", "decision", "status", "merger_id"],
+        "formats": ["<u8", "<f8", ("<f8", (4,)), "<u4", "<u4", "<u8"],
+        "offsets": [getattr(ipc.AgentCommand, f).offset for f, _ in ipc.AgentCommand._fields_],
+        "itemsize": ipc.ctypes.sizeof(ipc.AgentCommand),
+    }
+)
+assert COMMAND_DTYPE.itemsize == ipc.ctypes.sizeof(ipc.AgentCommand)
+C_ACCEL, C_PROBS, C_DECISION, C_STATUS, C_MERGER = 1, 2, 3, 4, 5
+# Lag decisions by code ("none" is no lag decision).
+DECISION_NAMES = {code: name for code, name in ipc.DECISIONS.items() if name != "none"}
+
 # Decision colours (RGBA) for sumo-gui, colour-blind safe; the same as the
 # mock host's plots.
 COLOURS = {
@@ -121,6 +136,7 @@ class SumoHost:
         self.rows = []  # per step: (t, sumo id, kind, lane, s, d, v, length, decision)
         self.commands = []  # controlled vehicles' answers: dicts
         self.lead_header = ipc.SnapshotHeader()
+        self.out = np.zeros(256, dtype=COMMAND_DTYPE)
         self._lanes()
         self.step_index = 0
         self.collisions = set()
@@ -145,12 +161,13 @@ class SumoHost:
         return n
 
     def observe(self):
-        """The agents of this step (a numpy array of AgentState) and the SUMO
-        ids in the same order."""
+        """The agents of this step (a numpy array of AgentState) and, in the
+        same order, (SUMO id, flags, wire lane, s, d, v, length) per agent."""
         results = self.sim.junction.getContextSubscriptionResults(self.merge.junction)
         lo, hi = self.zone
         lane_map, lanes = self.merge.lane_map, self.merge.lanes
-        vids, rows = [], []
+        now = self.sim.simulation.getTime()
+        meta, rows = [], []
         for vid, r in results.items():
             m = lane_map.get(r[tc.VAR_LANE_ID])
             if m is None:
@@ -162,23 +179,23 @@ class SumoHost:
             lat = r[tc.VAR_LANEPOSITION_LAT]
             d = lane.center_d + lat
             if lane.kind == "ramp":
-                self.merging.add(vid)
-                self.ramp_seen.setdefault(vid, self.sim.simulation.getTime())
+                if vid not in self.merging:
+                    self.merging.add(vid)
+                    self.ramp_seen.setdefault(vid, now)
                 flags, lane_id = ipc.MERGING, RAMP_LANE_ID
             elif vid in self.merging and abs(lat) > LANE_CHANGE_DONE_M:
                 flags, lane_id = ipc.MERGING, RAMP_LANE_ID  # still moving over
             else:
                 if vid in self.merging:
                     self.merging.discard(vid)
-                    self.merged_at[vid] = (self.sim.simulation.getTime(), s)
+                    self.merged_at[vid] = (now, s)
                 flags, lane_id = ipc.CONTROLLED, lane.id
-            vids.append(vid)
-            rows.append(
-                (self.wire_id(vid), lane_id, flags, self.profile, 0, s, d, r[tc.VAR_SPEED], r[tc.VAR_ACCELERATION],
-                 r[tc.VAR_LENGTH], r[tc.VAR_WIDTH])
-            )
+            v, length = r[tc.VAR_SPEED], r[tc.VAR_LENGTH]
+            meta.append((vid, flags, lane_id, s, d, v, length))
+            rows.append((self.wire_id(vid), lane_id, flags, self.profile, 0, s, d, v, r[tc.VAR_ACCELERATION], length,
+                         r[tc.VAR_WIDTH]))
         agents = np.array(rows, dtype=AGENT_DTYPE) if rows else np.zeros(0, dtype=AGENT_DTYPE)
-        return agents, vids
+        return agents, meta
 
     def step(self):
         """One SUMO step with its mrldm exchange."""
@@ -188,71 +205,63 @@ class SumoHost:
         self.counts["teleports"] += self.sim.simulation.getStartingTeleportNumber()
         for c in self.sim.simulation.getCollisions():
             self.collisions.add((min(c.collider, c.victim), max(c.collider, c.victim)))
-        agents, vids = self.observe()
+        agents, meta = self.observe()
         t = self.sim.simulation.getTime()
-        answers = {}
+        answered = 0
         service_s = 0.0
         if self.client is not None:
             h = self.lead_header
             h.sequence = self.step_index + 1
             h.time_s = t
             h.dt_s = self.dt
+            if len(self.out) < len(agents):
+                self.out = np.zeros(2 * len(agents), dtype=COMMAND_DTYPE)
             ts = time.perf_counter()
             try:
-                header, cmds = self.client.step(h, agents, self.deadline_s)
+                header, answered = self.client.step_into(h, agents, self.deadline_s, self.out)
                 service_s = time.perf_counter() - ts
                 if header.status != 0:
                     self.counts["snapshot_not_ok"] += 1
-                answers = {c.id: c for c in cmds}
             except ipc.Timeout:
                 service_s = time.perf_counter() - ts
                 self.counts["timeouts"] += 1
-        self.apply(agents, vids, answers, t)
+        self.apply(meta, answered, t)
         t2 = time.perf_counter()
         self.timing["sumo"].append(t1 - t0)
         self.timing["service"].append(service_s)
         self.timing["host"].append(t2 - t1 - service_s)
         self.step_index += 1
 
-    def apply(self, agents, vids, answers, t):
-        controlled = ipc.CONTROLLED
+    def apply(self, meta, answered, t):
+        """Applies the first ``answered`` commands of ``self.out`` (one per
+        controlled agent, in snapshot order) and keeps the records."""
         record = self.step_index % self.record_every == 0
-        for k, vid in enumerate(vids):
-            a = agents[k]
-            flags = int(a["flags"])
+        cmds = self.out[:answered].tolist() if answered else []
+        k = 0
+        for vid, flags, lane_id, s, d, v, length in meta:
             decision = ""
-            if flags & controlled:
+            if flags & ipc.CONTROLLED:
                 self.counts["controlled_agent_steps"] += 1
-                c = answers.get(int(a["id"]))
+                c = cmds[k] if k < answered else None
+                k += 1
                 if c is None:
                     if self.client is not None:
                         self.counts["unanswered_agent_steps"] += 1
-                elif c.status != 0:
+                elif c[C_STATUS] != 0:
                     self.counts["not_ok_agent_steps"] += 1
                 else:
-                    decision = ipc.DECISIONS.get(c.decision, "none")
-                    if decision == "none":
-                        decision = ""
-                    lag = c.merger_id != ipc.NO_MERGER
-                    if (lag or self.apply_all) and math.isfinite(c.accel_mps2):
-                        self.sim.vehicle.setAcceleration(vid, c.accel_mps2, self.dt)
+                    decision = DECISION_NAMES.get(c[C_DECISION], "")
+                    lag = c[C_MERGER] != ipc.NO_MERGER
+                    accel = c[C_ACCEL]
+                    if (lag or self.apply_all) and math.isfinite(accel):
+                        self.sim.vehicle.setAcceleration(vid, accel, self.dt)
                         self.counts["commands_applied"] += 1
-                    if record:
+                    if record and lag:
+                        p = c[C_PROBS]
                         self.commands.append(
-                            {
-                                "t": t,
-                                "vehicle": vid,
-                                "s": float(a["s_m"]),
-                                "d": float(a["d_m"]),
-                                "v": float(a["v_mps"]),
-                                "accel": c.accel_mps2,
-                                "decision": decision or "none",
-                                "p_yield_behind": c.probabilities[0],
-                                "p_yield_ahead": c.probabilities[1],
-                                "p_block": c.probabilities[2],
-                                "p_do_nothing": c.probabilities[3],
-                                "merger": self.names.get(c.merger_id, "") if lag else "",
-                            }
+                            {"t": t, "vehicle": vid, "s": s, "d": d, "v": v, "accel": accel, "decision": decision or "none",
+                             "p_yield_behind": p[0], "p_yield_ahead": p[1], "p_block": p[2], "p_do_nothing": p[3],
+                             "merger": self.names.get(c[C_MERGER], "")}
                         )
             if decision != self.decision.get(vid, ""):
                 self.decision[vid] = decision
@@ -261,8 +270,5 @@ class SumoHost:
             if decision:
                 self.counts["decision_" + decision] += 1
             if record:
-                kind = "merging" if flags & ipc.MERGING else "main"
-                self.rows.append(
-                    (t, vid, kind, int(a["lane"]), float(a["s_m"]), float(a["d_m"]), float(a["v_mps"]),
-                     float(a["length_m"]), decision)
-                )
+                self.rows.append((t, vid, "merging" if flags & ipc.MERGING else "main", lane_id, s, d, v, length,
+                                  decision))

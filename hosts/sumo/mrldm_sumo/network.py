@@ -161,6 +161,8 @@ def find_merge(net_file, ramp_lane=None, main_lane=None, upstream_m=400.0, downs
         LogicalLane(RAMP_LANE_ID, "ramp", ramp_center, ramp.getWidth(), ramp.getLength(), MAIN_LANE_ID0)
     )
     by_index[a] = ramp_index
+    if len(logical) > 8:
+        raise NetworkError(f"{edge.getID()}: {len(logical) - 1} main lanes; the wire carries at most 8 lanes in all")
 
     merge = Merge(edge.getID(), ramp.getID(), left.getID(), ramp.getLength(), logical)
     for idx, k in by_index.items():

@@ -122,6 +122,10 @@ def run(sumocfg, opts):
     log = os.path.join(out, "sumo.log") if out else os.devnull
     sim = sumo_module(opts.traci)
     binary = "sumo-gui" if opts.gui else "sumo"
+    if opts.traci:
+        from .scenarios import tool
+
+        binary = tool(binary)
     args = [binary, "-c", sumocfg, "--seed", str(opts.seed), "--no-step-log", "true", "--log", log]
     args += ["--collision.action", "warn", "--collision.check-junctions", "true"] + list(opts.sumo_args)
     client = service = None

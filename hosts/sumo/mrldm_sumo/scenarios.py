@@ -11,6 +11,7 @@ from the origin and curved).
 
 import math
 import os
+import shutil
 import subprocess
 
 # name: (main lanes, acceleration lane length m, rotation deg, origin, curve m, demand veh/h main, ramp)
@@ -27,19 +28,40 @@ VTYPES = [
 ]
 
 
+def tool(name):
+    """A SUMO executable (``netconvert``, ``sumo``, ``sumo-gui``): on the
+    PATH, else in the installed ``eclipse-sumo`` package."""
+    found = shutil.which(name)
+    if found:
+        return found
+    try:
+        import sumo
+
+        path = os.path.join(sumo.SUMO_HOME, "bin", name)
+        if os.path.exists(path):
+            return path
+    except ImportError:
+        pass
+    raise FileNotFoundError(f"{name}: not on PATH and no eclipse-sumo package (pip install eclipse-sumo==1.28.0)")
+
+
 def _xy(x, y, angle, origin):
     a = math.radians(angle)
     return origin[0] + x * math.cos(a) - y * math.sin(a), origin[1] + x * math.sin(a) + y * math.cos(a)
 
 
-def write(name, out_dir, netconvert="netconvert", demand_scale=1.0, end_s=3600):
+def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=None, vehicles=None):
     """Writes scenario ``name`` into ``out_dir`` and builds its network;
-    returns the path of its ``.sumocfg``."""
-    p = SCENARIOS[name]
+    returns the path of its ``.sumocfg``. ``params`` overrides the
+    scenario's entries (and ``main_len``, ``out_len``: the main road's
+    length before and after the merge, m); ``vehicles``, a list of
+    (route, lane, position) inserted at t = 0, replaces the flows."""
+    p = {**SCENARIOS[name], "main_len": 1200.0, "out_len": 1200.0, **(params or {})}
     os.makedirs(out_dir, exist_ok=True)
     ang, org = p["angle"], p["origin"]
     pt = lambda x, y: "%.2f,%.2f" % _xy(x, y, ang, org)
-    nodes = {"A": (-1200.0, 0.0), "J1": (0.0, 0.0), "J2": (p["acc_m"], 0.0), "B": (p["acc_m"] + 1200.0, 0.0),
+    L = p["main_len"]
+    nodes = {"A": (-L, 0.0), "J1": (0.0, 0.0), "J2": (p["acc_m"], 0.0), "B": (p["acc_m"] + p["out_len"], 0.0),
              "R": (-400.0, -60.0)}
     with open(os.path.join(out_dir, f"{name}.nod.xml"), "w") as f:
         f.write("<nodes>\n")
@@ -50,7 +72,7 @@ def write(name, out_dir, netconvert="netconvert", demand_scale=1.0, end_s=3600):
     n = p["lanes"]
     bend = p["bend_m"]
     # The main road upstream bends sideways by bend_m over its length (a curve).
-    main_shape = " ".join(pt(-1200.0 + 100.0 * k, bend * math.sin(math.pi * k / 12.0)) for k in range(13))
+    main_shape = " ".join(pt(-L + L / 12.0 * k, bend * math.sin(math.pi * k / 12.0)) for k in range(13))
     with open(os.path.join(out_dir, f"{name}.edg.xml"), "w") as f:
         f.write("<edges>\n")
         f.write(f'  <edge id="main_in" from="A" to="J1" numLanes="{n}" speed="33.33" shape="{main_shape}"/>\n')
@@ -67,7 +89,7 @@ def write(name, out_dir, netconvert="netconvert", demand_scale=1.0, end_s=3600):
         f.write("</connections>\n")
     net = os.path.join(out_dir, f"{name}.net.xml")
     subprocess.run(
-        [netconvert, "-n", f"{name}.nod.xml", "-e", f"{name}.edg.xml", "-x", f"{name}.con.xml", "-o", f"{name}.net.xml",
+        [netconvert or tool("netconvert"), "-n", f"{name}.nod.xml", "-e", f"{name}.edg.xml", "-x", f"{name}.con.xml", "-o", f"{name}.net.xml",
          "--no-warnings", "true", "--offset.disable-normalization", "true"],
         cwd=out_dir, check=True, stdout=subprocess.DEVNULL,
     )
@@ -78,13 +100,18 @@ def write(name, out_dir, netconvert="netconvert", demand_scale=1.0, end_s=3600):
             f.write(f'  <vType id="{vt}" length="4.8" width="1.9" maxSpeed="36" {attrs}/>\n')
         f.write('  <route id="r_main" edges="main_in merge main_out"/>\n')
         f.write('  <route id="r_ramp" edges="ramp merge main_out"/>\n')
-        for vt, _ in VTYPES:
+        for k, (route, lane, pos) in enumerate(vehicles or []):
+            vt = VTYPES[k % len(VTYPES)][0]
+            f.write(f'  <vehicle id="v{k}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
+                    f'departPos="{pos:.1f}" departSpeed="20"/>\n')
+        for vt, _ in VTYPES if vehicles is None else []:
             mv = p["main_vph"] * share * demand_scale
             rv = p["ramp_vph"] * share * demand_scale
-            f.write(f'  <flow id="main_{vt}" type="{vt}" route="r_main" begin="0" end="{end_s}" vehsPerHour="{mv:.1f}" '
-                    'departLane="best" departSpeed="desired"/>\n')
-            f.write(f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" vehsPerHour="{rv:.1f}" '
-                    'departLane="best" departSpeed="desired"/>\n')
+            # Poisson arrivals (exponential headways), so the seed changes the demand too.
+            f.write(f'  <flow id="main_{vt}" type="{vt}" route="r_main" begin="0" end="{end_s}" '
+                    f'period="exp({mv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n')
+            f.write(f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" '
+                    f'period="exp({rv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n')
         f.write("</routes>\n")
     cfg = os.path.join(out_dir, f"{name}.sumocfg")
     with open(cfg, "w") as f:

@@ -58,7 +58,8 @@ def main():
             sim.vehicle.moveTo(vid, f"{edge}_{lane}", pos)
             sim.vehicle.setSpeed(vid, 0.0)
         sim.simulationStep()
-        agents, vids = host.observe()
+        agents, meta = host.observe()
+        vids = [m[0] for m in meta]
         by_vid = {v: agents[i] for i, v in enumerate(vids)}
         for k, (edge, lane, pos) in enumerate(probes):
             vid = f"probe{k}"

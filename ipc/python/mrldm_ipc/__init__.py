@@ -300,6 +300,28 @@ class Host:
         ``agents`` is a ctypes array of AgentState or a numpy array with
         its layout (each copied in one memmove), or any sequence of
         AgentState."""
+        h, got = self._exchange(header, agents, deadline_s)
+        count = min(h.agent_count, got.payload().len())
+        cmds = (AgentCommand * count)()
+        ctypes.memmove(ctypes.addressof(cmds), got.payload_ptr, count * ctypes.sizeof(AgentCommand))
+        return h, list(cmds)
+
+    def step_into(self, header: SnapshotHeader, agents, deadline_s: float, out):
+        """Like ``step``, but copies the commands into ``out`` (a writable,
+        C-contiguous buffer of AgentCommand items, such as a numpy array with
+        its layout) in one memmove, with no Python object per command;
+        returns (ResponseHeader, number of commands copied)."""
+        h, got = self._exchange(header, agents, deadline_s)
+        view = memoryview(out)
+        size = ctypes.sizeof(AgentCommand)
+        if not view.c_contiguous or view.readonly or view.itemsize != size:
+            raise ValueError("out: a writable C-contiguous buffer of AgentCommand items")
+        count = min(h.agent_count, got.payload().len(), view.nbytes // size)
+        address = ctypes.addressof(ctypes.c_char.from_buffer(view))
+        ctypes.memmove(address, got.payload_ptr, count * size)
+        return h, count
+
+    def _exchange(self, header, agents, deadline_s):
         while self.subscriber.receive() is not None:
             pass  # stale responses of earlier, timed-out steps
         header.protocol_version = PROTOCOL_VERSION
@@ -321,16 +343,13 @@ class Host:
         sample.assume_init().send()
         self.notifier.notify()
         end = time.monotonic() + deadline_s
+        h = ResponseHeader()
         while True:
             got = self.subscriber.receive()
             if got is not None:
-                h = ResponseHeader()
                 ctypes.memmove(ctypes.addressof(h), got.user_header_ptr, ctypes.sizeof(ResponseHeader))
                 if h.session == self.session and h.sequence == header.sequence:
-                    count = min(h.agent_count, got.payload().len())
-                    cmds = (AgentCommand * count)()
-                    ctypes.memmove(ctypes.addressof(cmds), got.payload_ptr, count * ctypes.sizeof(AgentCommand))
-                    return h, list(cmds)
+                    return h, got
                 continue
             if time.monotonic() >= end:
                 raise Timeout()
