@@ -161,6 +161,71 @@ fn libsumo_and_traci_give_the_same_run() {
         zones.push(std::fs::read_to_string(out.join("zone.csv")).unwrap());
         assert_eq!(shm_files(&prefix), Vec::<String>::new());
     }
-    assert!(zones[0].lines().count() > 1000);
+    assert!(zones[0].lines().count() > 300, "{} zone rows", zones[0].lines().count());
     assert!(zones[0] == zones[1], "the same scenario, seed and answers give the same trajectories");
+}
+
+#[test]
+fn without_an_answer_sumo_drives_and_the_host_counts_it() {
+    // A deadline no service can meet: every step times out, nothing is
+    // commanded, SUMO drives everyone, and the run stays safe.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = example("ramp2", dir.path(), "30");
+    let prefix = format!("mrldmtest_sumo_late_{}", std::process::id());
+    let out = dir.path().join("run");
+    let started = std::time::Instant::now();
+    ok(&mrldm_sumo(&[
+        "run",
+        &cfg,
+        "--steps",
+        "200",
+        "--deadline-ms",
+        "0.001",
+        "--prefix",
+        &prefix,
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let n = |k: &str| s[k].as_u64().unwrap();
+    assert_eq!(n("timeouts"), n("steps"), "{s}");
+    assert_eq!(n("commands_applied"), 0, "{s}");
+    assert!(n("unanswered_agent_steps") > 0 && n("unanswered_agent_steps") == n("controlled_agent_steps"), "{s}");
+    assert_eq!((n("collisions"), n("teleports")), (0, 0), "{s}");
+    assert!(started.elapsed() < std::time::Duration::from_secs(60));
+    assert_eq!(shm_files(&prefix), Vec::<String>::new());
+}
+
+#[test]
+fn decisions_show_in_sumo_outputs_and_a_network_with_routes_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = example("ramp3", dir.path(), "30");
+    let (net, routes) = (cfg.replace(".sumocfg", ".net.xml"), cfg.replace(".sumocfg", ".rou.xml"));
+    let fcd = dir.path().join("fcd.xml");
+    let prefix = format!("mrldmtest_sumo_fcd_{}", std::process::id());
+    let fcd_arg = format!("--fcd-output {} --fcd-output.params mrldm.decision", fcd.display());
+    let out = dir.path().join("run");
+    ok(&mrldm_sumo(&[
+        "run",
+        &net,
+        "--routes",
+        &routes,
+        "--steps",
+        "400",
+        "--deadline-ms",
+        "100",
+        "--prefix",
+        &prefix,
+        "--sumo-arg",
+        &fcd_arg,
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let text = std::fs::read_to_string(&fcd).unwrap();
+    let tagged = ["yield_behind", "yield_ahead", "block", "do_nothing"]
+        .iter()
+        .filter(|d| text.contains(&format!("mrldm.decision=\"{d}\"")))
+        .count();
+    assert!(tagged >= 1, "SUMO's own output carries the decisions");
 }

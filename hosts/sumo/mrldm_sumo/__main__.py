@@ -21,7 +21,8 @@ from .service import BUILTIN_PROFILES, ServiceError
 
 
 def _common(p):
-    p.add_argument("sumocfg", help="the scenario's .sumocfg")
+    p.add_argument("sumocfg", help="the scenario's .sumocfg, or its .net.xml with --routes")
+    p.add_argument("--routes", default=None, help="route file(s) for a .net.xml scenario")
     p.add_argument("--steps", type=int, default=600, help="SUMO steps to run (default 600)")
     p.add_argument("--seed", type=int, default=1, help="SUMO's random seed")
     p.add_argument("--prefix", default=None, help="mrldm service prefix (default: mrldm-sumo-<pid>)")
@@ -46,7 +47,7 @@ def _options(a, **over):
         steps=a.steps, seed=a.seed, prefix=a.prefix or f"mrldm-sumo-{os.getpid()}", config=a.config,
         mrldm_bin=a.mrldm_bin, deadline_ms=a.deadline_ms, wait_mode=a.wait_mode, traci=a.traci or a.gui, gui=a.gui,
         ramp_lane=a.ramp_lane, main_lane=a.main_lane, upstream_m=a.upstream_m, downstream_m=a.downstream_m,
-        apply=a.apply, sumo_args=[x for arg in a.sumo_arg for x in arg.split()],
+        apply=a.apply, sumo_args=[x for arg in a.sumo_arg for x in arg.split()], routes=a.routes,
     )
     for k, v in over.items():
         setattr(o, k, v)

@@ -41,6 +41,28 @@ class RunOptions:
     apply: str = "lags"
     sumo_args: list = field(default_factory=list)
     out: str = None
+    routes: str = None
+
+
+def config_for(scenario, routes=None, out_dir=None):
+    """``scenario`` as a ``.sumocfg``: itself, or for a network file
+    (``.net.xml``) with ``routes``, a configuration written beside the
+    outputs (0.1 s steps, 3 s lane changes)."""
+    if not scenario.endswith(".net.xml"):
+        return scenario
+    if not routes:
+        raise network.NetworkError(f"{scenario}: a network file needs --routes (or give a .sumocfg)")
+    d = out_dir or os.path.dirname(os.path.abspath(scenario))
+    os.makedirs(d, exist_ok=True)
+    cfg = os.path.join(d, "mrldm_sumo.sumocfg")
+    with open(cfg, "w") as f:
+        f.write(f"""<configuration>
+  <input><net-file value="{os.path.abspath(scenario)}"/><route-files value="{os.path.abspath(routes)}"/></input>
+  <time><step-length value="0.1"/></time>
+  <processing><lanechange.duration value="3"/></processing>
+</configuration>
+""")
+    return cfg
 
 
 def net_file(sumocfg):
@@ -112,9 +134,10 @@ def lag_gaps(rows, merge, merged_at):
 
 
 def run(sumocfg, opts):
-    """Runs ``sumocfg`` for ``opts.steps`` steps; returns the summary dict
-    (and writes summary.json, controlled.csv, zone.csv and sumo.log into
-    ``opts.out`` when given)."""
+    """Runs ``sumocfg`` (or a network with ``opts.routes``) for
+    ``opts.steps`` steps; returns the summary dict (and writes summary.json,
+    controlled.csv, zone.csv and sumo.log into ``opts.out`` when given)."""
+    sumocfg = config_for(sumocfg, opts.routes, opts.out)
     merge = network.find_merge(net_file(sumocfg), opts.ramp_lane, opts.main_lane, opts.upstream_m, opts.downstream_m)
     out = opts.out
     if out:
