@@ -50,6 +50,11 @@ pub struct CalibrateArgs {
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
+    /// With --global: also a K-fold cross-validation by interaction (seeded
+    /// by --seed): the held-out MAE per fold and overall, beside the
+    /// held-out label prior and label frequencies.
+    #[arg(long, conflicts_with = "per_lag", value_name = "K")]
+    folds: Option<usize>,
 }
 
 pub fn run(args: CalibrateArgs) -> Result<()> {
@@ -126,8 +131,13 @@ fn global<C: Calibrated>(
     to_toml: fn(&C) -> Result<String>,
 ) -> Result<()> {
     let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
-    let (progress, sink) = bar(search.iterations(), "iterations")?;
+    let folds = args.folds.unwrap_or(0);
+    let (progress, sink) = bar(search.iterations() * (1 + folds as u64), "iterations")?;
     let f = fit::calibrate(refs, base, search, &sink)?;
+    let held_out = match args.folds {
+        Some(k) => Some(fit::cross_validate(refs, base, search, k, args.seed, &sink)?),
+        None => None,
+    };
     progress.finish_and_clear();
     let time_s = started.elapsed().as_secs_f64();
     let score = &f.score;
@@ -157,8 +167,27 @@ fn global<C: Calibrated>(
         time_s,
         us_per_decision: Some(decision_time_us(&f.params, refs, score.observations)?),
         params: C::NAMES.iter().map(|n| n.to_string()).zip(f.params.values()).collect(),
+        baselines: Some(score.baselines.clone()),
+        beats_prior: Some(score.beats_prior),
+        held_out,
     };
+    warn_prior(score, report.held_out.as_ref());
     write_json(&args.out, &report)
+}
+
+/// Says so on stderr when a calibration does not beat the label prior.
+fn warn_prior(score: &mrldm::calibrate::objective::Score, held_out: Option<&fit::CrossValidation>) {
+    let b = &score.baselines;
+    if !score.beats_prior {
+        eprintln!(
+            "warning: the calibrated MAE {:.4} does not beat the label prior ({} everywhere: {:.4}); the model \
+             learned nothing the label shares do not say",
+            score.mae, b.prior_label, b.prior_mae
+        );
+    }
+    if let Some(cv) = held_out.filter(|cv| !cv.beats_prior) {
+        eprintln!("warning: held out, the MAE {:.4} does not beat the label prior ({:.4})", cv.mae, cv.prior_mae);
+    }
 }
 
 /// Writes the JSON summary next to `out` and prints it.
@@ -209,6 +238,11 @@ fn per_lag<C: Calibrated>(
         interactions: fits.len(),
         parameters: C::NAMES.len(),
         time_s: started.elapsed().as_secs_f64(),
+        in_sample: true,
+        baselines: Some({
+            let counts = mrldm::calibrate::objective::label_counts(refs);
+            mrldm::calibrate::objective::Baselines::of(&counts, &counts)
+        }),
     };
     write_json(&args.out, &report)
 }

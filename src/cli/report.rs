@@ -38,6 +38,7 @@ pub fn run(args: ReportArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let g = summary(&args.global, "mrldm")?;
     let mut rows = vec![Row::from_summary("MR-LDM", &g)];
+    rows.extend(Row::baselines(&g));
     let rglc = args.rglc.as_deref().map(|p| summary(p, "rglc")).transpose()?;
     match &rglc {
         Some(r) => rows.push(Row::from_summary("RGLC (reconstructed, docs/MODEL.md §13)", r)),
@@ -65,13 +66,23 @@ pub fn run(args: ReportArgs) -> Result<()> {
     md += "\n";
     md += &report::table(&rows);
     md += "\nTime per iteration: one decision of one lag, measured on this machine over the calibration data.\n";
+    md += "The label prior predicts the most frequent label everywhere, the label frequencies predict each label with its share: a model that does not beat them learned nothing the label shares do not say. These rows are in sample, like the calibrations above.\n";
+    if g.beats_prior == Some(false) {
+        md += "\n**MR-LDM's global calibration does not beat the label prior.**\n";
+    }
+    for (name, s) in [("MR-LDM", Some(&g)), ("RGLC", rglc.as_ref())] {
+        if let Some(cv) = s.and_then(|s| s.held_out.as_ref()) {
+            md += "\n";
+            md += &report::held_out_table(name, cv);
+        }
+    }
     md += "The paper's Table II: RGLC 0.27 (0.87 with do nothing), 26 parameters, 0.3 ms; MR-LDM 0.17, 9 parameters, 0.5 ms (MATLAB).\n";
     if let Some(p) = &args.per_lag {
         let rows = report::read_per_lag(p)?;
         let png = args.out.join("per_lag_params.png");
         report::box_plots(&png, &rows)?;
         md += &format!(
-            "\n![per-lag parameters by dominant behaviour](per_lag_params.png)\n\n{} lags calibrated one by one.\n",
+            "\n![per-lag parameters by dominant behaviour](per_lag_params.png)\n\n{} lags calibrated one by one (in sample: each lag is scored on the observations it was fitted to).\n",
             rows.len()
         );
     }

@@ -21,6 +21,15 @@ def prefix_files(prefix):
     return sorted(f for f in os.listdir("/dev/shm") if f.startswith(prefix + "_"))
 
 
+def exited(pid):
+    """The process has exited (gone, or a zombie its parent has not reaped)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return any(line.startswith("State:") and "Z" in line.split()[1] for line in f)
+    except FileNotFoundError:
+        return True
+
+
 def main():
     prefix, service_pid = sys.argv[1], int(sys.argv[2])
     header = m.SnapshotHeader(lane_count=2, dt_s=0.1)
@@ -51,9 +60,10 @@ def main():
         print(f"answered 30 snapshots of {n} agents from a publisher sized for 4; lag decisions {decided}")
         os.kill(service_pid, signal.SIGTERM)
         deadline = time.monotonic() + 10
-        while host.service_connected():
+        while host.service_connected() or not exited(service_pid):
             assert time.monotonic() < deadline, "the service did not stop"
             time.sleep(0.01)
+        # The host outlives the service: it is the last user of the prefix.
     left = prefix_files(prefix)
     assert not left, f"the host left {left}"
     print("no file left under the prefix")

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::data::Interaction;
 use crate::labels::Label;
-use crate::objective::{self, Score};
+use crate::objective::{self, Baselines, Score};
 use mrldm_model::model::decision::mix64;
 use mrldm_model::model::{MergerSpacing, ModelError, MrLdm, MrLdmParams};
 use mrldm_model::rglc::{Rglc, RglcParams};
@@ -296,6 +296,132 @@ impl<S: argmin::core::State> CostCount for S {
     }
 }
 
+/// One fold of a cross-validation: calibrated on the other folds, scored on
+/// this one.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct FoldScore {
+    /// The fold's index, from 0.
+    pub fold: usize,
+    /// Interactions calibrated on.
+    pub train_interactions: usize,
+    /// Interactions held out.
+    pub test_interactions: usize,
+    /// Observations held out.
+    pub test_observations: usize,
+    /// The calibrated parameters' MAE on the training folds.
+    pub train_mae: f64,
+    /// Their MAE on this fold.
+    pub test_mae: f64,
+    /// The baselines counted on the training folds, scored on this fold.
+    pub baselines: Baselines,
+    /// Whether `test_mae` is below the held-out prior's.
+    pub beats_prior: bool,
+}
+
+/// A K-fold cross-validation by interaction: every interaction is held out
+/// once, from a model calibrated on the others.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct CrossValidation {
+    /// Number of folds.
+    pub folds: usize,
+    /// Seed of the split.
+    pub seed: u64,
+    /// Per fold.
+    pub per_fold: Vec<FoldScore>,
+    /// Held-out MAE over all observations (each observation once).
+    pub mae: f64,
+    /// The held-out label prior's MAE, the same way.
+    pub prior_mae: f64,
+    /// The held-out label frequencies' MAE, the same way.
+    pub frequencies_mae: f64,
+    /// Whether the held-out MAE is below the held-out prior's.
+    pub beats_prior: bool,
+}
+
+/// Why a cross-validation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum FoldError {
+    /// Fewer than two folds, or more folds than interactions.
+    #[error("--folds {folds}: needs 2 <= folds <= interactions ({interactions})")]
+    Folds {
+        /// Folds asked for.
+        folds: usize,
+        /// Interactions there are.
+        interactions: usize,
+    },
+    /// A calibration failed.
+    #[error(transparent)]
+    Fit(#[from] argmin::core::Error),
+    /// A parameter set was refused.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// Which fold each interaction falls in: a seeded shuffle, then round robin.
+pub fn fold_of(interactions: usize, folds: usize, seed: u64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..interactions).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed ^ 0x5eed_f01d));
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.random_range(0..=i));
+    }
+    let mut fold = vec![0; interactions];
+    for (pos, &i) in order.iter().enumerate() {
+        fold[i] = pos % folds;
+    }
+    fold
+}
+
+/// Calibrates on all folds but one and scores on that one, for each fold
+/// (the folds one after another, each calibration's starts in parallel).
+/// `progress` advances by [`Search::iterations`] per fold.
+pub fn cross_validate<C: Calibrated>(
+    data: &[(&Interaction, &[Label])],
+    base: C,
+    search: Search,
+    folds: usize,
+    seed: u64,
+    progress: &ProgressSink,
+) -> Result<CrossValidation, FoldError> {
+    if folds < 2 || folds > data.len() {
+        return Err(FoldError::Folds { folds, interactions: data.len() });
+    }
+    let fold = fold_of(data.len(), folds, seed);
+    let mut per_fold = Vec::with_capacity(folds);
+    let (mut err, mut prior, mut freq, mut n) = (0.0, 0.0, 0.0, 0usize);
+    for k in 0..folds {
+        let train: Vec<_> = data.iter().zip(&fold).filter(|(_, f)| **f != k).map(|(d, _)| *d).collect();
+        let test: Vec<_> = data.iter().zip(&fold).filter(|(_, f)| **f == k).map(|(d, _)| *d).collect();
+        let fit = calibrate(&train, base, search, progress)?;
+        let score = fit.params.score(&test)?;
+        let baselines = Baselines::of(&objective::label_counts(&train), &objective::label_counts(&test));
+        let m = score.observations;
+        err += score.mae * m as f64;
+        prior += baselines.prior_mae * m as f64;
+        freq += baselines.frequencies_mae * m as f64;
+        n += m;
+        per_fold.push(FoldScore {
+            fold: k,
+            train_interactions: train.len(),
+            test_interactions: test.len(),
+            test_observations: m,
+            train_mae: fit.score.mae,
+            test_mae: score.mae,
+            beats_prior: score.mae < baselines.prior_mae - 1e-12,
+            baselines,
+        });
+    }
+    let mean = |x: f64| if n > 0 { x / n as f64 } else { 0.0 };
+    Ok(CrossValidation {
+        folds,
+        seed,
+        per_fold,
+        mae: mean(err),
+        prior_mae: mean(prior),
+        frequencies_mae: mean(freq),
+        beats_prior: mean(err) < mean(prior) - 1e-12,
+    })
+}
+
 /// One interaction's own calibration (driver heterogeneity).
 #[derive(Debug, Clone, Serialize)]
 pub struct LagFit<C> {
@@ -330,4 +456,78 @@ pub fn calibrate_per_lag<C: Calibrated>(
             Ok(LagFit { interaction_id: it.id.clone(), fit, dominant_label })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{Sample, Vehicle};
+    use mrldm_model::model::Kinematics;
+
+    fn interaction(id: &str, n: usize) -> Interaction {
+        let veh = |s: f64, d: f64, v: f64| Vehicle { kin: Kinematics { s, d, v }, len: 4.8 };
+        let samples = (0..n)
+            .map(|k| {
+                let t = k as f64 * 0.1;
+                Sample {
+                    t,
+                    lag: veh(25.0 * t, 0.0, 25.0),
+                    merger: veh(30.0 + 22.0 * t, -3.5, 22.0),
+                    leader: Some(veh(90.0 + 25.0 * t, 0.0, 25.0)),
+                    ramp_end_s: 250.0,
+                }
+            })
+            .collect();
+        Interaction { id: id.into(), samples }
+    }
+
+    #[test]
+    fn folds_split_by_interaction_evenly_and_by_seed() {
+        let f = fold_of(10, 3, 7);
+        assert_eq!(f, fold_of(10, 3, 7), "seeded");
+        let sizes: Vec<usize> = (0..3).map(|k| f.iter().filter(|x| **x == k).count()).collect();
+        assert_eq!(sizes, [4, 3, 3]);
+        assert_ne!(f, fold_of(10, 3, 8), "another seed, another split");
+    }
+
+    #[test]
+    fn held_out_baselines_by_hand() {
+        // Two interactions of 10 do-nothing observations, two of 10 yield
+        // behind; two folds of two interactions each.
+        let its = [interaction("a", 10), interaction("b", 10), interaction("c", 10), interaction("d", 10)];
+        let dn = vec![Label::DoNothing; 10];
+        let yb = vec![Label::YieldBehind; 10];
+        let data: Vec<(&Interaction, &[Label])> = vec![(&its[0], &dn), (&its[1], &dn), (&its[2], &yb), (&its[3], &yb)];
+        let base =
+            MrLdmSetup { params: MrLdmParams::default(), spacing: MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 } };
+        let search = Search { starts: 1, seed: 1, max_iters: 5 };
+        let seed = 3;
+        let cv = cross_validate(&data, base, search, 2, seed, &silent()).unwrap();
+        let fold = fold_of(4, 2, seed);
+        assert_eq!(cv.per_fold.len(), 2);
+        for f in &cv.per_fold {
+            let test: Vec<usize> = (0..4).filter(|i| fold[*i] == f.fold).collect();
+            let test_dn = test.iter().filter(|i| **i < 2).count();
+            // Training: the other two. Both of one label -> that label is the
+            // prior, and every held-out observation of the other is an error;
+            // one of each -> a tie, do nothing, half wrong.
+            let (want_prior, want_mae) = match test_dn {
+                2 => ("yield_behind", 1.0),
+                0 => ("do_nothing", 1.0),
+                _ => ("do_nothing", 0.5),
+            };
+            assert_eq!(f.baselines.prior_label, want_prior, "fold {f:?}");
+            assert!((f.baselines.prior_mae - want_mae).abs() < 1e-12, "fold {f:?}");
+            // Frequencies: each label's training share; held out 1 - share.
+            let train_dn = 2 - test_dn;
+            let share_dn = train_dn as f64 / 2.0;
+            let want_freq = (test_dn as f64 * (1.0 - share_dn) + (2 - test_dn) as f64 * share_dn) / 2.0;
+            assert!((f.baselines.frequencies_mae - want_freq).abs() < 1e-12, "fold {f:?}");
+            assert_eq!((f.test_interactions, f.test_observations), (2, 20));
+        }
+        let weighted = cv.per_fold.iter().map(|f| f.test_mae * 20.0).sum::<f64>() / 40.0;
+        assert!((cv.mae - weighted).abs() < 1e-12);
+        assert!(matches!(cross_validate(&data, base, search, 5, 1, &silent()), Err(FoldError::Folds { .. })));
+        assert!(matches!(cross_validate(&data, base, search, 1, 1, &silent()), Err(FoldError::Folds { .. })));
+    }
 }

@@ -35,6 +35,77 @@ pub struct Score {
     pub observations: usize,
     /// The same, per label: `{label: {"mae", "observations"}}`.
     pub per_label: BTreeMap<String, LabelScore>,
+    /// What the label shares of these observations predict on their own.
+    pub baselines: Baselines,
+    /// Whether the model's MAE is below the label prior's: a model that does
+    /// not beat it learned nothing the label shares do not say.
+    pub beats_prior: bool,
+}
+
+/// The two predictors that know only the labels' shares, scored on the
+/// observations they were counted on (or, held out, counted on the
+/// training observations and scored on the held-out ones).
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct Baselines {
+    /// The most frequent label (earliest of do nothing, yield behind, gap
+    /// closing on ties): the **label prior** predicts it with probability 1.
+    pub prior_label: String,
+    /// The label prior's MAE: the share of observations with another label.
+    pub prior_mae: f64,
+    /// Each label's share: the **label frequencies** predictor gives each
+    /// label its share as probability.
+    pub frequencies: BTreeMap<String, f64>,
+    /// The label frequencies' MAE, `sum_l n_l (1 - share_l) / n`.
+    pub frequencies_mae: f64,
+    /// Each predictor's MAE per label: `{label: [prior, frequencies]}`.
+    pub per_label: BTreeMap<String, [f64; 2]>,
+}
+
+/// The three labels in their fixed order.
+const LABELS: [Label; 3] = [Label::DoNothing, Label::YieldBehind, Label::GapClosing];
+
+impl Baselines {
+    /// The predictors counted on `train` (observations per label), scored on
+    /// `test` (the same counts for in-sample baselines).
+    pub fn of(train: &BTreeMap<Label, usize>, test: &BTreeMap<Label, usize>) -> Self {
+        let n_train: usize = train.values().sum();
+        let n_test: usize = test.values().sum();
+        let count = |m: &BTreeMap<Label, usize>, l: Label| m.get(&l).copied().unwrap_or(0);
+        let prior = mrldm_model::model::most_frequent(LABELS, |l| count(train, l)).unwrap_or(Label::DoNothing);
+        let share = |l: Label| if n_train > 0 { count(train, l) as f64 / n_train as f64 } else { 0.0 };
+        let mean = |err: &dyn Fn(Label) -> f64| {
+            let total: f64 = LABELS.iter().map(|&l| count(test, l) as f64 * err(l)).sum();
+            if n_test > 0 {
+                total / n_test as f64
+            } else {
+                0.0
+            }
+        };
+        let prior_err = |l: Label| if l == prior { 0.0 } else { 1.0 };
+        let freq_err = |l: Label| 1.0 - share(l);
+        Baselines {
+            prior_label: prior.name().to_string(),
+            prior_mae: mean(&prior_err),
+            frequencies: LABELS.iter().map(|&l| (l.name().to_string(), share(l))).collect(),
+            frequencies_mae: mean(&freq_err),
+            per_label: LABELS
+                .iter()
+                .filter(|&&l| count(test, l) > 0)
+                .map(|&l| (l.name().to_string(), [prior_err(l), freq_err(l)]))
+                .collect(),
+        }
+    }
+}
+
+/// Observations per label.
+pub fn label_counts(labelled: &[(&Interaction, &[Label])]) -> BTreeMap<Label, usize> {
+    let mut counts = BTreeMap::new();
+    for (_, labels) in labelled {
+        for l in labels.iter() {
+            *counts.entry(*l).or_insert(0) += 1;
+        }
+    }
+    counts
 }
 
 /// MAE and count of one label.
@@ -90,7 +161,11 @@ fn tally<M: Default, E>(
         sums.iter().filter(|(l, _)| Some(**l) != skip).fold((0.0, 0), |(a, b), (_, (s, k))| (a + s, b + k))
     };
     let all = sum(None);
+    let counts: BTreeMap<Label, usize> = sums.iter().map(|(l, (_, k))| (*l, *k)).collect();
+    let baselines = Baselines::of(&counts, &counts);
     Ok(Score {
+        beats_prior: mean(all) < baselines.prior_mae - 1e-12,
+        baselines,
         mae: mean(all),
         mae_without_do_nothing: mean(sum(Some(Label::DoNothing))),
         observations: all.1,
@@ -104,6 +179,28 @@ fn tally<M: Default, E>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn baselines_by_hand() {
+        // 6 do nothing, 3 yield behind, 1 gap closing.
+        let counts: BTreeMap<Label, usize> =
+            [(Label::DoNothing, 6), (Label::YieldBehind, 3), (Label::GapClosing, 1)].into_iter().collect();
+        let b = Baselines::of(&counts, &counts);
+        assert_eq!(b.prior_label, "do_nothing");
+        assert!((b.prior_mae - 0.4).abs() < 1e-12);
+        // 6 (1 - 0.6) + 3 (1 - 0.3) + 1 (1 - 0.1) = 2.4 + 2.1 + 0.9 = 5.4, over 10.
+        assert!((b.frequencies_mae - 0.54).abs() < 1e-12);
+        assert_eq!(b.per_label["yield_behind"], [1.0, 0.7]);
+        // Held out: counted on the training observations, scored on others.
+        let test: BTreeMap<Label, usize> = [(Label::YieldBehind, 2), (Label::DoNothing, 2)].into_iter().collect();
+        let h = Baselines::of(&counts, &test);
+        assert!((h.prior_mae - 0.5).abs() < 1e-12);
+        assert!((h.frequencies_mae - (2.0 * 0.4 + 2.0 * 0.7) / 4.0).abs() < 1e-12);
+        assert!(!h.per_label.contains_key("gap_closing"));
+        // Ties go to the earliest label.
+        let tie: BTreeMap<Label, usize> = [(Label::YieldBehind, 2), (Label::GapClosing, 2)].into_iter().collect();
+        assert_eq!(Baselines::of(&tie, &tie).prior_label, "yield_behind");
+    }
 
     #[test]
     fn gap_closing_takes_the_larger_of_yield_ahead_and_block() {

@@ -119,6 +119,16 @@ pub struct GlobalSummary {
     /// The calibrated parameters by name.
     #[serde(default)]
     pub params: std::collections::BTreeMap<String, f64>,
+    /// The label prior and label frequencies on the same observations.
+    #[serde(default)]
+    pub baselines: Option<crate::objective::Baselines>,
+    /// Whether the calibrated MAE is below the label prior's (in sample).
+    #[serde(default)]
+    pub beats_prior: Option<bool>,
+    /// With `--folds K`: the held-out MAE per fold and overall, beside the
+    /// held-out baselines.
+    #[serde(default)]
+    pub held_out: Option<crate::fit::CrossValidation>,
 }
 
 /// What `mrldm calibrate --per-lag` reports beside its CSV: the pooled
@@ -142,6 +152,13 @@ pub struct PerLagSummary {
     pub parameters: usize,
     /// Wall time, s.
     pub time_s: f64,
+    /// Always true: each lag is scored on the observations it was fitted
+    /// to, so this MAE is not comparable with a held-out one.
+    #[serde(default)]
+    pub in_sample: bool,
+    /// The label prior and label frequencies on the same observations.
+    #[serde(default)]
+    pub baselines: Option<crate::objective::Baselines>,
 }
 
 fn mrldm_name() -> String {
@@ -149,6 +166,41 @@ fn mrldm_name() -> String {
 }
 
 impl Row {
+    /// The two baseline rows of a global calibration's summary (label prior
+    /// and label frequencies, on the same observations), if it has them.
+    pub fn baselines(summary: &GlobalSummary) -> Vec<Row> {
+        let Some(b) = &summary.baselines else { return Vec::new() };
+        let without_dn = |k: usize| {
+            let (mut err, mut n) = (0.0, 0usize);
+            for (label, score) in &summary.per_label {
+                if label == "do_nothing" {
+                    continue;
+                }
+                if let Some(e) = b.per_label.get(label) {
+                    err += e[k] * score.observations as f64;
+                    n += score.observations;
+                }
+            }
+            (n > 0).then(|| err / n as f64)
+        };
+        vec![
+            Row {
+                model: format!("label prior (always {})", b.prior_label),
+                mae: Some(b.prior_mae),
+                mae_without_do_nothing: without_dn(0),
+                parameters: 0,
+                us_per_decision: None,
+            },
+            Row {
+                model: "label frequencies".into(),
+                mae: Some(b.frequencies_mae),
+                mae_without_do_nothing: without_dn(1),
+                parameters: 0,
+                us_per_decision: None,
+            },
+        ]
+    }
+
     /// The row of a global calibration's summary, under the name `model`.
     pub fn from_summary(model: &str, summary: &GlobalSummary) -> Row {
         Row {
@@ -159,6 +211,40 @@ impl Row {
             us_per_decision: summary.us_per_decision,
         }
     }
+}
+
+/// The held-out table of a cross-validation: per fold and overall, the
+/// model's held-out MAE beside the held-out baselines.
+pub fn held_out_table(model: &str, cv: &crate::fit::CrossValidation) -> String {
+    let mut s = format!(
+        "{model}, {}-fold cross-validation by interaction (seed {}), held out:\n\n| fold | interactions held out | observations | MAE (train) | MAE held out | label prior | label frequencies |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+        cv.folds, cv.seed
+    );
+    for f in &cv.per_fold {
+        s += &format!(
+            "| {} | {} | {} | {:.4} | {:.4} | {:.4} ({}) | {:.4} |\n",
+            f.fold,
+            f.test_interactions,
+            f.test_observations,
+            f.train_mae,
+            f.test_mae,
+            f.baselines.prior_mae,
+            f.baselines.prior_label,
+            f.baselines.frequencies_mae
+        );
+    }
+    s += &format!(
+        "| all | | | | **{:.4}** | {:.4} | {:.4} |\n\n{}\n",
+        cv.mae,
+        cv.prior_mae,
+        cv.frequencies_mae,
+        if cv.beats_prior {
+            "The model beats the label prior held out."
+        } else {
+            "**The model does not beat the label prior held out**: it learned nothing the label shares do not say."
+        }
+    );
+    s
 }
 
 /// The Markdown comparison table.
