@@ -207,3 +207,54 @@ fn label_compares_the_labels_with_the_generating_decisions() {
     let err = mrldm(["label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();
     assert!(err.contains("unknown decision \"swerve\""), "{err}");
 }
+
+#[test]
+fn baselines_folds_and_annealing_from_the_command_line_are_seeded() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("mix.csv");
+    mrldm([
+        "synth",
+        "--profile",
+        "polite",
+        "--profile",
+        "passive",
+        "--interactions",
+        "24",
+        "--seed",
+        "4",
+        "--out",
+        &data,
+    ])
+    .unwrap();
+    let run = |out: &str| -> serde_json::Value {
+        let args =
+            ["calibrate", "--global", "--starts", "2", "--max-iters", "25", "--folds", "3", "--anneal", "1,0.02"];
+        let text = mrldm(args.iter().copied().chain([data.as_str(), "--out", out])).unwrap();
+        serde_json::from_slice(&text).unwrap()
+    };
+    let (a, b) = (run(&p("a.toml")), run(&p("b.toml")));
+    // Everything but the wall times is the same for the same seed.
+    let strip = |mut v: serde_json::Value| {
+        for k in ["time_s", "us_per_decision", "data"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        v
+    };
+    assert_eq!(strip(a.clone()), strip(b));
+    let base = &a["baselines"];
+    let prior = base["prior_mae"].as_f64().unwrap();
+    assert_eq!(a["beats_prior"], serde_json::json!(a["mae"].as_f64().unwrap() < prior - 1e-12));
+    // The label prior is one minus the majority label's share.
+    let shares = base["frequencies"].as_object().unwrap();
+    let top = shares.values().map(|v| v.as_f64().unwrap()).fold(0.0, f64::max);
+    assert!((prior - (1.0 - top)).abs() < 1e-12, "{base}");
+    let cv = &a["held_out"];
+    assert_eq!(cv["per_fold"].as_array().unwrap().len(), 3);
+    let held: u64 = cv["per_fold"].as_array().unwrap().iter().map(|f| f["test_interactions"].as_u64().unwrap()).sum();
+    assert_eq!(held, a["interactions"].as_u64().unwrap(), "every interaction held out once");
+    let stages = a["anneal"].as_array().unwrap();
+    assert_eq!(stages.iter().map(|s| s["beta"].as_f64().unwrap()).collect::<Vec<_>>(), [1.0, 0.02]);
+    assert_eq!(stages[1]["mae"], a["mae"], "the result is the last stage's");
+    assert!(mrldm(["calibrate", "--global", "--anneal", "0", &data, "--out", &p("c.toml")]).is_err());
+}

@@ -55,6 +55,20 @@ pub struct CalibrateArgs {
     /// held-out label prior and label frequencies.
     #[arg(long, conflicts_with = "per_lag", value_name = "K")]
     folds: Option<usize>,
+    /// MR-LDM: start from these parameters (a TOML table of MR-LDM
+    /// parameters or a service configuration's first profile) instead of the
+    /// defaults; beta and the window come from it too.
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+    /// MR-LDM: hold beta (bounded rationality) at this value.
+    #[arg(long)]
+    beta: Option<f64>,
+    /// MR-LDM, --global: calibrate at each beta of this comma list in turn
+    /// (large to small), each stage from the previous one's best; the
+    /// result is the last beta's (docs/DATA.md, "Why the global fit
+    /// collapsed").
+    #[arg(long, value_delimiter = ',', conflicts_with = "per_lag")]
+    anneal: Vec<f64>,
 }
 
 pub fn run(args: CalibrateArgs) -> Result<()> {
@@ -69,12 +83,35 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     }
     let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
     super::output_dir(&args.out)?;
-    let idm = mrldm::dynamics::IdmParams::default();
-    let spacing = MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s };
-    let mrldm = fit::MrLdmSetup { params: MrLdmParams::default(), spacing };
+    let (mut params, spacing) = match &args.params {
+        Some(p) => mrldm::calibrate::params::read(p)?,
+        None => {
+            let idm = mrldm::dynamics::IdmParams::default();
+            (MrLdmParams::default(), MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s })
+        }
+    };
+    if let Some(b) = args.beta {
+        params.beta = b;
+    }
+    mrldm::model::MrLdm::new(params).context("the starting parameters")?;
+    if args.anneal.iter().any(|b| !(1e-6..=1e6).contains(b)) {
+        bail!("--anneal: every beta must be in [1e-6, 1e6]");
+    }
+    if !args.anneal.is_empty() && args.model != ModelKind::Mrldm {
+        bail!("--anneal is for MR-LDM (beta is its parameter)");
+    }
+    let mrldm = fit::MrLdmSetup { params, spacing };
+    let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
+    let betas = args.anneal.clone();
     match (args.model, args.per_lag) {
-        (ModelKind::Mrldm, false) => global(&args, &refs, mrldm, started, profile_toml),
-        (ModelKind::Rglc, false) => global(&args, &refs, RglcParams::default(), started, rglc_toml),
+        (ModelKind::Mrldm, false) if !betas.is_empty() => {
+            let fitter = |data: &[(&Interaction, &[Label])], sink: &fit::ProgressSink| {
+                fit::anneal(data, mrldm, search, &betas, sink)
+            };
+            global(&args, &refs, started, profile_toml, betas.len() as u64, fitter)
+        }
+        (ModelKind::Mrldm, false) => global(&args, &refs, started, profile_toml, 1, plain(mrldm, search)),
+        (ModelKind::Rglc, false) => global(&args, &refs, started, rglc_toml, 1, plain(RglcParams::default(), search)),
         (ModelKind::Mrldm, true) => per_lag(&args, &refs, mrldm, started),
         (ModelKind::Rglc, true) => per_lag(&args, &refs, RglcParams::default(), started),
     }
@@ -123,19 +160,31 @@ fn decision_time_us<C: Calibrated>(params: &C, refs: &[(&Interaction, &[Label])]
     Ok(started.elapsed().as_secs_f64() * 1e6 / (f64::from(passes) * observations.max(1) as f64))
 }
 
+/// A calibration: the fit and, when annealed, its stages.
+type Fitted<C> = Result<(fit::Fit<C>, Vec<fit::AnnealStage>), fit::FitError>;
+
+/// The plain (not annealed) calibration of `base`.
+fn plain<C: Calibrated>(
+    base: C,
+    search: fit::Search,
+) -> impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C> {
+    move |data, sink| fit::calibrate(data, base, search, sink).map(|f| (f, Vec::new()))
+}
+
 fn global<C: Calibrated>(
     args: &CalibrateArgs,
     refs: &[(&Interaction, &[Label])],
-    base: C,
     started: Instant,
     to_toml: fn(&C) -> Result<String>,
+    stages: u64,
+    fitter: impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C>,
 ) -> Result<()> {
     let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
     let folds = args.folds.unwrap_or(0);
-    let (progress, sink) = bar(search.iterations() * (1 + folds as u64), "iterations")?;
-    let f = fit::calibrate(refs, base, search, &sink)?;
+    let (progress, sink) = bar(search.iterations() * stages * (1 + folds as u64), "iterations")?;
+    let (f, anneal) = fitter(refs, &sink)?;
     let held_out = match args.folds {
-        Some(k) => Some(fit::cross_validate(refs, base, search, k, args.seed, &sink)?),
+        Some(k) => Some(fit::cross_validate_with(refs, k, args.seed, |train| fitter(train, &sink).map(|(f, _)| f))?),
         None => None,
     };
     progress.finish_and_clear();
@@ -170,6 +219,7 @@ fn global<C: Calibrated>(
         baselines: Some(score.baselines.clone()),
         beats_prior: Some(score.beats_prior),
         held_out,
+        anneal,
     };
     warn_prior(score, report.held_out.as_ref());
     write_json(&args.out, &report)

@@ -195,6 +195,9 @@ impl<I> Observe<I> for Tick {
     }
 }
 
+/// Why a calibration failed (the optimiser's error).
+pub type FitError = argmin::core::Error;
+
 /// One start's best MAE, parameters and evaluations.
 type StartResult = (f64, Vec<f64>, u64);
 
@@ -296,6 +299,50 @@ impl<S: argmin::core::State> CostCount for S {
     }
 }
 
+/// One stage of an annealed calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct AnnealStage {
+    /// The bounded rationality the stage calibrated at.
+    pub beta: f64,
+    /// The stage's best MAE, at that beta.
+    pub mae: f64,
+    /// Its objective evaluations.
+    pub evaluations: u64,
+}
+
+/// MR-LDM's calibration through a smoother objective: the MAE at a large
+/// `beta` (probabilities that change gradually with the parameters) first,
+/// then at each smaller `beta` of `betas` in turn, every stage starting from
+/// the previous stage's best. The first stage uses all of `search`'s starts,
+/// the later ones refine from one. The result is scored at the last `beta`.
+pub fn anneal(
+    data: &[(&Interaction, &[Label])],
+    base: MrLdmSetup,
+    search: Search,
+    betas: &[f64],
+    progress: &ProgressSink,
+) -> Result<(Fit<MrLdmSetup>, Vec<AnnealStage>), argmin::core::Error> {
+    let mut current = base;
+    let mut stages = Vec::with_capacity(betas.len());
+    let mut last: Option<Fit<MrLdmSetup>> = None;
+    let mut evaluations = 0;
+    for (k, &beta) in betas.iter().enumerate() {
+        current.params.beta = beta;
+        let stage_search = if k == 0 { search } else { Search { starts: 1, ..search } };
+        let fit = calibrate(data, current, stage_search, progress)?;
+        evaluations += fit.evaluations;
+        stages.push(AnnealStage { beta, mae: fit.score.mae, evaluations: fit.evaluations });
+        current = fit.params;
+        last = Some(fit);
+    }
+    let mut fit = match last {
+        Some(f) => f,
+        None => calibrate(data, base, search, progress)?,
+    };
+    fit.evaluations = evaluations.max(fit.evaluations);
+    Ok((fit, stages))
+}
+
 /// One fold of a cross-validation: calibrated on the other folds, scored on
 /// this one.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
@@ -382,6 +429,17 @@ pub fn cross_validate<C: Calibrated>(
     seed: u64,
     progress: &ProgressSink,
 ) -> Result<CrossValidation, FoldError> {
+    cross_validate_with(data, folds, seed, |train| calibrate(train, base, search, progress))
+}
+
+/// [`cross_validate`] with any calibration `fit` (an annealed one, say),
+/// called once per fold on the training interactions.
+pub fn cross_validate_with<C: Calibrated>(
+    data: &[(&Interaction, &[Label])],
+    folds: usize,
+    seed: u64,
+    fit: impl Fn(&[(&Interaction, &[Label])]) -> Result<Fit<C>, argmin::core::Error>,
+) -> Result<CrossValidation, FoldError> {
     if folds < 2 || folds > data.len() {
         return Err(FoldError::Folds { folds, interactions: data.len() });
     }
@@ -391,7 +449,7 @@ pub fn cross_validate<C: Calibrated>(
     for k in 0..folds {
         let train: Vec<_> = data.iter().zip(&fold).filter(|(_, f)| **f != k).map(|(d, _)| *d).collect();
         let test: Vec<_> = data.iter().zip(&fold).filter(|(_, f)| **f == k).map(|(d, _)| *d).collect();
-        let fit = calibrate(&train, base, search, progress)?;
+        let fit = fit(&train)?;
         let score = fit.params.score(&test)?;
         let baselines = Baselines::of(&objective::label_counts(&train), &objective::label_counts(&test));
         let m = score.observations;

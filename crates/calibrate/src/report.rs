@@ -129,6 +129,9 @@ pub struct GlobalSummary {
     /// held-out baselines.
     #[serde(default)]
     pub held_out: Option<crate::fit::CrossValidation>,
+    /// With `--anneal`: each stage's beta and MAE.
+    #[serde(default)]
+    pub anneal: Vec<crate::fit::AnnealStage>,
 }
 
 /// What `mrldm calibrate --per-lag` reports beside its CSV: the pooled
