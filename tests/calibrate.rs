@@ -23,7 +23,7 @@ fn global_calibration_reaches_the_generating_parameters_mae() {
     let truth_mae = objective::score(&MrLdm::new(truth.mrldm).unwrap(), &SPACING, &refs).mae;
     let start = Profile::default().mrldm;
     let start_mae = objective::score(&MrLdm::new(start).unwrap(), &SPACING, &refs).mae;
-    let search = fit::Search { starts: 2, seed: 5, max_iters: 120 };
+    let search = fit::Search { starts: 2, seed: 5, max_iters: 120, ..Default::default() };
     let setup = fit::MrLdmSetup { params: start, spacing: SPACING };
     let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
     assert!(f.score.mae <= truth_mae + 0.02, "calibrated {} vs generating {truth_mae}", f.score.mae);
@@ -72,7 +72,7 @@ fn per_lag_calibration_separates_two_driver_populations() {
         let labelled: Vec<_> = data.iter().filter_map(|i| labels::label(i).map(|l| (i, l))).collect();
         let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
         let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
-        let search = fit::Search { starts: 1, seed: 3, max_iters: 100 };
+        let search = fit::Search { starts: 1, seed: 3, max_iters: 100, ..Default::default() };
         let fits = fit::calibrate_per_lag(&refs, setup, search, &fit::silent()).unwrap();
         assert_eq!(fits.len(), refs.len());
         let mean = |k: usize| fits.iter().map(|f| f.fit.params.values()[k]).sum::<f64>() / fits.len() as f64;
@@ -93,7 +93,7 @@ fn rglc_calibrates_with_the_same_tool_and_cannot_predict_do_nothing() {
     let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
     let start = RglcParams::default();
     let before = start.score(&refs).unwrap();
-    let search = fit::Search { starts: 2, seed: 9, max_iters: 150 };
+    let search = fit::Search { starts: 2, seed: 9, max_iters: 150, ..Default::default() };
     let f = fit::calibrate(&refs, start, search, &fit::silent()).unwrap();
     let after = f.params.score(&refs).unwrap();
     assert_eq!(after.mae, f.score.mae);

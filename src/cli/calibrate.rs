@@ -69,6 +69,27 @@ pub struct CalibrateArgs {
     /// collapsed").
     #[arg(long, value_delimiter = ',', conflicts_with = "per_lag")]
     anneal: Vec<f64>,
+    /// How the random starts cover the bounds.
+    #[arg(long, value_enum, default_value = "uniform")]
+    design: StartDesign,
+}
+
+/// `--design`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum StartDesign {
+    /// Each coordinate uniform and independent.
+    Uniform,
+    /// A Latin hypercube: one start in every stratum of every parameter.
+    Lhs,
+}
+
+impl From<StartDesign> for fit::Design {
+    fn from(d: StartDesign) -> Self {
+        match d {
+            StartDesign::Uniform => fit::Design::Uniform,
+            StartDesign::Lhs => fit::Design::LatinHypercube,
+        }
+    }
 }
 
 pub fn run(args: CalibrateArgs) -> Result<()> {
@@ -101,7 +122,8 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
         bail!("--anneal is for MR-LDM (beta is its parameter)");
     }
     let mrldm = fit::MrLdmSetup { params, spacing };
-    let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
+    let search =
+        fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters, design: args.design.into() };
     let betas = args.anneal.clone();
     match (args.model, args.per_lag) {
         (ModelKind::Mrldm, false) if !betas.is_empty() => {
@@ -179,7 +201,8 @@ fn global<C: Calibrated>(
     stages: u64,
     fitter: impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C>,
 ) -> Result<()> {
-    let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
+    let search =
+        fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters, design: args.design.into() };
     let folds = args.folds.unwrap_or(0);
     let (progress, sink) = bar(search.iterations() * stages * (1 + folds as u64), "iterations")?;
     let (f, anneal) = fitter(refs, &sink)?;
@@ -254,7 +277,8 @@ fn per_lag<C: Calibrated>(
     base: C,
     started: Instant,
 ) -> Result<()> {
-    let search = fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
+    let search =
+        fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters, design: args.design.into() };
     let (progress, sink) = bar(refs.len() as u64, "lags")?;
     let fits = fit::calibrate_per_lag(refs, base, search, &sink)?;
     progress.finish_and_clear();

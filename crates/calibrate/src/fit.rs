@@ -142,8 +142,8 @@ impl<C: Calibrated> CostFunction for Objective<'_, C> {
 pub const SD_TOLERANCE: f64 = 1e-5;
 
 /// How hard to search: starts (the first is the base parameters, the
-/// others uniform within the bounds from `seed`) and Nelder-Mead iterations
-/// per start.
+/// others drawn within the bounds from `seed` by `design`) and Nelder-Mead
+/// iterations per start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Search {
     /// Number of starts.
@@ -152,6 +152,50 @@ pub struct Search {
     pub seed: u64,
     /// Iterations per start, at most.
     pub max_iters: u64,
+    /// How the random starts cover the bounds.
+    pub design: Design,
+}
+
+impl Default for Search {
+    fn default() -> Self {
+        Self { starts: 4, seed: 1, max_iters: 300, design: Design::Uniform }
+    }
+}
+
+/// How random starts are drawn within the bounds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Design {
+    /// Each coordinate uniform and independent.
+    #[default]
+    Uniform,
+    /// A Latin hypercube: with `n` random starts, each coordinate's range is
+    /// cut into `n` equal strata and every stratum holds exactly one start,
+    /// so even a few starts spread over every parameter's whole range.
+    LatinHypercube,
+}
+
+/// `n` points in `[lower, upper]` (per coordinate) drawn by `design`.
+pub fn design_points(design: Design, n: usize, lower: &[f64], upper: &[f64], rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
+    match design {
+        Design::Uniform => {
+            (0..n).map(|_| lower.iter().zip(upper).map(|(lo, hi)| rng.random_range(*lo..*hi)).collect()).collect()
+        }
+        Design::LatinHypercube => {
+            let mut points = vec![vec![0.0; lower.len()]; n];
+            for (d, (lo, hi)) in lower.iter().zip(upper).enumerate() {
+                let mut strata: Vec<usize> = (0..n).collect();
+                for i in (1..n).rev() {
+                    strata.swap(i, rng.random_range(0..=i));
+                }
+                for (p, k) in points.iter_mut().zip(strata) {
+                    let u = (k as f64 + rng.random_range(0.0..1.0)) / n as f64;
+                    p[d] = lo + (hi - lo) * u;
+                }
+            }
+            points
+        }
+    }
 }
 
 impl Search {
@@ -223,12 +267,10 @@ pub fn calibrate<C: Calibrated>(
     search: Search,
     progress: &ProgressSink,
 ) -> Result<Fit<C>, argmin::core::Error> {
-    let Search { starts, seed, max_iters } = search;
+    let Search { starts, seed, max_iters, design } = search;
     let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed));
     let mut points = vec![base.values()];
-    for _ in 1..starts.max(1) {
-        points.push(C::LOWER.iter().zip(C::UPPER).map(|(lo, hi)| rng.random_range(*lo..*hi)).collect());
-    }
+    points.extend(design_points(design, starts.max(1) - 1, C::LOWER, C::UPPER, &mut rng));
     let runs: Vec<Result<StartResult, argmin::core::Error>> = points
         .par_iter()
         .map(|x0| {
@@ -540,6 +582,25 @@ mod tests {
     }
 
     #[test]
+    fn a_latin_hypercube_puts_one_start_in_every_stratum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 8;
+        let pts = design_points(Design::LatinHypercube, n, &LOWER, &UPPER, &mut rng);
+        for d in 0..LOWER.len() {
+            let mut strata: Vec<usize> =
+                pts.iter().map(|p| (((p[d] - LOWER[d]) / (UPPER[d] - LOWER[d])) * n as f64).floor() as usize).collect();
+            strata.sort_unstable();
+            assert_eq!(strata, (0..n).collect::<Vec<_>>(), "coordinate {d}");
+        }
+        // The uniform design draws the same way it always did.
+        let mut a = ChaCha8Rng::seed_from_u64(3);
+        let u = design_points(Design::Uniform, 2, &LOWER, &UPPER, &mut a);
+        let mut b = ChaCha8Rng::seed_from_u64(3);
+        let first: Vec<f64> = LOWER.iter().zip(&UPPER).map(|(lo, hi)| b.random_range(*lo..*hi)).collect();
+        assert_eq!(u[0], first);
+    }
+
+    #[test]
     fn folds_split_by_interaction_evenly_and_by_seed() {
         let f = fold_of(10, 3, 7);
         assert_eq!(f, fold_of(10, 3, 7), "seeded");
@@ -558,7 +619,7 @@ mod tests {
         let data: Vec<(&Interaction, &[Label])> = vec![(&its[0], &dn), (&its[1], &dn), (&its[2], &yb), (&its[3], &yb)];
         let base =
             MrLdmSetup { params: MrLdmParams::default(), spacing: MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 } };
-        let search = Search { starts: 1, seed: 1, max_iters: 5 };
+        let search = Search { starts: 1, seed: 1, max_iters: 5, ..Search::default() };
         let seed = 3;
         let cv = cross_validate(&data, base, search, 2, seed, &silent()).unwrap();
         let fold = fold_of(4, 2, seed);

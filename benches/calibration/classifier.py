@@ -1,0 +1,115 @@
+"""What the states say about the labels, without MR-LDM: a generic
+classifier, held out by interaction, and where in the state space each
+label is the majority (docs/DATA.md, "Why the global fit collapses").
+
+    benches/calibration/classifier.py DATA.csv LABELS.csv [--folds 5] [--seed 1]
+
+Makes its own venv (target/clfvenv, scikit-learn 1.5.2 from PyPI) on first
+use. Features per labelled observation: the lag's time headway to the
+merger and to its leader (gap over the lag's speed, floored at 1 m/s),
+the lateral offset, the merger's remaining ramp in seconds, and both
+speeds. Prints JSON: the classifier's held-out error rate and MAE (1 minus
+its probability of the true label), the label prior and frequencies on the
+same observations, and the majority label per bin of the merger headway
+and the remaining ramp.
+"""
+
+import os
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+VENV = os.path.join(HERE, "..", "..", "target", "clfvenv")
+PY = os.path.join(VENV, "bin", "python")
+PINS = ["scikit-learn==1.5.2", "numpy==2.1.3"]
+
+if os.path.realpath(sys.prefix) != os.path.realpath(VENV):
+    if not os.path.exists(PY):
+        subprocess.run([sys.executable, "-m", "venv", VENV], check=True)
+        subprocess.run([PY, "-m", "pip", "install", "-q", *PINS], check=True)
+    os.execv(PY, [PY, __file__, *sys.argv[1:]])
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import json  # noqa: E402
+from collections import Counter, defaultdict  # noqa: E402
+
+import numpy as np  # noqa: E402
+from sklearn.ensemble import HistGradientBoostingClassifier  # noqa: E402
+from sklearn.model_selection import GroupKFold  # noqa: E402
+
+LABELS = ["do_nothing", "yield_behind", "gap_closing"]
+
+
+def load(data_path, labels_path):
+    labels = {}
+    with open(labels_path) as f:
+        for r in csv.DictReader(f):
+            labels[(r["interaction_id"], f"{float(r['t']):.6f}")] = r["label"]
+    x, y, groups = [], [], []
+    with open(data_path) as f:
+        for r in csv.DictReader(f):
+            lab = labels.get((r["interaction_id"], f"{float(r['t']):.6f}"))
+            if lab is None:
+                continue
+            v = max(float(r["lag_v"]), 1.0)
+            gap_m = float(r["merger_s"]) - float(r["merger_len"]) - float(r["lag_s"])
+            gap_l = (float(r["leader_s"]) - float(r["leader_len"]) - float(r["lag_s"])) if r["leader_s"] else 200.0
+            ramp = (float(r["ramp_end_s"]) - float(r["merger_s"])) / max(float(r["merger_v"]), 1.0)
+            dy = abs(float(r["merger_d"]) - float(r["lag_d"]))
+            x.append([gap_m / v, gap_l / v, dy, ramp, float(r["lag_v"]), float(r["merger_v"])])
+            y.append(LABELS.index(lab))
+            groups.append(r["interaction_id"])
+    return np.array(x), np.array(y), np.array(groups)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("data")
+    ap.add_argument("labels")
+    ap.add_argument("--folds", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    x, y, groups = load(a.data, a.labels)
+    n = len(y)
+    shares = np.bincount(y, minlength=3) / n
+    prior = 1.0 - shares.max()
+    freq = float(sum(shares[k] * (1 - shares[k]) for k in range(3)))
+    wrong, mae = 0, 0.0
+    for train, test in GroupKFold(n_splits=a.folds).split(x, y, groups):
+        clf = HistGradientBoostingClassifier(random_state=a.seed, max_iter=200)
+        clf.fit(x[train], y[train])
+        proba = np.zeros((len(test), 3))
+        proba[:, clf.classes_] = clf.predict_proba(x[test])
+        wrong += int((proba.argmax(axis=1) != y[test]).sum())
+        mae += float((1.0 - proba[np.arange(len(test)), y[test]]).sum())
+    # The majority label per bin of merger headway (s) and remaining ramp (s).
+    hb = [-np.inf, -1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, np.inf]
+    rb = [-np.inf, 2.0, 4.0, 8.0, 16.0, np.inf]
+    cells = defaultdict(Counter)
+    for xi, yi in zip(x, y):
+        i = int(np.searchsorted(hb, xi[0], side="right")) - 1
+        j = int(np.searchsorted(rb, xi[3], side="right")) - 1
+        cells[(i, j)][LABELS[yi]] += 1
+    table = []
+    for (i, j), c in sorted(cells.items()):
+        total = sum(c.values())
+        label, count = c.most_common(1)[0]
+        table.append({"headway_s": [hb[i], hb[i + 1]], "ramp_s": [rb[j], rb[j + 1]], "observations": total,
+                      "majority": label, "share": count / total})
+    not_dn = sum(t["observations"] for t in table if t["majority"] != "do_nothing")
+    print(json.dumps({
+        "observations": n,
+        "interactions": len(set(groups)),
+        "shares": dict(zip(LABELS, shares.tolist())),
+        "label_prior_mae": prior,
+        "label_frequencies_mae": freq,
+        "classifier": {"model": "HistGradientBoostingClassifier", "folds": a.folds,
+                       "held_out_error_rate": wrong / n, "held_out_mae": mae / n},
+        "observations_in_bins_with_another_majority": not_dn / n,
+        "bins": table,
+    }, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()
