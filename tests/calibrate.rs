@@ -258,3 +258,24 @@ fn baselines_folds_and_annealing_from_the_command_line_are_seeded() {
     assert_eq!(stages[1]["mae"], a["mae"], "the result is the last stage's");
     assert!(mrldm(["calibrate", "--global", "--anneal", "0", &data, "--out", &p("c.toml")]).is_err());
 }
+
+#[test]
+fn a_fixed_parameter_keeps_its_value_and_bad_fixes_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("syn.csv");
+    mrldm(["synth", "--profile", "polite", "--interactions", "12", "--seed", "6", "--out", &data]).unwrap();
+    let base = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--design", "lhs"];
+    let out =
+        mrldm(base.iter().copied().chain(["--fix", "tau=1.5,phi6=0.2", data.as_str(), "--out", &p("f.toml")])).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(v["params"]["tau"], 1.5);
+    assert_eq!(v["params"]["phi6"], 0.2);
+    let free = mrldm(base.iter().copied().chain([data.as_str(), "--out", &p("g.toml")])).unwrap();
+    let w: serde_json::Value = serde_json::from_slice(&free).unwrap();
+    assert_ne!(w["params"]["tau"], 1.5, "without --fix tau is calibrated");
+    for bad in ["tau", "beta=0.1", "tau=99", "phi1=x"] {
+        let err = mrldm(base.iter().copied().chain(["--fix", bad, data.as_str(), "--out", &p("h.toml")])).unwrap_err();
+        assert!(err.contains("--fix"), "{bad}: {err}");
+    }
+}

@@ -72,6 +72,27 @@ pub struct CalibrateArgs {
     /// How the random starts cover the bounds.
     #[arg(long, value_enum, default_value = "uniform")]
     design: StartDesign,
+    /// Hold a calibrated parameter at a value, NAME=VALUE (repeatable, or a
+    /// comma list): e.g. --fix tau=1.5. The others are calibrated.
+    #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE")]
+    fix: Vec<String>,
+}
+
+/// The search of `args`, with `--fix` applied for model `C`.
+fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
+    let mut search = fit::Search {
+        starts: args.starts,
+        seed: args.seed,
+        max_iters: args.max_iters,
+        design: args.design.into(),
+        ..fit::Search::default()
+    };
+    for f in &args.fix {
+        let (name, value) = f.split_once('=').with_context(|| format!("--fix {f}: use NAME=VALUE"))?;
+        let value: f64 = value.trim().parse().with_context(|| format!("--fix {f}: {value:?} is not a number"))?;
+        search.fix::<C>(name.trim(), value).map_err(anyhow::Error::msg)?;
+    }
+    Ok(search)
 }
 
 /// `--design`.
@@ -122,18 +143,23 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
         bail!("--anneal is for MR-LDM (beta is its parameter)");
     }
     let mrldm = fit::MrLdmSetup { params, spacing };
-    let search =
-        fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters, design: args.design.into() };
     let betas = args.anneal.clone();
     match (args.model, args.per_lag) {
         (ModelKind::Mrldm, false) if !betas.is_empty() => {
+            let search = search_for::<fit::MrLdmSetup>(&args)?;
             let fitter = |data: &[(&Interaction, &[Label])], sink: &fit::ProgressSink| {
                 fit::anneal(data, mrldm, search, &betas, sink)
             };
             global(&args, &refs, started, profile_toml, betas.len() as u64, fitter)
         }
-        (ModelKind::Mrldm, false) => global(&args, &refs, started, profile_toml, 1, plain(mrldm, search)),
-        (ModelKind::Rglc, false) => global(&args, &refs, started, rglc_toml, 1, plain(RglcParams::default(), search)),
+        (ModelKind::Mrldm, false) => {
+            let search = search_for::<fit::MrLdmSetup>(&args)?;
+            global(&args, &refs, started, profile_toml, 1, plain(mrldm, search))
+        }
+        (ModelKind::Rglc, false) => {
+            let search = search_for::<RglcParams>(&args)?;
+            global(&args, &refs, started, rglc_toml, 1, plain(RglcParams::default(), search))
+        }
         (ModelKind::Mrldm, true) => per_lag(&args, &refs, mrldm, started),
         (ModelKind::Rglc, true) => per_lag(&args, &refs, RglcParams::default(), started),
     }
@@ -201,8 +227,7 @@ fn global<C: Calibrated>(
     stages: u64,
     fitter: impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C>,
 ) -> Result<()> {
-    let search =
-        fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters, design: args.design.into() };
+    let search = search_for::<C>(args)?;
     let folds = args.folds.unwrap_or(0);
     let (progress, sink) = bar(search.iterations() * stages * (1 + folds as u64), "iterations")?;
     let (f, anneal) = fitter(refs, &sink)?;
@@ -277,8 +302,7 @@ fn per_lag<C: Calibrated>(
     base: C,
     started: Instant,
 ) -> Result<()> {
-    let search =
-        fit::Search { starts: args.starts, seed: args.seed, max_iters: args.max_iters, design: args.design.into() };
+    let search = search_for::<C>(args)?;
     let (progress, sink) = bar(refs.len() as u64, "lags")?;
     let fits = fit::calibrate_per_lag(refs, base, search, &sink)?;
     progress.finish_and_clear();

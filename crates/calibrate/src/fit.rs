@@ -110,10 +110,6 @@ impl Calibrated for RglcParams {
 }
 
 /// From the unbounded search space to the bounds (a logistic per parameter).
-fn to_bounded<C: Calibrated>(z: &[f64]) -> Vec<f64> {
-    z.iter().zip(C::LOWER.iter().zip(C::UPPER)).map(|(z, (lo, hi))| lo + (hi - lo) / (1.0 + (-z).exp())).collect()
-}
-
 fn to_unbounded<C: Calibrated>(x: &[f64]) -> Vec<f64> {
     x.iter()
         .zip(C::LOWER.iter().zip(C::UPPER))
@@ -124,16 +120,55 @@ fn to_unbounded<C: Calibrated>(x: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// The parameters the optimiser moves: the free ones, in an unbounded
+/// space; the held ones keep their values.
+struct Space {
+    /// Indices of the free parameters.
+    free: Vec<usize>,
+    /// Every parameter's value, the held ones as held.
+    template: Vec<f64>,
+}
+
+impl Space {
+    fn new<C: Calibrated>(base: &C, fixed: &[Option<f64>; MAX_PARAMS]) -> Self {
+        let mut template = base.values();
+        let mut free = Vec::new();
+        for (i, v) in template.iter_mut().enumerate() {
+            match fixed.get(i).copied().flatten() {
+                Some(x) => *v = x,
+                None => free.push(i),
+            }
+        }
+        Space { free, template }
+    }
+
+    /// The free coordinates of `x` (bounded) in the unbounded space.
+    fn to_free<C: Calibrated>(&self, x: &[f64]) -> Vec<f64> {
+        let z = to_unbounded::<C>(x);
+        self.free.iter().map(|&i| z[i]).collect()
+    }
+
+    /// The whole bounded vector of free coordinates `z`.
+    fn to_full<C: Calibrated>(&self, z: &[f64]) -> Vec<f64> {
+        let mut x = self.template.clone();
+        for (&i, z) in self.free.iter().zip(z) {
+            x[i] = C::LOWER[i] + (C::UPPER[i] - C::LOWER[i]) / (1.0 + (-z).exp());
+        }
+        x
+    }
+}
+
 struct Objective<'a, C> {
     data: &'a [(&'a Interaction, &'a [Label])],
     base: C,
+    space: &'a Space,
 }
 
 impl<C: Calibrated> CostFunction for Objective<'_, C> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, z: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(self.base.with_values(&to_bounded::<C>(z)).score(self.data)?.mae)
+        Ok(self.base.with_values(&self.space.to_full::<C>(z)).score(self.data)?.mae)
     }
 }
 
@@ -141,10 +176,13 @@ impl<C: Calibrated> CostFunction for Objective<'_, C> {
 /// below this: a tenth of a thousandth of the objective's 0-1 range.
 pub const SD_TOLERANCE: f64 = 1e-5;
 
+/// Most calibrated parameters a model may have.
+pub const MAX_PARAMS: usize = 32;
+
 /// How hard to search: starts (the first is the base parameters, the
 /// others drawn within the bounds from `seed` by `design`) and Nelder-Mead
 /// iterations per start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Search {
     /// Number of starts.
     pub starts: usize,
@@ -154,11 +192,30 @@ pub struct Search {
     pub max_iters: u64,
     /// How the random starts cover the bounds.
     pub design: Design,
+    /// Parameters held at a value (by index in [`Calibrated::NAMES`]);
+    /// the others are calibrated.
+    pub fixed: [Option<f64>; 32],
 }
 
 impl Default for Search {
     fn default() -> Self {
-        Self { starts: 4, seed: 1, max_iters: 300, design: Design::Uniform }
+        Self { starts: 4, seed: 1, max_iters: 300, design: Design::Uniform, fixed: [None; MAX_PARAMS] }
+    }
+}
+
+impl Search {
+    /// Holds the parameter named `name` of `C` at `value`; an error names
+    /// the parameter when it is unknown or `value` is outside its bounds.
+    pub fn fix<C: Calibrated>(&mut self, name: &str, value: f64) -> Result<(), String> {
+        let i = C::NAMES
+            .iter()
+            .position(|n| *n == name)
+            .ok_or_else(|| format!("--fix {name}: not a calibrated parameter (they are {})", C::NAMES.join(", ")))?;
+        if !(C::LOWER[i]..=C::UPPER[i]).contains(&value) {
+            return Err(format!("--fix {name}={value}: outside its bounds [{}, {}]", C::LOWER[i], C::UPPER[i]));
+        }
+        self.fixed[i] = Some(value);
+        Ok(())
     }
 }
 
@@ -267,17 +324,18 @@ pub fn calibrate<C: Calibrated>(
     search: Search,
     progress: &ProgressSink,
 ) -> Result<Fit<C>, argmin::core::Error> {
-    let Search { starts, seed, max_iters, design } = search;
+    let Search { starts, seed, max_iters, design, fixed } = search;
+    let space = Space::new(&base, &fixed);
     let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed));
     let mut points = vec![base.values()];
     points.extend(design_points(design, starts.max(1) - 1, C::LOWER, C::UPPER, &mut rng));
     let runs: Vec<Result<StartResult, argmin::core::Error>> = points
         .par_iter()
         .map(|x0| {
-            let run = nelder_mead(data, base, &to_unbounded::<C>(x0), max_iters, progress)?;
+            let run = nelder_mead(data, base, &space, &space.to_free::<C>(x0), max_iters, progress)?;
             // A start that converged early hands over the rest of its share.
             progress.advance(max_iters.saturating_sub(run.iters));
-            Ok((run.cost, to_bounded::<C>(&run.z), run.evals))
+            Ok((run.cost, space.to_full::<C>(&run.z), run.evals))
         })
         .collect();
     let mut best: Option<(f64, Vec<f64>)> = None;
@@ -306,6 +364,7 @@ struct Run {
 fn nelder_mead<C: Calibrated>(
     data: &[(&Interaction, &[Label])],
     base: C,
+    space: &Space,
     z0: &[f64],
     max_iters: u64,
     progress: &ProgressSink,
@@ -318,7 +377,7 @@ fn nelder_mead<C: Calibrated>(
         }))
         .collect();
     let solver = NelderMead::new(simplex).with_sd_tolerance(SD_TOLERANCE)?;
-    let res = Executor::new(Objective { data, base }, solver)
+    let res = Executor::new(Objective { data, base, space }, solver)
         .configure(|s| s.max_iters(max_iters))
         .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)
         .run()?;
