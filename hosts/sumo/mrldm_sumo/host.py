@@ -75,6 +75,14 @@ COLOURS = {
     "do_nothing": (230, 159, 0, 255),
 }
 NEUTRAL = (200, 200, 200, 255)
+# Snapshot status bits that refuse or hold the whole snapshot (the agent
+# faults and over-capacity bits leave the other agents' answers valid; each
+# agent's own status says which).
+REFUSED_SNAPSHOT = sum(
+    bit
+    for bit, name in ipc.SNAPSHOT_STATUS_BITS.items()
+    if name in ("TIME_BACKWARDS", "REPEATED_SEQUENCE", "INVALID_HEADER", "PROTOCOL_MISMATCH")
+)
 # A lane change counts as complete when the vehicle is this close to its
 # lane's centre, m.
 LANE_CHANGE_DONE_M = 0.1
@@ -220,8 +228,10 @@ class SumoHost:
             try:
                 header, answered = self.client.step_into(h, agents, self.deadline_s, self.out)
                 service_s = time.perf_counter() - ts
-                if header.status != 0:
+                if header.status & REFUSED_SNAPSHOT:
+                    # The whole snapshot was refused or held: SUMO drives.
                     self.counts["snapshot_not_ok"] += 1
+                    answered = 0
             except ipc.Timeout:
                 service_s = time.perf_counter() - ts
                 self.counts["timeouts"] += 1
