@@ -279,3 +279,41 @@ fn a_fixed_parameter_keeps_its_value_and_bad_fixes_are_refused() {
         assert!(err.contains("--fix"), "{bad}: {err}");
     }
 }
+
+#[test]
+fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let (data, lags) = (p("syn.csv"), p("lags.csv"));
+    mrldm([
+        "synth",
+        "--profile",
+        "polite",
+        "--profile",
+        "passive",
+        "--interactions",
+        "10",
+        "--seed",
+        "3",
+        "--out",
+        &data,
+    ])
+    .unwrap();
+    mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "15", &data, "--out", &lags]).unwrap();
+    let text = std::fs::read_to_string(p("lags.population.toml")).unwrap();
+    let config = ServiceConfig::from_toml(&text).unwrap();
+    assert_eq!(config.profiles.len(), 1);
+    let members = &config.populations[0];
+    let mut rows = csv::Reader::from_path(&lags).unwrap();
+    let headers = rows.headers().unwrap().clone();
+    let col = |n: &str| headers.iter().position(|h| h == n).unwrap();
+    let records: Vec<csv::StringRecord> = rows.records().map(|r| r.unwrap()).collect();
+    assert_eq!(members.len(), records.len(), "one member per calibrated lag");
+    for (m, r) in members.iter().zip(&records) {
+        assert_eq!(m.phi1, r[col("phi1")].parse::<f64>().unwrap());
+        assert_eq!(m.phi6, r[col("phi6")].parse::<f64>().unwrap());
+        assert_eq!(m.tau, r[col("tau")].parse::<f64>().unwrap());
+    }
+    // The service starts with it.
+    mrldm::service::Stepper::with_populations(16, &config.profiles, &config.populations, config.seed).unwrap();
+}

@@ -160,8 +160,11 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
             let search = search_for::<RglcParams>(&args)?;
             global(&args, &refs, started, rglc_toml, 1, plain(RglcParams::default(), search))
         }
-        (ModelKind::Mrldm, true) => per_lag(&args, &refs, mrldm, started),
-        (ModelKind::Rglc, true) => per_lag(&args, &refs, RglcParams::default(), started),
+        (ModelKind::Mrldm, true) => {
+            let fits = per_lag(&args, &refs, mrldm, started)?;
+            write_population(&args.out, &fits)
+        }
+        (ModelKind::Rglc, true) => per_lag(&args, &refs, RglcParams::default(), started).map(|_| ()),
     }
 }
 
@@ -296,12 +299,33 @@ fn write_json(out: &Path, report: &impl serde::Serialize) -> Result<()> {
     super::emit(&text)
 }
 
+/// Beside a per-lag CSV, `<out>.population.toml`: a service configuration
+/// with one population profile whose members are the calibrated lags, so
+/// `mrldm serve --config` gives each new agent one of their parameter sets.
+fn write_population(out: &Path, fits: &[fit::LagFit<fit::MrLdmSetup>]) -> Result<()> {
+    let members: Vec<MrLdmParams> = fits.iter().map(|f| f.fit.params.params).collect();
+    let profile = mrldm::profile::Profile::default();
+    let entry = mrldm::profile::ProfileEntry::of("population", &profile, &members);
+    let mut root = toml::Table::new();
+    root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
+    let path = out.with_extension("population.toml");
+    let text = format!(
+        "# {} lags calibrated one by one by mrldm calibrate --per-lag: each agent of profile 0 drives with one of\n# them, chosen by its id. Load with: mrldm serve --config {}\n{}",
+        members.len(),
+        path.display(),
+        toml::to_string(&root)?
+    );
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("wrote {} (a population of {} parameter sets)", path.display(), members.len());
+    Ok(())
+}
+
 fn per_lag<C: Calibrated>(
     args: &CalibrateArgs,
     refs: &[(&Interaction, &[Label])],
     base: C,
     started: Instant,
-) -> Result<()> {
+) -> Result<Vec<fit::LagFit<C>>> {
     let search = search_for::<C>(args)?;
     let (progress, sink) = bar(refs.len() as u64, "lags")?;
     let fits = fit::calibrate_per_lag(refs, base, search, &sink)?;
@@ -342,5 +366,6 @@ fn per_lag<C: Calibrated>(
             mrldm::calibrate::objective::Baselines::of(&counts, &counts)
         }),
     };
-    write_json(&args.out, &report)
+    write_json(&args.out, &report)?;
+    Ok(fits)
 }

@@ -55,6 +55,23 @@ pub struct ProfileEntry {
     /// Overrides of [`Profile::execution`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub execution: Option<toml::Table>,
+    /// A **population**: MR-LDM parameter sets (each a table of overrides of
+    /// this profile's `mrldm`), one of which each agent of the profile
+    /// drives with, chosen by its id ([`member_of`]). Empty: one set for
+    /// all.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub population: Vec<toml::Table>,
+}
+
+/// Which member of a population of `size` the agent `id` drives with,
+/// under the service's `seed`: a hash of both, so a run is reproducible and
+/// an agent keeps its member for as long as it exists.
+pub fn member_of(seed: u64, id: u64, size: usize) -> usize {
+    if size == 0 {
+        return 0;
+    }
+    (crate::model::decision::mix64(seed ^ crate::model::decision::mix64(id ^ 0x706f_7075_6c61_7465)) % size as u64)
+        as usize
 }
 
 /// Why a `[[profile]]` table was refused; each names the profile.
@@ -104,9 +121,10 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
 }
 
 impl ProfileEntry {
-    /// The entry that reproduces `profile` exactly under `name` (every field
-    /// written out), for writing an effective configuration.
-    pub fn of(name: &str, profile: &Profile) -> Self {
+    /// The entry that reproduces `profile` (and its `population`) exactly
+    /// under `name` (every field written out), for writing an effective
+    /// configuration.
+    pub fn of(name: &str, profile: &Profile, population: &[MrLdmParams]) -> Self {
         let table = |v: Result<toml::Table, toml::ser::Error>| v.ok();
         Self {
             name: name.into(),
@@ -114,7 +132,25 @@ impl ProfileEntry {
             mrldm: table(toml::Table::try_from(profile.mrldm)),
             mr_idm: table(toml::Table::try_from(profile.mr_idm)),
             execution: table(toml::Table::try_from(profile.execution)),
+            population: population.iter().filter_map(|m| table(toml::Table::try_from(m))).collect(),
         }
+    }
+
+    /// The population's parameter sets, each validated: this profile's
+    /// `mrldm` with the member's overrides. Empty when there is none.
+    pub fn resolve_population(&self, profile: &Profile) -> Result<Vec<MrLdmParams>, ProfileSpecError> {
+        let field = |e| ProfileSpecError::Field { name: self.name.clone(), source: Box::new(e) };
+        let base = toml::Table::try_from(profile.mrldm).unwrap_or_default();
+        let mut out = Vec::with_capacity(self.population.len());
+        for member in &self.population {
+            let mut table = base.clone();
+            merge(&mut table, member.clone());
+            let params: MrLdmParams = table.try_into().map_err(field)?;
+            let invalid = |e| ProfileSpecError::Invalid { name: self.name.clone(), source: ProfileError::Model(e) };
+            MrLdm::new(params).map_err(invalid)?;
+            out.push(params);
+        }
+        Ok(out)
     }
 
     /// The validated profile: the base with the overrides applied.
@@ -146,15 +182,24 @@ impl ProfileEntry {
 /// The profiles of a configuration's `[[profile]]` tables, by index, with
 /// names; the built-ins, in [`BUILTIN`] order, when there are none.
 pub fn resolve_all(entries: &[ProfileEntry]) -> Result<Vec<(String, Profile)>, ProfileSpecError> {
+    Ok(resolve_with_populations(entries)?.into_iter().map(|(n, p, _)| (n, p)).collect())
+}
+
+/// [`resolve_all`] with each profile's population (empty for most).
+pub fn resolve_with_populations(
+    entries: &[ProfileEntry],
+) -> Result<Vec<(String, Profile, Vec<MrLdmParams>)>, ProfileSpecError> {
     if entries.is_empty() {
-        return Ok(BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?))).collect());
+        return Ok(BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?, Vec::new()))).collect());
     }
-    let mut out: Vec<(String, Profile)> = Vec::with_capacity(entries.len());
+    let mut out: Vec<(String, Profile, Vec<MrLdmParams>)> = Vec::with_capacity(entries.len());
     for entry in entries {
-        if out.iter().any(|(n, _)| *n == entry.name) {
+        if out.iter().any(|(n, _, _)| *n == entry.name) {
             return Err(ProfileSpecError::Duplicate(entry.name.clone()));
         }
-        out.push((entry.name.clone(), entry.resolve()?));
+        let profile = entry.resolve()?;
+        let population = entry.resolve_population(&profile)?;
+        out.push((entry.name.clone(), profile, population));
     }
     Ok(out)
 }
@@ -227,11 +272,43 @@ mod tests {
     fn an_entry_written_out_resolves_to_the_same_profile() {
         for name in BUILTIN {
             let p = Profile::builtin(name).unwrap();
-            let entry = ProfileEntry::of(name, &p);
+            let entry = ProfileEntry::of(name, &p, &[]);
             let text = toml::to_string(&entry).unwrap();
             let back: ProfileEntry = toml::from_str(&text).unwrap();
             assert_eq!(back.resolve().unwrap(), p, "{text}");
         }
+    }
+
+    #[test]
+    fn a_population_resolves_its_members_and_writes_back() {
+        let text =
+            "name = \"pop\"\nbase = \"polite\"\n[[population]]\nphi6 = 0.3\n[[population]]\nphi6 = 0.9\ntau = 2.0\n";
+        let entry: ProfileEntry = toml::from_str(text).unwrap();
+        let p = entry.resolve().unwrap();
+        let members = entry.resolve_population(&p).unwrap();
+        assert_eq!(members.len(), 2);
+        assert_eq!((members[0].phi6, members[0].phi1), (0.3, 1.2), "the base's other fields");
+        assert_eq!((members[1].phi6, members[1].tau), (0.9, 2.0));
+        let back: ProfileEntry =
+            toml::from_str(&toml::to_string(&ProfileEntry::of("pop", &p, &members)).unwrap()).unwrap();
+        assert_eq!(back.resolve_population(&back.resolve().unwrap()).unwrap(), members);
+        let bad: ProfileEntry = toml::from_str("name = \"pop\"\n[[population]]\nphi1 = 0.5\n").unwrap();
+        assert!(bad.resolve_population(&bad.resolve().unwrap()).unwrap_err().to_string().contains("phi1"));
+    }
+
+    #[test]
+    fn members_are_spread_by_id_and_fixed_per_id() {
+        let n = 5;
+        let mut counts = [0usize; 5];
+        for id in 0..5000u64 {
+            let m = member_of(7, id, n);
+            assert_eq!(m, member_of(7, id, n));
+            counts[m] += 1;
+        }
+        assert!(counts.iter().all(|&c| (800..1200).contains(&c)), "{counts:?}");
+        let moved = (0..1000u64).filter(|&id| member_of(7, id, n) != member_of(8, id, n)).count();
+        assert!(moved > 600, "another seed, another draw: {moved}");
+        assert_eq!(member_of(1, 3, 0), 0);
     }
 
     #[test]

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use mrldm_ipc::WaitMode;
 
+use mrldm_model::model::MrLdmParams;
 use mrldm_model::profile::{self, Profile, ProfileEntry, ProfileSpecError, BUILTIN};
 
 /// Most agents a service may be configured for.
@@ -81,6 +82,9 @@ pub struct ServiceConfig {
     pub log_interval: Duration,
     /// Driver profiles by index (an agent's `profile` field), with names.
     pub profiles: Vec<(String, Profile)>,
+    /// Each profile's population, by the same index (empty for a profile
+    /// whose agents all share its parameters).
+    pub populations: Vec<Vec<MrLdmParams>>,
     /// Benchmark baseline: answer with zeroed commands, run no model
     /// (`mrldm serve --echo`; not a configuration-file field).
     pub echo: bool,
@@ -116,6 +120,7 @@ impl Default for ServiceConfig {
             seed: raw.seed,
             log_interval: Duration::from_secs_f64(raw.log_interval_s),
             profiles: BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?))).collect(),
+            populations: vec![Vec::new(); BUILTIN.len()],
             echo: false,
             record: None,
             record_mode: Default::default(),
@@ -157,9 +162,13 @@ impl ServiceConfig {
             hybrid_spin: Duration::from_micros(raw.hybrid_spin_us),
             seed: raw.seed,
             log_interval: Duration::from_secs_f64(raw.log_interval_s),
-            profiles: profile::resolve_all(&raw.profiles)?,
-            ..Self::default()
+            ..Self::with_profiles(profile::resolve_with_populations(&raw.profiles)?)
         })
+    }
+
+    fn with_profiles(resolved: Vec<(String, Profile, Vec<MrLdmParams>)>) -> Self {
+        let (profiles, populations) = resolved.into_iter().map(|(n, p, pop)| ((n, p), pop)).unzip();
+        Self { profiles, populations, ..Self::default() }
     }
 
     /// Replaces the fields `overrides` sets, validating them as the file's.
@@ -196,7 +205,12 @@ impl ServiceConfig {
             hybrid_spin_us: self.hybrid_spin.as_micros().try_into().unwrap_or(u64::MAX),
             seed: self.seed,
             log_interval_s: self.log_interval.as_secs_f64(),
-            profiles: self.profiles.iter().map(|(n, p)| ProfileEntry::of(n, p)).collect(),
+            profiles: self
+                .profiles
+                .iter()
+                .enumerate()
+                .map(|(k, (n, p))| ProfileEntry::of(n, p, self.populations.get(k).map_or(&[], Vec::as_slice)))
+                .collect(),
         };
         toml::to_string(&raw).map_err(|e| invalid("configuration", e.to_string()))
     }
@@ -261,6 +275,18 @@ mod tests {
         assert_eq!(back.seed, seed);
         let d = ServiceConfig::default();
         assert_eq!(ServiceConfig::from_toml(&d.to_toml().unwrap()).unwrap(), d);
+    }
+
+    #[test]
+    fn a_population_profile_loads_and_reads_back() {
+        let c = ServiceConfig::from_toml(
+            "[[profile]]\nname = \"one\"\n[[profile]]\nname = \"pop\"\n[[profile.population]]\nphi6 = 0.3\n[[profile.population]]\nphi6 = 0.9\n",
+        )
+        .unwrap();
+        assert_eq!(c.profiles.len(), 2);
+        assert_eq!((c.populations[0].len(), c.populations[1].len()), (0, 2));
+        assert_eq!(c.populations[1][1].phi6, 0.9);
+        assert_eq!(ServiceConfig::from_toml(&c.to_toml().unwrap()).unwrap(), c);
     }
 
     #[test]

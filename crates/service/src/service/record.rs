@@ -472,7 +472,7 @@ pub fn replay(recording: &Recording, path: &Path, mut each: impl FnMut(&Record))
     let header = &recording.header;
     let config = ServiceConfig::from_toml(&header.config_toml)
         .map_err(|source| RecordError::Config { path: path.to_path_buf(), source })?;
-    let mut stepper = Stepper::new(config.capacity, &config.profiles, header.seed)
+    let mut stepper = Stepper::with_populations(config.capacity, &config.profiles, &config.populations, header.seed)
         .map_err(|source| RecordError::Profile { path: path.to_path_buf(), source })?;
     let mut outcome = Replay { header: header.clone(), identical: 0, mismatch: None, end: recording.end };
     let mut expected = 0u64;

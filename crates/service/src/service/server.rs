@@ -204,7 +204,8 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
             info!(cleaned, "removed stale resources of crashed processes under this prefix");
         }
         summary.dead_nodes_cleaned += cleaned;
-        let mut stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
+        let mut stepper =
+            Stepper::with_populations(config.capacity, &config.profiles, &config.populations, config.seed)?;
         let names: Vec<&str> = config.profiles.iter().map(|(n, _)| n.as_str()).collect();
         info!(
             prefix = %config.prefix,

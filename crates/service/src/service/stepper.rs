@@ -29,8 +29,8 @@ use mrldm_ipc::{
 
 use crate::scene::{Road, Scene, NONE};
 use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, FollowingInput, IdmParams, MergerView};
-use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
-use mrldm_model::profile::{Profile, ProfileError};
+use mrldm_model::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm, MrLdmParams};
+use mrldm_model::profile::{member_of, Profile, ProfileError};
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -56,6 +56,20 @@ struct Prepared {
     model: MrLdm,
     executor: Executor,
     spacing: MergerSpacing,
+    /// A population's decision models (empty: `model` for every agent).
+    members: Vec<MrLdm>,
+}
+
+impl Prepared {
+    /// The decision model agent `id` drives with.
+    #[inline]
+    fn model_for(&self, seed: u64, id: u64) -> &MrLdm {
+        if self.members.is_empty() {
+            &self.model
+        } else {
+            &self.members[member_of(seed, id, self.members.len())]
+        }
+    }
 }
 
 /// The state the service keeps for one agent id between steps.
@@ -179,19 +193,39 @@ fn on_road(status: AgentStatus) -> bool {
 impl Stepper {
     /// A stepper for `capacity` agents with `profiles` (by index) and `seed`.
     pub fn new(capacity: usize, profiles: &[(String, Profile)], seed: u64) -> Result<Self, ProfileError> {
+        Self::with_populations(capacity, profiles, &[], seed)
+    }
+
+    /// [`Stepper::new`] where profile `k` may be a population
+    /// (`populations[k]` non-empty): each of its agents decides with the
+    /// member its id picks ([`member_of`]), executing with the profile's
+    /// MR-IDM.
+    pub fn with_populations(
+        capacity: usize,
+        profiles: &[(String, Profile)],
+        populations: &[Vec<MrLdmParams>],
+        seed: u64,
+    ) -> Result<Self, ProfileError> {
         let mut prepared = Vec::with_capacity(profiles.len());
-        for (_, p) in profiles {
+        for (k, (_, p)) in profiles.iter().enumerate() {
             let (model, executor) = p.prepare()?;
             let idm = &p.mr_idm.idm;
+            let members = populations
+                .get(k)
+                .map(|pop| pop.iter().map(|m| MrLdm::new(*m)).collect::<Result<Vec<_>, _>>())
+                .transpose()?
+                .unwrap_or_default();
             prepared.push(Prepared {
                 model,
                 executor,
                 spacing: MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s },
+                members,
             });
         }
         if prepared.is_empty() {
             let (model, executor) = Profile::default().prepare()?;
-            prepared.push(Prepared { model, executor, spacing: MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 } });
+            let spacing = MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 };
+            prepared.push(Prepared { model, executor, spacing, members: Vec::new() });
         }
         Ok(Self {
             capacity,
@@ -493,13 +527,13 @@ impl Stepper {
             cmd.merger_id = m.id;
             let decided = if advance {
                 lag_decision
-                    .step(&profile.model, &state, &profile.spacing, dt_s)
+                    .step(profile.model_for(self.seed, a.id), &state, &profile.spacing, dt_s)
                     .ok()
                     .map(|d| (d.action, d.probabilities))
             } else {
                 // Held, not advanced: the decision in force, fresh probabilities.
                 let held = lag_decision.held().unwrap_or(LagAction::DoNothing);
-                Some((held, profile.model.respond(&state, &profile.spacing, None).1))
+                Some((held, profile.model_for(self.seed, a.id).respond(&state, &profile.spacing, None).1))
             };
             match decided {
                 Some((action, probabilities)) => {
@@ -646,6 +680,51 @@ mod tests {
     fn stepper() -> Stepper {
         let c = ServiceConfig::default();
         Stepper::new(8, &c.profiles, 1).unwrap()
+    }
+
+    #[test]
+    fn a_population_gives_each_agent_its_member_by_id() {
+        let c = ServiceConfig::default();
+        let base = c.profiles[0].1.mrldm;
+        let members = vec![
+            MrLdmParams { phi6: -0.5, ..base },
+            MrLdmParams { phi6: 1.0, ..base },
+            MrLdmParams { phi1: 1.1, ..base },
+        ];
+        let profiles = vec![c.profiles[0].clone()];
+        let pops = vec![members.clone()];
+        // The lag's probabilities with member m of the population, for lag id `id`.
+        let probabilities = |pops: &[Vec<MrLdmParams>], id: u64| {
+            let mut st = Stepper::with_populations(8, &profiles, pops, 5).unwrap();
+            let mut agents = scene();
+            agents[0].id = id;
+            let (_, cmds, _) = st.step(&road(), &agents);
+            cmds.iter().find(|c| c.id == id).map(|c| c.probabilities).unwrap()
+        };
+        for id in [11u64, 12, 13, 14, 15, 16] {
+            let m = member_of(5, id, members.len());
+            // The same as a plain profile with that member's parameters.
+            let alone = vec![(String::from("m"), Profile { mrldm: members[m], ..c.profiles[0].1 })];
+            let mut st = Stepper::new(8, &alone, 5).unwrap();
+            let mut agents = scene();
+            agents[0].id = id;
+            let (_, cmds, _) = st.step(&road(), &agents);
+            let plain = cmds.iter().find(|c| c.id == id).unwrap().probabilities;
+            assert_eq!(probabilities(&pops, id), plain, "id {id} drives with member {m}");
+            assert_eq!(probabilities(&pops, id), probabilities(&pops, id), "reproducible");
+        }
+        // The members decide differently in this scene, so a wrong member would show.
+        let each: Vec<[f64; 4]> = (0..3)
+            .map(|m| {
+                let id = (11..).find(|id| member_of(5, *id, 3) == m).unwrap();
+                probabilities(&pops, id)
+            })
+            .collect();
+        assert!(each[0] != each[1] && each[1] != each[2] && each[0] != each[2], "{each:?}");
+        let picked: std::collections::BTreeSet<usize> = (11..40).map(|id| member_of(5, id, 3)).collect();
+        assert_eq!(picked.len(), 3, "every member is used");
+        // An empty population is the profile itself.
+        assert_eq!(probabilities(&[Vec::new()], 11), probabilities(&[], 11));
     }
 
     #[test]
