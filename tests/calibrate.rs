@@ -317,3 +317,44 @@ fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
     // The service starts with it.
     mrldm::service::Stepper::with_populations(16, &config.profiles, &config.populations, config.seed).unwrap();
 }
+
+/// Label shares (do nothing, yield behind, gap closing) of labelled data.
+fn shares(data: &[mrldm::calibrate::data::Interaction]) -> ([f64; 3], usize) {
+    let mut counts = [0usize; 3];
+    for it in data {
+        for l in labels::label(it).unwrap_or_default() {
+            counts[match l {
+                labels::Label::DoNothing => 0,
+                labels::Label::YieldBehind => 1,
+                labels::Label::GapClosing => 2,
+            }] += 1;
+        }
+    }
+    let n: usize = counts.iter().sum();
+    (counts.map(|c| c as f64 / n.max(1) as f64), n)
+}
+
+#[test]
+fn on_a_synthetic_mixed_population_the_population_reproduces_the_label_shares() {
+    let truth: Vec<Profile> = ["polite", "passive", "aggressive"].map(|n| Profile::builtin(n).unwrap()).to_vec();
+    let data = synth::population(&truth, 90, 21, 0.05).unwrap();
+    let labelled: Vec<_> = data.iter().filter_map(|i| labels::label(i).map(|l| (i, l))).collect();
+    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+    // A population from per-lag fits, driven through the same scenes.
+    let lags = fit::calibrate_per_lag(
+        &refs,
+        setup,
+        fit::Search { starts: 1, seed: 2, max_iters: 60, ..Default::default() },
+        &fit::silent(),
+    )
+    .unwrap();
+    let members: Vec<Profile> =
+        lags.iter().map(|f| Profile { mrldm: f.fit.params.params, ..Profile::default() }).collect();
+    let simulated = synth::population(&members, 90, 22, 0.05).unwrap();
+    let ((want, n_data), (got, n_sim)) = (shares(&data), shares(&simulated));
+    println!("data {want:?} ({n_data}), population {got:?} ({n_sim})");
+    for k in 0..3 {
+        assert!((want[k] - got[k]).abs() < 0.05, "label {k}: data {want:?}, population {got:?}");
+    }
+}
