@@ -358,3 +358,36 @@ fn on_a_synthetic_mixed_population_the_population_reproduces_the_label_shares() 
         assert!((want[k] - got[k]).abs() < 0.05, "label {k}: data {want:?}, population {got:?}");
     }
 }
+
+#[test]
+fn the_ramp_yield_extension_calibrates_and_loads_in_the_service() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("syn.csv");
+    mrldm([
+        "synth",
+        "--profile",
+        "polite",
+        "--profile",
+        "passive",
+        "--interactions",
+        "12",
+        "--seed",
+        "8",
+        "--out",
+        &data,
+    ])
+    .unwrap();
+    let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--extension", "ramp-yield"];
+    let out = mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("ry.toml")])).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(v["parameters"], 10);
+    let r = v["params"]["ramp_yield"].as_f64().unwrap();
+    assert!((0.0..=3.0).contains(&r), "{v}");
+    let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("ry.toml")).unwrap()).unwrap();
+    assert_eq!(config.profiles[0].1.mrldm.ramp_yield, r);
+    let err =
+        mrldm(["calibrate", "--global", "--extension", "ramp-yield", "--model", "rglc", &data, "--out", &p("x.toml")])
+            .unwrap_err();
+    assert!(err.contains("ramp-yield"), "{err}");
+}

@@ -76,6 +76,19 @@ pub struct CalibrateArgs {
     /// comma list): e.g. --fix tau=1.5. The others are calibrated.
     #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE")]
     fix: Vec<String>,
+    /// MR-LDM, --global: calibrate an extension of the paper's model as
+    /// well (docs/MODEL.md); `none` is the paper's model.
+    #[arg(long, value_enum, default_value = "none", conflicts_with = "per_lag")]
+    extension: Extension,
+}
+
+/// `--extension`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Extension {
+    /// The paper's model.
+    None,
+    /// A yield-behind term that grows as the merger runs out of ramp.
+    RampYield,
 }
 
 /// The search of `args`, with `--fix` applied for model `C`.
@@ -144,6 +157,14 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     }
     let mrldm = fit::MrLdmSetup { params, spacing };
     let betas = args.anneal.clone();
+    if args.extension == Extension::RampYield {
+        if args.model != ModelKind::Mrldm || !betas.is_empty() {
+            bail!("--extension ramp-yield is for MR-LDM's plain global calibration (no --anneal, no --model rglc)");
+        }
+        let search = search_for::<fit::MrLdmRampYield>(&args)?;
+        let base = fit::MrLdmRampYield(mrldm);
+        return global(&args, &refs, started, |s: &fit::MrLdmRampYield| profile_toml(&s.0), 1, plain(base, search));
+    }
     match (args.model, args.per_lag) {
         (ModelKind::Mrldm, false) if !betas.is_empty() => {
             let search = search_for::<fit::MrLdmSetup>(&args)?;

@@ -109,6 +109,39 @@ impl Calibrated for RglcParams {
     }
 }
 
+/// MR-LDM with the ramp-yield extension (docs/MODEL.md): the nine
+/// parameters and `ramp_yield`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MrLdmRampYield(pub MrLdmSetup);
+
+/// The ramp-yield model's calibrated parameters, in this order.
+pub const RAMP_YIELD_NAMES: [&str; 10] =
+    ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "ramp_yield"];
+
+impl Calibrated for MrLdmRampYield {
+    const NAMES: &'static [&'static str] = &RAMP_YIELD_NAMES;
+    const LOWER: &'static [f64] = &[1.01, 1.01, 1.01, 1.01, 1.01, -0.5, 1.01, 1.01, 0.0, 0.0];
+    const UPPER: &'static [f64] = &[6.0, 6.0, 6.0, 6.0, 6.0, 1.0, 6.0, 6.0, 6.0, 3.0];
+
+    fn values(&self) -> Vec<f64> {
+        let mut v = self.0.values();
+        v.push(self.0.params.ramp_yield);
+        v
+    }
+
+    fn with_values(&self, x: &[f64]) -> Self {
+        let mut s = MrLdmRampYield(self.0.with_values(x));
+        if let Some(r) = x.get(9) {
+            s.0.params.ramp_yield = *r;
+        }
+        s
+    }
+
+    fn score(&self, data: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
+        self.0.score(data)
+    }
+}
+
 /// From the unbounded search space to the bounds (a logistic per parameter).
 fn to_unbounded<C: Calibrated>(x: &[f64]) -> Vec<f64> {
     x.iter()

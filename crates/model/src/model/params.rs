@@ -42,6 +42,12 @@ pub struct MrLdmParams {
     pub sigma_s: f64,
     /// How the per-action payoffs fill the 2x4 game (docs/MODEL.md).
     pub composition: Composition,
+    /// **Extension, not in the paper** (0, the default, is the paper's
+    /// model): weight of the ramp-yield term added to the yield-behind
+    /// payoff, `ramp_yield * exp(-t_ramp / 2 s)` with `t_ramp` the merger's
+    /// remaining ramp in seconds (docs/MODEL.md, "Extension: ramp yield").
+    /// `0 <= ramp_yield <= 10`.
+    pub ramp_yield: f64,
 }
 
 impl Default for MrLdmParams {
@@ -60,6 +66,7 @@ impl Default for MrLdmParams {
             window_s: 2.0,
             sigma_s: 0.0,
             composition: Composition::default(),
+            ramp_yield: 0.0,
         }
     }
 }
@@ -88,12 +95,13 @@ impl MrLdmParams {
                 return Err(ModelError::param(name, value, "must be finite and > 1 (usmht curvature c)"));
             }
         }
-        let checks: [(&'static str, f64, bool, &'static str); 5] = [
+        let checks: [(&'static str, f64, bool, &'static str); 6] = [
             ("phi6", self.phi6, self.phi6.abs() <= MAX_PHI6, "must be finite, |phi6| <= 1000"),
             ("tau", self.tau, (0.0..=MAX_TAU_S).contains(&self.tau), "must be in [0, 60] s"),
             ("beta", self.beta, (BETA_RANGE.0..=BETA_RANGE.1).contains(&self.beta), "must be in [1e-6, 1e6]"),
             ("window_s", self.window_s, (0.0..=MAX_WINDOW_S).contains(&self.window_s), "must be in [0, 3600] s"),
             ("sigma_s", self.sigma_s, (0.0..=MAX_WINDOW_S).contains(&self.sigma_s), "must be in [0, 3600] s"),
+            ("ramp_yield", self.ramp_yield, (0.0..=10.0).contains(&self.ramp_yield), "must be in [0, 10]"),
         ];
         for (name, value, ok, rule) in checks {
             // A NaN fails every range test above, so `ok` is false for it.

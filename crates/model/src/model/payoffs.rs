@@ -111,11 +111,17 @@ pub struct PayoffTrace {
     pub payoffs: ActionPayoffs,
 }
 
+/// The time scale of the ramp-yield extension, s: the remaining ramp below
+/// which, in SUMO merges, yield behind is the most frequent label
+/// (docs/DATA.md, "Why the global fit collapses onto the prior").
+pub const RAMP_YIELD_TIME_S: f64 = 2.0;
+
 /// The payoff functions of one parameter set, with every usmht shift solved.
 #[derive(Debug, Clone, Copy)]
 pub struct PayoffModel {
     tau: f64,
     phi6: f64,
+    ramp_yield: f64,
     yb: Usmht,
     ya: Usmht,
     lead: Usmht,
@@ -132,6 +138,7 @@ impl PayoffModel {
         Ok(Self {
             tau: params.tau,
             phi6: params.phi6,
+            ramp_yield: params.ramp_yield,
             yb: Usmht::new(params.phi1, 1.0)?,
             ya: Usmht::new(params.phi2, 1.0)?,
             lead: Usmht::new(params.phi3, 1.0)?,
@@ -159,6 +166,20 @@ impl PayoffModel {
     #[inline]
     pub fn q_yield_behind(&self, psi_lag_merger: f64) -> f64 {
         self.yb.eval(psi_lag_merger, 1.0)
+    }
+
+    /// The ramp-yield extension's term of the yield-behind payoff,
+    /// `ramp_yield * exp(-t_ramp / RAMP_YIELD_TIME_S)` with `t_ramp =
+    /// dx_ramp / max(v_MA, SPEED_FLOOR_MPS)`; 0 for the paper's model
+    /// (`ramp_yield = 0`). In `[0, ramp_yield]`: the exponent is never
+    /// positive.
+    #[inline]
+    pub fn ramp_yield_term(&self, dx_ramp_m: f64, v_merger: f64) -> f64 {
+        if self.ramp_yield == 0.0 {
+            return 0.0;
+        }
+        let t_ramp = dx_ramp_m.max(0.0) / v_merger.max(SPEED_FLOOR_MPS);
+        self.ramp_yield * (-t_ramp / RAMP_YIELD_TIME_S).exp()
     }
 
     /// `Q*_YA = usmht(Psi_Lag,MA, phi2, 1, -1) - usmht(Psi_Lag,Lead, phi3, 1, 1)`,
@@ -220,7 +241,7 @@ impl PayoffModel {
 
         let keep = self.p_keep(psi_merger_leader, psi_merger_lag);
         let payoffs = ActionPayoffs {
-            yield_behind: self.q_yield_behind(psi_lag_merger),
+            yield_behind: self.q_yield_behind(psi_lag_merger) + self.ramp_yield_term(dx_ramp_m, merger.v),
             yield_ahead: self.q_yield_ahead(psi_lag_merger, psi_lag_leader),
             block: self.q_block(psi_lag_merger),
             do_nothing: self.q_do_nothing(),
@@ -260,6 +281,26 @@ mod tests {
     }
 
     const SPACING: MergerSpacing = MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 };
+
+    #[test]
+    fn the_ramp_yield_extension_is_off_by_default_and_grows_near_the_ramp_end() {
+        let p = MrLdmParams::default();
+        let off = PayoffModel::new(&p).unwrap();
+        let on = PayoffModel::new(&MrLdmParams { ramp_yield: 0.5, ..p }).unwrap();
+        for dx in [30.0, 200.0, 245.0] {
+            let st = state(dx, Some(300.0));
+            let (a, b) = (off.evaluate(&st, &SPACING).payoffs, on.evaluate(&st, &SPACING).payoffs);
+            // By hand: 0.5 exp(-(250 - dx) / 22 / 2).
+            let want = 0.5 * (-(250.0 - dx) / 22.0 / RAMP_YIELD_TIME_S).exp();
+            assert!((b.yield_behind - a.yield_behind - want).abs() < 1e-12, "dx {dx}");
+            assert_eq!((a.yield_ahead, a.block, a.do_nothing), (b.yield_ahead, b.block, b.do_nothing));
+        }
+        assert_eq!(off.ramp_yield_term(0.0, 0.0), 0.0);
+        assert_eq!(on.ramp_yield_term(0.0, 0.0), 0.5, "at the ramp end, standing: the whole weight");
+        assert!(on.ramp_yield_term(1e9, 30.0) >= 0.0);
+        assert!(MrLdmParams { ramp_yield: -0.1, ..p }.validate().is_err());
+        assert!(MrLdmParams { ramp_yield: f64::NAN, ..p }.validate().is_err());
+    }
 
     #[test]
     fn matches_the_equations_by_hand() {
