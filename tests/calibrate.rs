@@ -391,3 +391,27 @@ fn the_ramp_yield_extension_calibrates_and_loads_in_the_service() {
             .unwrap_err();
     assert!(err.contains("ramp-yield"), "{err}");
 }
+
+#[test]
+fn beta_can_be_calibrated_as_a_tenth_parameter() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("syn.csv");
+    mrldm(["synth", "--profile", "polite", "--interactions", "12", "--seed", "9", "--out", &data]).unwrap();
+    let args = ["calibrate", "--global", "--starts", "3", "--max-iters", "30", "--calibrate-beta"];
+    let v: serde_json::Value =
+        serde_json::from_slice(&mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("b.toml")])).unwrap())
+            .unwrap();
+    assert_eq!(v["parameters"], 10);
+    let beta = v["params"]["beta"].as_f64().unwrap();
+    assert!((0.001..=1.0).contains(&beta), "{v}");
+    let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("b.toml")).unwrap()).unwrap();
+    assert_eq!(config.profiles[0].1.mrldm.beta, beta);
+    // Held at a value, it stays there.
+    let fixed: serde_json::Value = serde_json::from_slice(
+        &mrldm(args.iter().copied().chain(["--fix", "beta=0.05", data.as_str(), "--out", &p("c.toml")])).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(fixed["params"]["beta"], 0.05);
+    assert!(mrldm(args.iter().copied().chain(["--beta", "0.1", data.as_str(), "--out", &p("d.toml")])).is_err());
+}

@@ -80,6 +80,10 @@ pub struct CalibrateArgs {
     /// well (docs/MODEL.md); `none` is the paper's model.
     #[arg(long, value_enum, default_value = "none", conflicts_with = "per_lag")]
     extension: Extension,
+    /// MR-LDM, --global: calibrate beta as a tenth parameter (in [0.001, 1];
+    /// the paper holds it fixed, and so does the default).
+    #[arg(long, conflicts_with_all = ["per_lag", "anneal", "beta"])]
+    calibrate_beta: bool,
 }
 
 /// `--extension`.
@@ -157,6 +161,14 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     }
     let mrldm = fit::MrLdmSetup { params, spacing };
     let betas = args.anneal.clone();
+    if args.calibrate_beta {
+        if args.model != ModelKind::Mrldm || args.extension != Extension::None {
+            bail!("--calibrate-beta is for the paper's MR-LDM (no --model rglc, no --extension)");
+        }
+        let search = search_for::<fit::MrLdmWithBeta>(&args)?;
+        let base = fit::MrLdmWithBeta(mrldm);
+        return global(&args, &refs, started, |s: &fit::MrLdmWithBeta| profile_toml(&s.0), 1, plain(base, search));
+    }
     if args.extension == Extension::RampYield {
         if args.model != ModelKind::Mrldm || !betas.is_empty() {
             bail!("--extension ramp-yield is for MR-LDM's plain global calibration (no --anneal, no --model rglc)");

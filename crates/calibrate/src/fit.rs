@@ -142,6 +142,38 @@ impl Calibrated for MrLdmRampYield {
     }
 }
 
+/// MR-LDM with beta calibrated too: the nine parameters and `beta` (the
+/// paper holds beta fixed; this is off by default).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MrLdmWithBeta(pub MrLdmSetup);
+
+/// The calibrated parameters with beta, in this order.
+pub const BETA_NAMES: [&str; 10] = ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "beta"];
+
+impl Calibrated for MrLdmWithBeta {
+    const NAMES: &'static [&'static str] = &BETA_NAMES;
+    const LOWER: &'static [f64] = &[1.01, 1.01, 1.01, 1.01, 1.01, -0.5, 1.01, 1.01, 0.0, 0.001];
+    const UPPER: &'static [f64] = &[6.0, 6.0, 6.0, 6.0, 6.0, 1.0, 6.0, 6.0, 6.0, 1.0];
+
+    fn values(&self) -> Vec<f64> {
+        let mut v = self.0.values();
+        v.push(self.0.params.beta);
+        v
+    }
+
+    fn with_values(&self, x: &[f64]) -> Self {
+        let mut s = MrLdmWithBeta(self.0.with_values(x));
+        if let Some(b) = x.get(9) {
+            s.0.params.beta = *b;
+        }
+        s
+    }
+
+    fn score(&self, data: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
+        self.0.score(data)
+    }
+}
+
 /// From the unbounded search space to the bounds (a logistic per parameter).
 fn to_unbounded<C: Calibrated>(x: &[f64]) -> Vec<f64> {
     x.iter()
