@@ -415,3 +415,41 @@ fn beta_can_be_calibrated_as_a_tenth_parameter() {
     assert_eq!(fixed["params"]["beta"], 0.05);
     assert!(mrldm(args.iter().copied().chain(["--beta", "0.1", data.as_str(), "--out", &p("d.toml")])).is_err());
 }
+
+#[test]
+fn the_report_draws_a_population() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("syn.csv");
+    mrldm([
+        "synth",
+        "--profile",
+        "polite",
+        "--profile",
+        "passive",
+        "--interactions",
+        "8",
+        "--seed",
+        "5",
+        "--out",
+        &data,
+    ])
+    .unwrap();
+    mrldm(["calibrate", "--global", "--starts", "1", "--max-iters", "10", &data, "--out", &p("g.toml")]).unwrap();
+    mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "10", &data, "--out", &p("lags.csv")]).unwrap();
+    let out = String::from_utf8(
+        mrldm(["report", "--global", &p("g.json"), "--population", &p("lags.population.toml"), "--out", &p("r")])
+            .unwrap(),
+    )
+    .unwrap();
+    let members =
+        ServiceConfig::from_toml(&std::fs::read_to_string(p("lags.population.toml")).unwrap()).unwrap().populations[0]
+            .len();
+    assert!(out.contains(&format!("{members} members")), "{out}");
+    assert_eq!(&std::fs::read(dir.path().join("r/population_params.png")).unwrap()[..4], b"\x89PNG");
+    // A configuration without a population is refused with its name.
+    std::fs::write(p("plain.toml"), "capacity = 8\n").unwrap();
+    let err =
+        mrldm(["report", "--global", &p("g.json"), "--population", &p("plain.toml"), "--out", &p("r2")]).unwrap_err();
+    assert!(err.contains("no population"), "{err}");
+}

@@ -18,6 +18,10 @@ pub struct ReportArgs {
     /// The CSV of `mrldm calibrate --per-lag`, for the box plots.
     #[arg(long)]
     per_lag: Option<PathBuf>,
+    /// A population profile (`calibrate --per-lag` writes FILE.population.toml),
+    /// for histograms of its members' parameters.
+    #[arg(long)]
+    population: Option<PathBuf>,
     /// Directory for report.md and per_lag_params.png.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -84,6 +88,23 @@ pub fn run(args: ReportArgs) -> Result<()> {
         md += &format!(
             "\n![per-lag parameters by dominant behaviour](per_lag_params.png)\n\n{} lags calibrated one by one (in sample: each lag is scored on the observations it was fitted to).\n",
             rows.len()
+        );
+    }
+    if let Some(p) = &args.population {
+        let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let config = mrldm::service::ServiceConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?;
+        let (k, members) = config
+            .populations
+            .iter()
+            .enumerate()
+            .find(|(_, m)| !m.is_empty())
+            .with_context(|| format!("{}: no population profile", p.display()))?;
+        let png = args.out.join("population_params.png");
+        report::population_histograms(&png, members)?;
+        md += &format!(
+            "\n![the population's parameters](population_params.png)\n\nPopulation `{}`: {} members, each agent drives with one (docs/SERVICE.md, \"Population profiles\").\n",
+            config.profiles[k].0,
+            members.len()
         );
     }
     let path = args.out.join("report.md");

@@ -309,3 +309,39 @@ pub fn box_plots(path: &Path, rows: &[LagRow]) -> Result<(), ReportError> {
     }
     root.present().map_err(err)
 }
+
+/// Histograms of each MR-LDM parameter over a population's members (3 x 3
+/// panels, 20 bins over the calibration bounds).
+pub fn population_histograms(path: &Path, members: &[mrldm_model::model::MrLdmParams]) -> Result<(), ReportError> {
+    let err = |e| ReportError::Draw { path: path.into(), source: Box::new(e) };
+    let root = BitMapBackend::new(path, (1200, 1000)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let value = |m: &mrldm_model::model::MrLdmParams, k: usize| {
+        [m.phi1, m.phi2, m.phi3, m.phi4, m.phi5, m.phi6, m.phi7, m.phi8, m.tau][k]
+    };
+    const BINS: usize = 20;
+    for (k, panel) in root.split_evenly((3, 3)).iter().enumerate() {
+        let (lo, hi) = (crate::fit::LOWER[k], crate::fit::UPPER[k]);
+        let mut counts = [0u32; BINS];
+        for m in members {
+            let u = ((value(m, k) - lo) / (hi - lo)).clamp(0.0, 1.0);
+            counts[((u * BINS as f64) as usize).min(BINS - 1)] += 1;
+        }
+        let top = counts.iter().copied().max().unwrap_or(0).max(1);
+        let mut chart = ChartBuilder::on(panel)
+            .caption(format!("{} ({} members)", NAMES[k], members.len()), ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(lo..hi, 0u32..top + top / 10 + 1)
+            .map_err(err)?;
+        chart.configure_mesh().disable_x_mesh().draw().map_err(err)?;
+        let width = (hi - lo) / BINS as f64;
+        let bars = counts.iter().enumerate().map(|(b, &c)| {
+            let x0 = lo + b as f64 * width;
+            Rectangle::new([(x0, 0), (x0 + width, c)], BLUE.mix(0.6).filled())
+        });
+        chart.draw_series(bars).map_err(err)?;
+    }
+    root.present().map_err(err)
+}
