@@ -4,6 +4,7 @@
 # three seeds, SUMO's own merging, 20 simulated minutes each, then one file.
 #
 #   hosts/sumo/sumo_data.sh out/sumo-data      # -> out/sumo-data/all.csv
+#   SEEDS="1 2 3 4 5 6 7 8 9" hosts/sumo/sumo_data.sh out/big   # about 10,000 interactions
 #
 # Needs the venv of docs/SUMO.md (python with mrldm_sumo and eclipse-sumo).
 set -euo pipefail
@@ -13,7 +14,7 @@ mkdir -p "$out"
 for net in ramp2 ramp3; do
   for scale in 0.8 1.0 1.3; do
     "$py" -m mrldm_sumo example "$net" "$out/$net-$scale" --demand-scale "$scale" >/dev/null
-    for seed in 1 2 3; do
+    for seed in ${SEEDS:-1 2 3}; do
       "$py" -m mrldm_sumo export "$out/$net-$scale/$net.sumocfg" --sumo-only --seed "$seed" --steps 12000 \
         --out "$out/run-$net-$scale-$seed.csv"
     done
