@@ -113,6 +113,18 @@ fn rglc_calibrates_with_the_same_tool_and_cannot_predict_do_nothing() {
     assert_eq!(bits(&f.params.values()), bits(&again.params.values()));
 }
 
+/// `mrldm synth` of `interactions` lags of `profiles` (in turn) into `out`.
+fn synth_mix(out: &str, profiles: &[&str], interactions: usize, seed: u64) {
+    let mut args: Vec<String> = vec!["synth".into()];
+    for p in profiles {
+        args.extend(["--profile".into(), p.to_string()]);
+    }
+    args.extend(
+        ["--interactions", &interactions.to_string(), "--seed", &seed.to_string(), "--out", out].map(String::from),
+    );
+    mrldm(args).unwrap();
+}
+
 /// Runs the binary; `Ok(stdout)` or `Err(stderr)`.
 fn mrldm<I: IntoIterator<Item = S>, S: AsRef<std::ffi::OsStr>>(args: I) -> Result<Vec<u8>, String> {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_mrldm")).args(args).output().unwrap();
@@ -213,20 +225,7 @@ fn baselines_folds_and_annealing_from_the_command_line_are_seeded() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("mix.csv");
-    mrldm([
-        "synth",
-        "--profile",
-        "polite",
-        "--profile",
-        "passive",
-        "--interactions",
-        "24",
-        "--seed",
-        "4",
-        "--out",
-        &data,
-    ])
-    .unwrap();
+    synth_mix(&data, &["polite", "passive"], 24, 4);
     let run = |out: &str| -> serde_json::Value {
         let args =
             ["calibrate", "--global", "--starts", "2", "--max-iters", "25", "--folds", "3", "--anneal", "1,0.02"];
@@ -264,7 +263,7 @@ fn a_fixed_parameter_keeps_its_value_and_bad_fixes_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
-    mrldm(["synth", "--profile", "polite", "--interactions", "12", "--seed", "6", "--out", &data]).unwrap();
+    synth_mix(&data, &["polite"], 12, 6);
     let base = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--design", "lhs"];
     let out =
         mrldm(base.iter().copied().chain(["--fix", "tau=1.5,phi6=0.2", data.as_str(), "--out", &p("f.toml")])).unwrap();
@@ -285,20 +284,7 @@ fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let (data, lags) = (p("syn.csv"), p("lags.csv"));
-    mrldm([
-        "synth",
-        "--profile",
-        "polite",
-        "--profile",
-        "passive",
-        "--interactions",
-        "10",
-        "--seed",
-        "3",
-        "--out",
-        &data,
-    ])
-    .unwrap();
+    synth_mix(&data, &["polite", "passive"], 10, 3);
     mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "15", &data, "--out", &lags]).unwrap();
     let text = std::fs::read_to_string(p("lags.population.toml")).unwrap();
     let config = ServiceConfig::from_toml(&text).unwrap();
@@ -364,20 +350,7 @@ fn the_ramp_yield_extension_calibrates_and_loads_in_the_service() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
-    mrldm([
-        "synth",
-        "--profile",
-        "polite",
-        "--profile",
-        "passive",
-        "--interactions",
-        "12",
-        "--seed",
-        "8",
-        "--out",
-        &data,
-    ])
-    .unwrap();
+    synth_mix(&data, &["polite", "passive"], 12, 8);
     let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--extension", "ramp-yield"];
     let out = mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("ry.toml")])).unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
@@ -397,7 +370,7 @@ fn beta_can_be_calibrated_as_a_tenth_parameter() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
-    mrldm(["synth", "--profile", "polite", "--interactions", "12", "--seed", "9", "--out", &data]).unwrap();
+    synth_mix(&data, &["polite"], 12, 9);
     let args = ["calibrate", "--global", "--starts", "3", "--max-iters", "30", "--calibrate-beta"];
     let v: serde_json::Value =
         serde_json::from_slice(&mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("b.toml")])).unwrap())
@@ -421,20 +394,7 @@ fn the_report_draws_a_population() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
-    mrldm([
-        "synth",
-        "--profile",
-        "polite",
-        "--profile",
-        "passive",
-        "--interactions",
-        "8",
-        "--seed",
-        "5",
-        "--out",
-        &data,
-    ])
-    .unwrap();
+    synth_mix(&data, &["polite", "passive"], 8, 5);
     mrldm(["calibrate", "--global", "--starts", "1", "--max-iters", "10", &data, "--out", &p("g.toml")]).unwrap();
     mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "10", &data, "--out", &p("lags.csv")]).unwrap();
     let out = String::from_utf8(

@@ -44,6 +44,15 @@ fn example(name: &str, dir: &Path, end_s: &str) -> String {
     ok(&mrldm_sumo(&["example", name, dir.to_str().unwrap(), "--end-s", end_s])).trim().to_string()
 }
 
+/// `python -m mrldm_sumo run CFG ARGS --out OUT`, and its summary.
+fn run_summary(cfg: &str, out: &Path, args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["run", cfg];
+    all.extend_from_slice(args);
+    all.extend(["--out", out.to_str().unwrap()]);
+    ok(&mrldm_sumo(&all));
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
 fn shm_files(prefix: &str) -> Vec<String> {
     std::fs::read_dir("/dev/shm")
         .map(|d| d.filter_map(|e| e.ok()?.file_name().into_string().ok()).filter(|n| n.starts_with(prefix)).collect())
@@ -58,20 +67,7 @@ fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
         let cfg = example(name, dir.path(), "35");
         let prefix = format!("mrldmtest_sumo_{name}_{}", std::process::id());
         let out = dir.path().join("run");
-        ok(&mrldm_sumo(&[
-            "run",
-            &cfg,
-            "--steps",
-            "600",
-            "--deadline-ms",
-            "100",
-            "--prefix",
-            &prefix,
-            "--out",
-            out.to_str().unwrap(),
-        ]));
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        let s = run_summary(&cfg, &out, &["--steps", "600", "--deadline-ms", "100", "--prefix", &prefix]);
         let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
         assert!(n("ramp_vehicles") >= 5, "{name}: {s}");
         assert_eq!(n("merges"), n("ramp_vehicles"), "{name}: every ramp vehicle merges: {s}");
@@ -148,15 +144,11 @@ fn libsumo_and_traci_give_the_same_run() {
     for (k, flag) in ["", "--traci"].into_iter().enumerate() {
         let prefix = format!("mrldmtest_sumo_api{k}_{}", std::process::id());
         let out = dir.path().join(format!("run{k}"));
-        let mut args = vec!["run", &cfg, "--steps", "300", "--deadline-ms", "100", "--prefix", &prefix];
-        let out_s = out.to_str().unwrap().to_string();
-        args.extend(["--out", &out_s]);
+        let mut args = vec!["--steps", "300", "--deadline-ms", "100", "--prefix", &prefix];
         if !flag.is_empty() {
             args.push(flag);
         }
-        ok(&mrldm_sumo(&args));
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+        let s = run_summary(&cfg, &out, &args);
         assert_eq!(s["timeouts"], 0, "{s}");
         zones.push(std::fs::read_to_string(out.join("zone.csv")).unwrap());
         assert_eq!(shm_files(&prefix), Vec::<String>::new());
@@ -174,20 +166,7 @@ fn without_an_answer_sumo_drives_and_the_host_counts_it() {
     let prefix = format!("mrldmtest_sumo_late_{}", std::process::id());
     let out = dir.path().join("run");
     let started = std::time::Instant::now();
-    ok(&mrldm_sumo(&[
-        "run",
-        &cfg,
-        "--steps",
-        "200",
-        "--deadline-ms",
-        "0.001",
-        "--prefix",
-        &prefix,
-        "--out",
-        out.to_str().unwrap(),
-    ]));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let s = run_summary(&cfg, &out, &["--steps", "200", "--deadline-ms", "0.001", "--prefix", &prefix]);
     let n = |k: &str| s[k].as_u64().unwrap();
     // A very fast answer can still beat the host's first look; nearly every
     // step times out, and only answered agents are ever commanded.

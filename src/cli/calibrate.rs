@@ -166,16 +166,16 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
             bail!("--calibrate-beta is for the paper's MR-LDM (no --model rglc, no --extension)");
         }
         let search = search_for::<fit::MrLdmWithBeta>(&args)?;
-        let base = fit::MrLdmWithBeta(mrldm);
-        return global(&args, &refs, started, |s: &fit::MrLdmWithBeta| profile_toml(&s.0), 1, plain(base, search));
+        let base = fit::MrLdmWithBeta::new(mrldm);
+        return global(&args, &refs, started, |s: &fit::MrLdmWithBeta| profile_toml(&s.setup), 1, plain(base, search));
     }
     if args.extension == Extension::RampYield {
         if args.model != ModelKind::Mrldm || !betas.is_empty() {
             bail!("--extension ramp-yield is for MR-LDM's plain global calibration (no --anneal, no --model rglc)");
         }
         let search = search_for::<fit::MrLdmRampYield>(&args)?;
-        let base = fit::MrLdmRampYield(mrldm);
-        return global(&args, &refs, started, |s: &fit::MrLdmRampYield| profile_toml(&s.0), 1, plain(base, search));
+        let base = fit::MrLdmRampYield::new(mrldm);
+        return global(&args, &refs, started, |s: &fit::MrLdmRampYield| profile_toml(&s.setup), 1, plain(base, search));
     }
     match (args.model, args.per_lag) {
         (ModelKind::Mrldm, false) if !betas.is_empty() => {

@@ -109,68 +109,107 @@ impl Calibrated for RglcParams {
     }
 }
 
-/// MR-LDM with the ramp-yield extension (docs/MODEL.md): the nine
-/// parameters and `ramp_yield`.
+/// One MR-LDM parameter calibrated beside the paper's nine (off by
+/// default): its name, its search bounds and where it lives.
+pub trait ExtraParam: Copy + Send + Sync + 'static {
+    /// The nine names and this one's.
+    const NAMES: [&'static str; 10];
+    /// Its lower search bound.
+    const LOWER: f64;
+    /// Its upper search bound.
+    const UPPER: f64;
+    /// Its value in `params`.
+    fn get(params: &MrLdmParams) -> f64;
+    /// Sets it in `params`.
+    fn set(params: &mut MrLdmParams, value: f64);
+}
+
+/// MR-LDM with one more calibrated parameter `E`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MrLdmRampYield(pub MrLdmSetup);
+pub struct MrLdmWith<E> {
+    /// The nine parameters' setup (and the extra one's value, in its params).
+    pub setup: MrLdmSetup,
+    #[serde(skip)]
+    extra: std::marker::PhantomData<E>,
+}
 
-/// The ramp-yield model's calibrated parameters, in this order.
-pub const RAMP_YIELD_NAMES: [&str; 10] =
-    ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "ramp_yield"];
-
-impl Calibrated for MrLdmRampYield {
-    const NAMES: &'static [&'static str] = &RAMP_YIELD_NAMES;
-    const LOWER: &'static [f64] = &[1.01, 1.01, 1.01, 1.01, 1.01, -0.5, 1.01, 1.01, 0.0, 0.0];
-    const UPPER: &'static [f64] = &[6.0, 6.0, 6.0, 6.0, 6.0, 1.0, 6.0, 6.0, 6.0, 3.0];
-
-    fn values(&self) -> Vec<f64> {
-        let mut v = self.0.values();
-        v.push(self.0.params.ramp_yield);
-        v
-    }
-
-    fn with_values(&self, x: &[f64]) -> Self {
-        let mut s = MrLdmRampYield(self.0.with_values(x));
-        if let Some(r) = x.get(9) {
-            s.0.params.ramp_yield = *r;
-        }
-        s
-    }
-
-    fn score(&self, data: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
-        self.0.score(data)
+impl<E> MrLdmWith<E> {
+    /// `setup` with `E` calibrated too, starting from its value there.
+    pub fn new(setup: MrLdmSetup) -> Self {
+        Self { setup, extra: std::marker::PhantomData }
     }
 }
 
-/// MR-LDM with beta calibrated too: the nine parameters and `beta` (the
-/// paper holds beta fixed; this is off by default).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MrLdmWithBeta(pub MrLdmSetup);
+/// Bounds of the nine parameters followed by the extra one's.
+const fn with_extra(nine: [f64; 9], extra: f64) -> [f64; 10] {
+    let mut out = [extra; 10];
+    let mut i = 0;
+    while i < 9 {
+        out[i] = nine[i];
+        i += 1;
+    }
+    out
+}
 
-/// The calibrated parameters with beta, in this order.
-pub const BETA_NAMES: [&str; 10] = ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "beta"];
+/// The ramp-yield extension's weight (docs/MODEL.md section 14).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RampYield;
 
-impl Calibrated for MrLdmWithBeta {
-    const NAMES: &'static [&'static str] = &BETA_NAMES;
-    const LOWER: &'static [f64] = &[1.01, 1.01, 1.01, 1.01, 1.01, -0.5, 1.01, 1.01, 0.0, 0.001];
-    const UPPER: &'static [f64] = &[6.0, 6.0, 6.0, 6.0, 6.0, 1.0, 6.0, 6.0, 6.0, 1.0];
+impl ExtraParam for RampYield {
+    const NAMES: [&'static str; 10] =
+        ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "ramp_yield"];
+    const LOWER: f64 = 0.0;
+    const UPPER: f64 = 3.0;
+    fn get(params: &MrLdmParams) -> f64 {
+        params.ramp_yield
+    }
+    fn set(params: &mut MrLdmParams, value: f64) {
+        params.ramp_yield = value;
+    }
+}
+
+/// Bounded rationality, which the paper holds fixed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Beta;
+
+impl ExtraParam for Beta {
+    const NAMES: [&'static str; 10] = ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "beta"];
+    const LOWER: f64 = 0.001;
+    const UPPER: f64 = 1.0;
+    fn get(params: &MrLdmParams) -> f64 {
+        params.beta
+    }
+    fn set(params: &mut MrLdmParams, value: f64) {
+        params.beta = value;
+    }
+}
+
+/// MR-LDM with the ramp-yield extension calibrated too.
+pub type MrLdmRampYield = MrLdmWith<RampYield>;
+/// MR-LDM with beta calibrated too.
+pub type MrLdmWithBeta = MrLdmWith<Beta>;
+
+impl<E: ExtraParam + std::fmt::Debug + PartialEq> Calibrated for MrLdmWith<E> {
+    const NAMES: &'static [&'static str] = &E::NAMES;
+    const LOWER: &'static [f64] = &with_extra(LOWER, E::LOWER);
+    const UPPER: &'static [f64] = &with_extra(UPPER, E::UPPER);
 
     fn values(&self) -> Vec<f64> {
-        let mut v = self.0.values();
-        v.push(self.0.params.beta);
+        let mut v = self.setup.values();
+        v.push(E::get(&self.setup.params));
         v
     }
 
     fn with_values(&self, x: &[f64]) -> Self {
-        let mut s = MrLdmWithBeta(self.0.with_values(x));
-        if let Some(b) = x.get(9) {
-            s.0.params.beta = *b;
+        let mut s = Self::new(self.setup.with_values(x));
+        if let Some(v) = x.get(9) {
+            E::set(&mut s.setup.params, *v);
         }
         s
     }
 
     fn score(&self, data: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
-        self.0.score(data)
+        self.setup.score(data)
     }
 }
 

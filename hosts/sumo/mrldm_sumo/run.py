@@ -54,15 +54,9 @@ def config_for(scenario, routes=None, out_dir=None):
         raise network.NetworkError(f"{scenario}: a network file needs --routes (or give a .sumocfg)")
     d = out_dir or os.path.dirname(os.path.abspath(scenario))
     os.makedirs(d, exist_ok=True)
-    cfg = os.path.join(d, "mrldm_sumo.sumocfg")
-    with open(cfg, "w") as f:
-        f.write(f"""<configuration>
-  <input><net-file value="{os.path.abspath(scenario)}"/><route-files value="{os.path.abspath(routes)}"/></input>
-  <time><step-length value="0.1"/></time>
-  <processing><lanechange.duration value="3"/></processing>
-</configuration>
-""")
-    return cfg
+    from .scenarios import write_sumocfg
+
+    return write_sumocfg(os.path.join(d, "mrldm_sumo.sumocfg"), os.path.abspath(scenario), os.path.abspath(routes))
 
 
 def net_file(sumocfg):

@@ -113,12 +113,18 @@ def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=N
             f.write(f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" '
                     f'period="exp({rv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n')
         f.write("</routes>\n")
-    cfg = os.path.join(out_dir, f"{name}.sumocfg")
-    with open(cfg, "w") as f:
+    return write_sumocfg(os.path.join(out_dir, f"{name}.sumocfg"), f"{name}.net.xml", f"{name}.rou.xml")
+
+
+def write_sumocfg(path, net, routes):
+    """Writes a SUMO configuration of network ``net`` and ``routes`` (paths as
+    SUMO should read them, relative to ``path`` or absolute): 0.1 s steps,
+    3 s lane changes. Returns ``path``."""
+    with open(path, "w") as f:
         f.write(f"""<configuration>
-  <input><net-file value="{name}.net.xml"/><route-files value="{name}.rou.xml"/></input>
+  <input><net-file value="{net}"/><route-files value="{routes}"/></input>
   <time><step-length value="0.1"/></time>
   <processing><lanechange.duration value="3"/></processing>
 </configuration>
 """)
-    return cfg
+    return path

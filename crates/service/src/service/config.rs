@@ -111,20 +111,8 @@ pub struct Overrides {
 
 impl Default for ServiceConfig {
     fn default() -> Self {
-        let raw = RawConfig::default();
-        Self {
-            prefix: raw.prefix,
-            capacity: raw.capacity,
-            wait_mode: raw.wait_mode,
-            hybrid_spin: Duration::from_micros(raw.hybrid_spin_us),
-            seed: raw.seed,
-            log_interval: Duration::from_secs_f64(raw.log_interval_s),
-            profiles: BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?))).collect(),
-            populations: vec![Vec::new(); BUILTIN.len()],
-            echo: false,
-            record: None,
-            record_mode: Default::default(),
-        }
+        let builtins = BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?, Vec::new())));
+        Self::from_raw(RawConfig::default(), builtins.collect())
     }
 }
 
@@ -155,20 +143,26 @@ impl ServiceConfig {
         if !(raw.log_interval_s > 0.0 && raw.log_interval_s <= 86_400.0) {
             return Err(invalid("log_interval_s", "must be in (0, 86400] s"));
         }
-        Ok(Self {
+        let resolved = profile::resolve_with_populations(&raw.profiles)?;
+        Ok(Self::from_raw(raw, resolved))
+    }
+
+    /// The configuration of validated `raw` fields and resolved profiles.
+    fn from_raw(raw: RawConfig, resolved: Vec<(String, Profile, Vec<MrLdmParams>)>) -> Self {
+        let (profiles, populations) = resolved.into_iter().map(|(n, p, pop)| ((n, p), pop)).unzip();
+        Self {
             prefix: raw.prefix,
             capacity: raw.capacity,
             wait_mode: raw.wait_mode,
             hybrid_spin: Duration::from_micros(raw.hybrid_spin_us),
             seed: raw.seed,
             log_interval: Duration::from_secs_f64(raw.log_interval_s),
-            ..Self::with_profiles(profile::resolve_with_populations(&raw.profiles)?)
-        })
-    }
-
-    fn with_profiles(resolved: Vec<(String, Profile, Vec<MrLdmParams>)>) -> Self {
-        let (profiles, populations) = resolved.into_iter().map(|(n, p, pop)| ((n, p), pop)).unzip();
-        Self { profiles, populations, ..Self::default() }
+            profiles,
+            populations,
+            echo: false,
+            record: None,
+            record_mode: Default::default(),
+        }
     }
 
     /// Replaces the fields `overrides` sets, validating them as the file's.
