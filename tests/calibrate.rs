@@ -37,6 +37,38 @@ fn global_calibration_reaches_the_generating_parameters_mae() {
 }
 
 #[test]
+fn every_search_method_improves_on_its_start_within_bounds_and_is_seeded() {
+    let truth = Profile::builtin("polite").unwrap();
+    let data = synth::interactions(&truth, 24, 4, 0.0).unwrap();
+    let labelled: Vec<_> = data.iter().filter_map(|i| labels::label(i).map(|l| (i, l))).collect();
+    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let start = Profile::default().mrldm;
+    let start_mae = objective::score(&MrLdm::new(start).unwrap(), &SPACING, &refs).mae;
+    let setup = fit::MrLdmSetup { params: start, spacing: SPACING };
+    for (method, starts) in [(fit::Method::NelderMead, 2), (fit::Method::Lbfgs, 2), (fit::Method::ParticleSwarm, 12)] {
+        let mut search = fit::Search { starts, seed: 8, max_iters: 25, method, ..Default::default() };
+        search.fix::<fit::MrLdmSetup>("tau", 1.2).unwrap();
+        let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
+        // Every method keeps the best point it evaluated, and the start is one.
+        assert!(f.score.mae <= start_mae, "{method:?}: {} above the start's {start_mae}", f.score.mae);
+        assert!(f.evaluations > starts as u64, "{method:?}: {} evaluations", f.evaluations);
+        let values = f.params.values();
+        assert_eq!(values[8], 1.2, "{method:?} moved a fixed tau");
+        for (i, v) in values.iter().enumerate() {
+            assert!((fit::LOWER[i]..=fit::UPPER[i]).contains(v), "{method:?}: {} = {v} out of bounds", fit::NAMES[i]);
+        }
+        let again = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
+        assert_eq!(bits(&values), bits(&again.params.values()), "{method:?} is not seeded");
+    }
+    // The swarm explores: from the defaults it must find better parameters
+    // on data from another profile.
+    let swarm =
+        fit::Search { starts: 16, seed: 3, max_iters: 20, method: fit::Method::ParticleSwarm, ..Default::default() };
+    let f = fit::calibrate(&refs, setup, swarm, &fit::silent()).unwrap();
+    assert!(f.score.mae < start_mae - 0.05, "swarm {} vs start {start_mae}", f.score.mae);
+}
+
+#[test]
 fn the_calibrated_profile_loads_in_the_service() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();

@@ -38,15 +38,21 @@ pub struct CalibrateArgs {
     /// --per-lag a CSV. The JSON summary goes next to it (.json).
     #[arg(long)]
     out: PathBuf,
-    /// Number of starts (the default parameters, then seeded random ones).
+    /// Number of starts (the default parameters, then seeded random ones);
+    /// with --method pso, the particles.
     #[arg(long, default_value_t = 4)]
     starts: usize,
     /// Seed of the starts.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Nelder-Mead iterations per start.
+    /// Iterations per start (with --method pso, generations of the swarm).
     #[arg(long, default_value_t = 300)]
     max_iters: u64,
+    /// The optimiser: Nelder-Mead from each start, L-BFGS on central
+    /// differences from each start, or a particle swarm over the bounds
+    /// (docs/DATA.md, "Search methods").
+    #[arg(long, value_enum, default_value = "nelder-mead")]
+    method: SearchMethod,
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
@@ -102,6 +108,7 @@ fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
         seed: args.seed,
         max_iters: args.max_iters,
         design: args.design.into(),
+        method: args.method.into(),
         ..fit::Search::default()
     };
     for f in &args.fix {
@@ -110,6 +117,27 @@ fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
         search.fix::<C>(name.trim(), value).map_err(anyhow::Error::msg)?;
     }
     Ok(search)
+}
+
+/// `--method`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SearchMethod {
+    /// Nelder-Mead from each start.
+    NelderMead,
+    /// L-BFGS on central differences from each start.
+    Lbfgs,
+    /// A particle swarm over the bounds (--starts particles).
+    Pso,
+}
+
+impl From<SearchMethod> for fit::Method {
+    fn from(m: SearchMethod) -> Self {
+        match m {
+            SearchMethod::NelderMead => fit::Method::NelderMead,
+            SearchMethod::Lbfgs => fit::Method::Lbfgs,
+            SearchMethod::Pso => fit::Method::ParticleSwarm,
+        }
+    }
 }
 
 /// `--design`.
@@ -297,6 +325,7 @@ fn global<C: Calibrated>(
         interactions: refs.len(),
         parameters: C::NAMES.len(),
         evaluations: f.evaluations,
+        method: search.method,
         time_s,
         us_per_decision: Some(decision_time_us(&f.params, refs, score.observations)?),
         params: C::NAMES.iter().map(|n| n.to_string()).zip(f.params.values()).collect(),

@@ -1,15 +1,22 @@
 //! The upper level of the bi-level calibration: minimise the paper's
 //! objective `sum(1 - q_a)` within bounds (MR-LDM: phi1..phi8 and tau; the
-//! RGLC baseline: its 26 parameters), from several seeded starts, with
-//! Nelder-Mead (argmin) on a bounded transform.
+//! RGLC baseline: its 26 parameters) with a selectable method ([`Method`]):
+//! Nelder-Mead from several seeded starts on a bounded transform (the
+//! default), L-BFGS on central differences from the same starts, or a
+//! particle swarm over the bounds (all argmin's).
 
 use std::sync::Arc;
 
 use argmin::core::observers::{Observe, ObserverMode};
-use argmin::core::{CostFunction, Executor, KV};
+use argmin::core::{CostFunction, Executor, Gradient, State, KV};
+use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::neldermead::NelderMead;
+use argmin::solver::particleswarm::{Particle, ParticleSwarm};
+use argmin::solver::quasinewton::LBFGS;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_xoshiro::rand_core::SeedableRng as _;
+use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -252,6 +259,20 @@ impl Space {
         self.free.iter().map(|&i| z[i]).collect()
     }
 
+    /// The whole bounded vector of the free parameters' bounded values `x`.
+    fn with_free(&self, x: &[f64]) -> Vec<f64> {
+        let mut full = self.template.clone();
+        for (&i, x) in self.free.iter().zip(x) {
+            full[i] = *x;
+        }
+        full
+    }
+
+    /// The free parameters' bounds.
+    fn bounds<C: Calibrated>(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.free.iter().map(|&i| C::LOWER[i]).collect(), self.free.iter().map(|&i| C::UPPER[i]).collect())
+    }
+
     /// The whole bounded vector of free coordinates `z`.
     fn to_full<C: Calibrated>(&self, z: &[f64]) -> Vec<f64> {
         let mut x = self.template.clone();
@@ -262,6 +283,7 @@ impl Space {
     }
 }
 
+#[derive(Clone)]
 struct Objective<'a, C> {
     data: &'a [(&'a Interaction, &'a [Label])],
     base: C,
@@ -273,6 +295,42 @@ impl<C: Calibrated> CostFunction for Objective<'_, C> {
     type Output = f64;
     fn cost(&self, z: &Vec<f64>) -> Result<f64, argmin::core::Error> {
         Ok(self.base.with_values(&self.space.to_full::<C>(z)).score(self.data)?.mae)
+    }
+}
+
+/// Step of the central differences, in the unbounded space (about 0.1 %
+/// of a parameter's range near the middle of its bounds).
+pub const GRADIENT_STEP: f64 = 4e-3;
+
+impl<C: Calibrated> Gradient for Objective<'_, C> {
+    type Param = Vec<f64>;
+    type Gradient = Vec<f64>;
+    /// Central differences, one coordinate at a time: the objective has a
+    /// slope only where some probability moves with the parameters (a
+    /// plateau gives zero, and L-BFGS stops there).
+    fn gradient(&self, z: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
+        (0..z.len())
+            .map(|i| {
+                let mut up = z.clone();
+                let mut down = z.clone();
+                up[i] += GRADIENT_STEP;
+                down[i] -= GRADIENT_STEP;
+                Ok((self.cost(&up)? - self.cost(&down)?) / (2.0 * GRADIENT_STEP))
+            })
+            .collect()
+    }
+}
+
+/// The same objective over the free parameters' bounded values (the
+/// particle swarm keeps its particles within the bounds itself).
+struct BoundedObjective<'a, C>(Objective<'a, C>);
+
+impl<C: Calibrated> CostFunction for BoundedObjective<'_, C> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
+        let Objective { data, base, space } = &self.0;
+        Ok(base.with_values(&space.with_free(x)).score(data)?.mae)
     }
 }
 
@@ -296,6 +354,8 @@ pub struct Search {
     pub max_iters: u64,
     /// How the random starts cover the bounds.
     pub design: Design,
+    /// The optimiser.
+    pub method: Method,
     /// Parameters held at a value (by index in [`Calibrated::NAMES`]);
     /// the others are calibrated.
     pub fixed: [Option<f64>; 32],
@@ -303,7 +363,14 @@ pub struct Search {
 
 impl Default for Search {
     fn default() -> Self {
-        Self { starts: 4, seed: 1, max_iters: 300, design: Design::Uniform, fixed: [None; MAX_PARAMS] }
+        Self {
+            starts: 4,
+            seed: 1,
+            max_iters: 300,
+            design: Design::Uniform,
+            method: Method::NelderMead,
+            fixed: [None; MAX_PARAMS],
+        }
     }
 }
 
@@ -321,6 +388,24 @@ impl Search {
         self.fixed[i] = Some(value);
         Ok(())
     }
+}
+
+/// The optimiser of a calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Nelder-Mead from each start (the default): needs no slope, moves
+    /// across small plateaus.
+    #[default]
+    NelderMead,
+    /// L-BFGS from each start on central differences
+    /// ([`GRADIENT_STEP`]), with a More-Thuente line search: uses the
+    /// objective's slope where it has one, stops where it has none.
+    Lbfgs,
+    /// A particle swarm over the bounds: `starts` particles (the base
+    /// parameters among them) for `max_iters` generations, evaluated in
+    /// parallel; a global method that needs no slope.
+    ParticleSwarm,
 }
 
 /// How random starts are drawn within the bounds.
@@ -360,10 +445,13 @@ pub fn design_points(design: Design, n: usize, lower: &[f64], upper: &[f64], rng
 }
 
 impl Search {
-    /// Nelder-Mead iterations of a whole calibration, at most: the length of
-    /// its progress bar.
+    /// Iterations of a whole calibration, at most (every start's, or the
+    /// swarm's generations): the length of its progress bar.
     pub fn iterations(&self) -> u64 {
-        self.starts.max(1) as u64 * self.max_iters
+        match self.method {
+            Method::ParticleSwarm => self.max_iters,
+            Method::NelderMead | Method::Lbfgs => self.starts.max(1) as u64 * self.max_iters,
+        }
     }
 }
 
@@ -418,45 +506,56 @@ pub struct Fit<C> {
     pub evaluations: u64,
 }
 
-/// Calibrates `base`'s calibrated parameters on `data` with `search`, the
-/// starts in parallel, advancing `progress` by one per iteration (up to
-/// [`Search::iterations`]; [`silent`] for none). Deterministic
-/// for a seed: the best start wins, ties to the earliest.
+/// Calibrates `base`'s calibrated parameters on `data` with `search`
+/// (its [`Method`]), advancing `progress` by one per iteration (up to
+/// [`Search::iterations`]; [`silent`] for none). Deterministic for a seed:
+/// the starts run in parallel and the best wins, ties to the earliest; the
+/// swarm's random moves come from the seed too.
 pub fn calibrate<C: Calibrated>(
     data: &[(&Interaction, &[Label])],
     base: C,
     search: Search,
     progress: &ProgressSink,
 ) -> Result<Fit<C>, argmin::core::Error> {
-    let Search { starts, seed, max_iters, design, fixed } = search;
+    let Search { starts, seed, max_iters, design, method, fixed } = search;
     let space = Space::new(&base, &fixed);
     let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed));
     let mut points = vec![base.values()];
     points.extend(design_points(design, starts.max(1) - 1, C::LOWER, C::UPPER, &mut rng));
-    let runs: Vec<Result<StartResult, argmin::core::Error>> = points
-        .par_iter()
-        .map(|x0| {
-            let run = nelder_mead(data, base, &space, &space.to_free::<C>(x0), max_iters, progress)?;
-            // A start that converged early hands over the rest of its share.
-            progress.advance(max_iters.saturating_sub(run.iters));
-            Ok((run.cost, space.to_full::<C>(&run.z), run.evals))
-        })
-        .collect();
-    let mut best: Option<(f64, Vec<f64>)> = None;
-    let mut evaluations = 0;
-    for r in runs {
-        let (mae, x, evals) = r?;
-        evaluations += evals;
-        if best.as_ref().is_none_or(|(b, _)| mae < *b) {
-            best = Some((mae, x));
+    let objective = Objective { data, base, space: &space };
+    let (x, evaluations) = match method {
+        Method::ParticleSwarm => particle_swarm(objective, &points, max_iters, &mut rng, progress)?,
+        Method::NelderMead | Method::Lbfgs => {
+            let runs: Vec<Result<StartResult, argmin::core::Error>> = points
+                .par_iter()
+                .map(|x0| {
+                    let z0 = space.to_free::<C>(x0);
+                    let run = match method {
+                        Method::Lbfgs => lbfgs(&objective, &z0, max_iters, progress)?,
+                        _ => nelder_mead(&objective, &z0, max_iters, progress)?,
+                    };
+                    // A start that converged early hands over the rest of its share.
+                    progress.advance(max_iters.saturating_sub(run.iters));
+                    Ok((run.cost, space.to_full::<C>(&run.z), run.evals))
+                })
+                .collect();
+            let mut best: Option<(f64, Vec<f64>)> = None;
+            let mut evaluations = 0;
+            for r in runs {
+                let (mae, x, evals) = r?;
+                evaluations += evals;
+                if best.as_ref().is_none_or(|(b, _)| mae < *b) {
+                    best = Some((mae, x));
+                }
+            }
+            (best.expect("at least one start").1, evaluations)
         }
-    }
-    let (_, x) = best.expect("at least one start");
+    };
     let params = base.with_values(&x);
     Ok(Fit { params, score: params.score(data)?, evaluations })
 }
 
-/// One Nelder-Mead run's best point, its cost, iterations and evaluations.
+/// One local run's best point, its cost, iterations and evaluations.
 struct Run {
     z: Vec<f64>,
     cost: f64,
@@ -464,11 +563,20 @@ struct Run {
     evals: u64,
 }
 
+impl Run {
+    fn of<S: State<Param = Vec<f64>, Float = f64>>(state: &S, z0: &[f64]) -> Self {
+        Run {
+            z: state.get_best_param().cloned().unwrap_or_else(|| z0.to_vec()),
+            cost: state.get_best_cost(),
+            iters: state.get_iter(),
+            evals: state.cost_count_or_iter(),
+        }
+    }
+}
+
 /// Nelder-Mead from `z0` (unbounded space) for at most `max_iters`.
 fn nelder_mead<C: Calibrated>(
-    data: &[(&Interaction, &[Label])],
-    base: C,
-    space: &Space,
+    objective: &Objective<'_, C>,
     z0: &[f64],
     max_iters: u64,
     progress: &ProgressSink,
@@ -481,17 +589,68 @@ fn nelder_mead<C: Calibrated>(
         }))
         .collect();
     let solver = NelderMead::new(simplex).with_sd_tolerance(SD_TOLERANCE)?;
-    let res = Executor::new(Objective { data, base, space }, solver)
+    let res = Executor::new(objective.clone(), solver)
         .configure(|s| s.max_iters(max_iters))
         .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)
         .run()?;
+    Ok(Run::of(res.state(), z0))
+}
+
+/// L-BFGS (memory 7) from `z0` (unbounded space) on central differences.
+fn lbfgs<C: Calibrated>(
+    objective: &Objective<'_, C>,
+    z0: &[f64],
+    max_iters: u64,
+    progress: &ProgressSink,
+) -> Result<Run, argmin::core::Error> {
+    let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7).with_tolerance_cost(SD_TOLERANCE)?;
+    let res = Executor::new(objective.clone(), solver)
+        .configure(|s| s.param(z0.to_vec()).max_iters(max_iters))
+        .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)
+        .run()?;
+    let mut run = Run::of(res.state(), z0);
+    // Each gradient costs two evaluations per coordinate.
+    let grads = res.state().get_func_counts().get("gradient_count").copied().unwrap_or(0);
+    run.evals += grads * 2 * z0.len() as u64;
+    Ok(run)
+}
+
+/// A particle swarm over the free parameters' bounds, starting from
+/// `points` (bounded, full vectors; velocities drawn from `rng`), for
+/// `max_iters` generations. The best point and the evaluations.
+fn particle_swarm<C: Calibrated>(
+    objective: Objective<'_, C>,
+    points: &[Vec<f64>],
+    max_iters: u64,
+    rng: &mut ChaCha8Rng,
+    progress: &ProgressSink,
+) -> Result<(Vec<f64>, u64), argmin::core::Error> {
+    let space = objective.space;
+    let (lower, upper) = space.bounds::<C>();
+    let bounded = BoundedObjective(objective);
+    let positions: Vec<Vec<f64>> = points.iter().map(|x| space.free.iter().map(|&i| x[i]).collect()).collect();
+    let costs = positions.par_iter().map(|x| bounded.cost(x)).collect::<Result<Vec<f64>, _>>()?;
+    let swarm: Vec<Particle<Vec<f64>, f64>> = positions
+        .into_iter()
+        .zip(costs)
+        .map(|(x, cost)| {
+            let velocity = lower.iter().zip(&upper).map(|(lo, hi)| rng.random_range(-1.0..=1.0) * (hi - lo)).collect();
+            Particle::new(x, cost, velocity)
+        })
+        .collect();
+    let initial = swarm.len() as u64;
+    let solver = ParticleSwarm::new((lower, upper), swarm.len())
+        .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(rng.random()));
+    let res = Executor::new(bounded, solver)
+        .configure(|s| s.population(swarm).max_iters(max_iters))
+        .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)
+        .run()?;
     let state = res.state();
-    Ok(Run {
-        z: state.best_param.clone().unwrap_or_else(|| z0.to_vec()),
-        cost: state.best_cost,
-        iters: argmin::core::State::get_iter(state),
-        evals: state.cost_count_or_iter(),
-    })
+    let best = state
+        .get_best_param()
+        .map(|p| p.position.clone())
+        .ok_or_else(|| argmin::core::Error::msg("particle swarm: no best particle"))?;
+    Ok((space.with_free(&best), initial + state.cost_count_or_iter()))
 }
 
 trait CostCount {

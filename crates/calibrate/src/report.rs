@@ -111,6 +111,9 @@ pub struct GlobalSummary {
     /// Objective evaluations, all starts.
     #[serde(default)]
     pub evaluations: u64,
+    /// The optimiser (summaries from before the field existed: Nelder-Mead).
+    #[serde(default)]
+    pub method: crate::fit::Method,
     /// Wall time of the calibration, s.
     pub time_s: f64,
     /// Time of one decision of one lag, µs.
