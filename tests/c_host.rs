@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 /// `source` against it with the checked-in header; returns the executable.
 fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let target = root.join("target").join("c-host-test");
+    let target = root.join("target").join("kits");
     // A target directory of its own, so that this build never waits for the
     // lock of the `cargo test` that runs it.
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());

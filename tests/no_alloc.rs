@@ -169,3 +169,43 @@ fn a_host_client_step_does_not_allocate_after_warm_up() {
         std::panic::resume_unwind(e);
     }
 }
+
+#[test]
+fn an_embedded_fmu_step_does_not_allocate_after_warm_up() {
+    use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
+    use mrldm_fmu::fmi3;
+    use mrldm_fmu::variables::Mode;
+    use mrldm_ipc::SnapshotHeader;
+
+    let layout = RoadLayout::default();
+    let mut traffic = Traffic::new(layout, TrafficConfig { max_agents: 40, ..Default::default() });
+    let (mut lanes, lane_count) = layout.lanes();
+    for l in &mut lanes {
+        if l.end_s_m.is_nan() {
+            l.end_s_m = 0.0;
+        }
+    }
+    let mut snapshots = Vec::new();
+    for k in 0..300u64 {
+        let mut agents = Vec::new();
+        traffic.snapshot(&mut agents);
+        snapshots.push((SnapshotHeader { lane_count, lanes, ..Default::default() }, agents));
+        traffic.advance(k as f64 * 0.05, 0.05, None);
+    }
+    let mut fmu = common::fmu::Fmu::initialised(64, Mode::Embedded as i64, "unused", 0.001);
+    let mut out = common::fmu::Outputs::default();
+    let mut t = 0.0;
+    let mut step = |fmu: &mut common::fmu::Fmu, (h, a): &(SnapshotHeader, Vec<mrldm_ipc::AgentState>)| {
+        assert_eq!(fmu.set_snapshot(h, a), fmi3::OK);
+        assert_eq!(fmu.step(t, 0.05), fmi3::OK);
+        t += 0.05;
+        fmu.outputs_into(&mut out);
+        out.decision.iter().filter(|&&d| d != 0).count()
+    };
+    for s in &snapshots[..50] {
+        step(&mut fmu, s);
+    }
+    let (lags, allocations) = counted(|| snapshots[50..].iter().map(|s| step(&mut fmu, s)).sum::<usize>());
+    assert!(lags > 50, "the run should exercise the lag path ({lags} lag steps)");
+    assert_eq!(allocations, 0, "250 embedded FMU steps (setters, fmi3DoStep, getters) allocated {allocations} times");
+}

@@ -4,6 +4,8 @@
 // Each test binary uses a part of it.
 #![allow(dead_code)]
 
+pub mod fmu;
+
 use std::process::{Child, Command, ExitStatus, Stdio};
 
 /// A running service under a test's own prefix.
@@ -76,7 +78,8 @@ impl Drop for Served {
 }
 
 /// The Python of the tests' venv, with the wire kit (`ipc/python`, pinned
-/// `iceoryx2`) and the SUMO host (`hosts/sumo`, pinned SUMO) installed:
+/// `iceoryx2`), the SUMO host (`hosts/sumo`, pinned SUMO) and FMPy
+/// (`host-fmu/requirements.txt`) installed:
 /// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
 /// once under `target/pyvenv` (needs `python3` and PyPI).
 pub fn python() -> &'static std::path::PathBuf {
@@ -94,14 +97,16 @@ pub fn python() -> &'static std::path::PathBuf {
             assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
         }
         let installed =
-            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, mrldm_sumo, libsumo"]).stderr(Stdio::null()));
+            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, mrldm_sumo, libsumo, fmpy"]).stderr(Stdio::null()));
         if !installed {
             assert!(
                 ok(Command::new(&py)
                     .args(["-m", "pip", "install", "-q"])
                     .arg(root.join("ipc/python"))
-                    .arg(root.join("hosts/sumo"))),
-                "pip install ./ipc/python ./hosts/sumo (pinned iceoryx2 and SUMO from PyPI) failed"
+                    .arg(root.join("hosts/sumo"))
+                    .arg("-r")
+                    .arg(root.join("host-fmu/requirements.txt"))),
+                "pip install ./ipc/python ./hosts/sumo -r host-fmu/requirements.txt (pinned iceoryx2, SUMO and FMPy from PyPI) failed"
             );
         }
         py
