@@ -503,11 +503,10 @@ impl Instance {
         let call = "fmi3SetFloat64";
         self.check(call, "Float64", vrs, values.len(), true)?;
         // Validate everything first: a refused call changes nothing.
-        let mut k = 0;
-        for &r in vrs {
+        for (r, xs) in each(self.params.capacity, vrs, values) {
             let v = variables::variable(r).expect("checked");
-            let n = v.len(self.params.capacity);
-            for (i, &x) in values[k..k + n].iter().enumerate() {
+            let n = xs.len();
+            for (i, &x) in xs.iter().enumerate() {
                 let infinite_ok = r == vr::LANE_END_S && x.is_infinite();
                 let ok = match r {
                     vr::DEADLINE => x > 0.0 && x <= 10.0,
@@ -520,13 +519,8 @@ impl Instance {
                     return Err(format!("{call}: {}{at} = {x} is not allowed ({})", v.name, v.description).into());
                 }
             }
-            k += n;
         }
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let x = &values[k..k + n];
-            k += n;
+        for (r, x) in each(self.params.capacity, vrs, values) {
             match r {
                 vr::DEADLINE => self.params.deadline_s = x[0],
                 vr::CONNECT_TIMEOUT => self.params.connect_timeout_s = x[0],
@@ -549,11 +543,7 @@ impl Instance {
     /// fmi3GetFloat64.
     pub fn get_f64(&self, vrs: &[u32], values: &mut [f64]) -> Result<(), Refused> {
         self.check("fmi3GetFloat64", "Float64", vrs, values.len(), false)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let out = &mut values[k..k + n];
-            k += n;
+        for (r, out) in each_mut(self.params.capacity, vrs, values) {
             let lanes = &self.header.lanes;
             match r {
                 vr::TIME => out[0] = self.time_s,
@@ -585,11 +575,7 @@ impl Instance {
     /// fmi3SetInt32.
     pub fn set_i32(&mut self, vrs: &[u32], values: &[i32]) -> Result<(), Refused> {
         self.check("fmi3SetInt32", "Int32", vrs, values.len(), true)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let x = &values[k..k + n];
-            k += n;
+        for (r, x) in each(self.params.capacity, vrs, values) {
             match r {
                 vr::LANE_ID => set_lanes(&mut self.header.lanes, x, |l, x| l.id = x),
                 vr::LANE_MERGES_INTO => set_lanes(&mut self.header.lanes, x, |l, x| l.merges_into = x),
@@ -603,11 +589,7 @@ impl Instance {
     /// fmi3GetInt32.
     pub fn get_i32(&self, vrs: &[u32], values: &mut [i32]) -> Result<(), Refused> {
         self.check("fmi3GetInt32", "Int32", vrs, values.len(), false)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let out = &mut values[k..k + n];
-            k += n;
+        for (r, out) in each_mut(self.params.capacity, vrs, values) {
             match r {
                 vr::LANE_ID => get_each(&self.header.lanes, out, |l| l.id),
                 vr::LANE_MERGES_INTO => get_each(&self.header.lanes, out, |l| l.merges_into),
@@ -622,11 +604,8 @@ impl Instance {
     pub fn set_u32(&mut self, vrs: &[u32], values: &[u32]) -> Result<(), Refused> {
         let call = "fmi3SetUInt32";
         self.check(call, "UInt32", vrs, values.len(), true)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let x = values[k];
-            k += n;
+        for (r, xs) in each(self.params.capacity, vrs, values) {
+            let x = xs[0];
             let bad = match r {
                 vr::CAPACITY => (x == 0 || x as usize > MAX_CAPACITY)
                     .then(|| format!("capacity = {x}: must be 1 to {MAX_CAPACITY}")),
@@ -639,11 +618,7 @@ impl Instance {
                 return Err(format!("{call}: {b}").into());
             }
         }
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let x = &values[k..k + n];
-            k += n;
+        for (r, x) in each(self.params.capacity, vrs, values) {
             match r {
                 vr::CAPACITY => self.params.capacity = x[0] as usize,
                 vr::LANE_COUNT => self.header.lane_count = x[0],
@@ -659,11 +634,7 @@ impl Instance {
     /// fmi3GetUInt32.
     pub fn get_u32(&self, vrs: &[u32], values: &mut [u32]) -> Result<(), Refused> {
         self.check("fmi3GetUInt32", "UInt32", vrs, values.len(), false)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let out = &mut values[k..k + n];
-            k += n;
+        for (r, out) in each_mut(self.params.capacity, vrs, values) {
             match r {
                 vr::CAPACITY => out[0] = self.params.capacity as u32,
                 vr::LANE_COUNT => out[0] = self.header.lane_count,
@@ -681,11 +652,7 @@ impl Instance {
     /// fmi3SetUInt64.
     pub fn set_u64(&mut self, vrs: &[u32], values: &[u64]) -> Result<(), Refused> {
         self.check("fmi3SetUInt64", "UInt64", vrs, values.len(), true)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let x = &values[k..k + n];
-            k += n;
+        for (r, x) in each(self.params.capacity, vrs, values) {
             match r {
                 vr::SEED => self.params.seed = x[0],
                 vr::ID => set_agents(&mut self.agents, x, |a, x| a.id = x),
@@ -698,11 +665,7 @@ impl Instance {
     /// fmi3GetUInt64.
     pub fn get_u64(&self, vrs: &[u32], values: &mut [u64]) -> Result<(), Refused> {
         self.check("fmi3GetUInt64", "UInt64", vrs, values.len(), false)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let out = &mut values[k..k + n];
-            k += n;
+        for (r, out) in each_mut(self.params.capacity, vrs, values) {
             match r {
                 vr::SEED => out[0] = self.params.seed,
                 vr::ID => get_each(&self.agents, out, |a| a.id),
@@ -718,12 +681,11 @@ impl Instance {
     pub fn set_i64(&mut self, vrs: &[u32], values: &[i64]) -> Result<(), Refused> {
         let call = "fmi3SetInt64";
         self.check(call, "Int64", vrs, values.len(), true)?;
-        let mut k = 0;
-        for &r in vrs {
+        for (r, xs) in each(self.params.capacity, vrs, values) {
             let v = variables::variable(r).expect("checked");
-            let n = v.len(self.params.capacity);
+            let n = xs.len();
             if let Kind::Enum(t) = v.kind {
-                if let Some((i, x)) = values[k..k + n].iter().enumerate().find(|(_, x)| !t.contains(**x)) {
+                if let Some((i, x)) = xs.iter().enumerate().find(|(_, x)| !t.contains(**x)) {
                     let at = if n > 1 { format!("[{i}]") } else { String::new() };
                     let items: Vec<String> = t.items().iter().map(|(name, v)| format!("{v} {name}")).collect();
                     return Err(
@@ -731,13 +693,8 @@ impl Instance {
                     );
                 }
             }
-            k += n;
         }
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let x = &values[k..k + n];
-            k += n;
+        for (r, x) in each(self.params.capacity, vrs, values) {
             match r {
                 vr::MODE => {
                     self.params.mode = if x[0] == Mode::Service as i64 { Mode::Service } else { Mode::Embedded }
@@ -752,11 +709,7 @@ impl Instance {
     /// fmi3GetInt64 (enumerations).
     pub fn get_i64(&self, vrs: &[u32], values: &mut [i64]) -> Result<(), Refused> {
         self.check("fmi3GetInt64", "Int64", vrs, values.len(), false)?;
-        let mut k = 0;
-        for &r in vrs {
-            let n = variables::variable(r).expect("checked").len(self.params.capacity);
-            let out = &mut values[k..k + n];
-            k += n;
+        for (r, out) in each_mut(self.params.capacity, vrs, values) {
             match r {
                 vr::MODE => out[0] = self.params.mode as i64,
                 vr::LANE_KIND => get_each(&self.header.lanes, out, |l| i64::from(l.kind)),
@@ -821,6 +774,26 @@ fn fill(out: &mut Outputs, agents: &[AgentState], commands: &[AgentCommand]) {
             _ => out.fallback(i),
         }
     }
+}
+
+/// Each of `vrs` with its values in `values` (the sizes checked before).
+fn each<'a, T>(capacity: usize, vrs: &'a [u32], values: &'a [T]) -> impl Iterator<Item = (u32, &'a [T])> {
+    let mut rest = values;
+    vrs.iter().map(move |&r| {
+        let (x, tail) = rest.split_at(variables::variable(r).expect("checked").len(capacity));
+        rest = tail;
+        (r, x)
+    })
+}
+
+/// [`each`] for an importer's array to write into.
+fn each_mut<'a, T>(capacity: usize, vrs: &'a [u32], values: &'a mut [T]) -> impl Iterator<Item = (u32, &'a mut [T])> {
+    let mut rest = values;
+    vrs.iter().map(move |&r| {
+        let (x, tail) = std::mem::take(&mut rest).split_at_mut(variables::variable(r).expect("checked").len(capacity));
+        rest = tail;
+        (r, x)
+    })
 }
 
 fn set_lanes<T: Copy>(lanes: &mut [Lane; MAX_LANES], x: &[T], f: impl Fn(&mut Lane, T)) {
