@@ -486,24 +486,7 @@ fn fmpy_master_in_both_modes_matches_the_rust_host_client() {
             assert_eq!(f64s(&e["probabilities"][p]), f64s(&s["probabilities"][p]), "step {k}");
         }
         assert_eq!(f64s(&e["acceleration"]), f64s(&s["acceleration"]), "step {k}");
-        let agents: Vec<AgentState> = e["agents"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|a| AgentState {
-                id: a["id"].as_u64().unwrap(),
-                lane: a["lane"].as_i64().unwrap() as i32,
-                flags: a["flags"].as_u64().unwrap() as u32,
-                profile: a["profile"].as_u64().unwrap() as u32,
-                s_m: a["s"].as_f64().unwrap(),
-                d_m: a["d"].as_f64().unwrap(),
-                v_mps: a["v"].as_f64().unwrap(),
-                a_mps2: a["a"].as_f64().unwrap(),
-                length_m: a["length"].as_f64().unwrap(),
-                width_m: a["width"].as_f64().unwrap(),
-                reserved: 0,
-            })
-            .collect();
+        let agents = common::agents_from_json(&e["agents"]);
         let header = SnapshotHeader {
             lane_count: 2,
             sequence: k as u64,

@@ -184,6 +184,28 @@ impl HostClient {
         agents: &[AgentState],
         deadline: Instant,
     ) -> Result<Response, StepError> {
+        self.send_and_wait(header, agents, deadline, self.session)
+    }
+
+    /// [`HostClient::step`] on behalf of another host (a gateway's): the
+    /// snapshot keeps the `session` of `header`, and the response is the
+    /// one to that session and sequence.
+    pub fn forward(
+        &mut self,
+        header: &SnapshotHeader,
+        agents: &[AgentState],
+        deadline: Instant,
+    ) -> Result<Response, StepError> {
+        self.send_and_wait(header, agents, deadline, header.session)
+    }
+
+    fn send_and_wait(
+        &mut self,
+        header: &SnapshotHeader,
+        agents: &[AgentState],
+        deadline: Instant,
+        session: u64,
+    ) -> Result<Response, StepError> {
         // Drop what earlier, timed-out steps left behind.
         while let Ok(Some(_)) = self.subscriber.receive() {}
         self.waiter.drain();
@@ -198,7 +220,7 @@ impl HostClient {
         let h = sample.user_header_mut();
         *h = *header;
         h.protocol_version = PROTOCOL_VERSION;
-        h.session = self.session;
+        h.session = session;
         let sequence = header.sequence;
         sample
             .write_from_slice(agents)
@@ -206,17 +228,17 @@ impl HostClient {
             .map_err(|e| StepError::Transport(TransportError::new("sending a snapshot", e)))?;
         let _ = self.notifier.notify();
 
-        self.await_response(sequence, deadline)
+        self.await_response(session, sequence, deadline)
     }
 
-    fn await_response(&mut self, sequence: u64, deadline: Instant) -> Result<Response, StepError> {
+    fn await_response(&mut self, session: u64, sequence: u64, deadline: Instant) -> Result<Response, StepError> {
         self.waiter.active();
         loop {
             loop {
                 match self.subscriber.receive() {
                     Ok(Some(sample)) => {
                         let h = sample.user_header();
-                        if h.session == self.session && h.sequence == sequence {
+                        if h.session == session && h.sequence == sequence {
                             return Ok(Response { sample });
                         }
                     }
@@ -240,7 +262,7 @@ impl HostClient {
 /// response is seen soon after it arrives.
 const HYBRID_SLEEP: Duration = Duration::from_micros(50);
 
-fn new_session() -> u64 {
+pub(crate) fn new_session() -> u64 {
     getrandom::u64().unwrap_or_else(|_| {
         let nanos =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);

@@ -8,6 +8,7 @@ mod demo;
 mod eval;
 mod evaluate;
 mod extract;
+mod gateway;
 mod label;
 mod mock_host;
 mod replay;
@@ -58,6 +59,8 @@ enum Command {
     Clean(clean::CleanArgs),
     /// Start a service and a mock host on the default merge scene; write the CSV and a space-time plot.
     Demo(demo::DemoArgs),
+    /// Carry a prefix's snapshots and responses between zenoh and the local service (hosts on other machines).
+    Gateway(gateway::GatewayArgs),
     /// Inspect the model: usmht values, a game's equilibria, one full decision (JSON on stdin).
     #[command(subcommand)]
     Eval(eval::EvalCommand),
@@ -123,6 +126,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(args) => demo::run(args),
         Command::Eval(cmd) => eval::run(cmd),
         Command::Clean(args) => clean::run(args),
+        Command::Gateway(args) => gateway::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Report(args) => report::run(args),
         Command::Serve(args) => serve::run(args),

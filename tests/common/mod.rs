@@ -78,7 +78,7 @@ impl Drop for Served {
 }
 
 /// The Python of the tests' venv, with the wire kit (`ipc/python`, pinned
-/// `iceoryx2`), the SUMO host (`hosts/sumo`, pinned SUMO) and FMPy
+/// `iceoryx2`, and `eclipse-zenoh` for its remote module), the SUMO host (`hosts/sumo`, pinned SUMO) and FMPy
 /// (`host-fmu/requirements.txt`) installed:
 /// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
 /// once under `target/pyvenv` (needs `python3` and PyPI).
@@ -97,18 +97,40 @@ pub fn python() -> &'static std::path::PathBuf {
             assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
         }
         let installed =
-            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, mrldm_sumo, libsumo, fmpy"]).stderr(Stdio::null()));
+            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy"]).stderr(Stdio::null()));
         if !installed {
             assert!(
                 ok(Command::new(&py)
                     .args(["-m", "pip", "install", "-q"])
-                    .arg(root.join("ipc/python"))
+                    .arg(format!("{}[remote]", root.join("ipc/python").display()))
                     .arg(root.join("hosts/sumo"))
                     .arg("-r")
                     .arg(root.join("host-fmu/requirements.txt"))),
-                "pip install ./ipc/python ./hosts/sumo -r host-fmu/requirements.txt (pinned iceoryx2, SUMO and FMPy from PyPI) failed"
+                "pip install ./ipc/python[remote] ./hosts/sumo -r host-fmu/requirements.txt (pinned iceoryx2, zenoh, SUMO and FMPy from PyPI) failed"
             );
         }
         py
     })
+}
+
+/// Agents as the Python test scripts write them (`id, lane, flags, profile,
+/// s, d, v, a, length, width`).
+pub fn agents_from_json(v: &serde_json::Value) -> Vec<mrldm_ipc::AgentState> {
+    v.as_array()
+        .expect("an array of agents")
+        .iter()
+        .map(|a| mrldm_ipc::AgentState {
+            id: a["id"].as_u64().unwrap(),
+            lane: a["lane"].as_i64().unwrap() as i32,
+            flags: a["flags"].as_u64().unwrap() as u32,
+            profile: a["profile"].as_u64().unwrap() as u32,
+            s_m: a["s"].as_f64().unwrap(),
+            d_m: a["d"].as_f64().unwrap(),
+            v_mps: a["v"].as_f64().unwrap(),
+            a_mps2: a["a"].as_f64().unwrap(),
+            length_m: a["length"].as_f64().unwrap(),
+            width_m: a["width"].as_f64().unwrap(),
+            reserved: 0,
+        })
+        .collect()
 }

@@ -31,8 +31,8 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use mrldm_ipc::{
-    AgentFlags, AgentState, AgentStatus, ClientOptions, Decision, HostClient, SnapshotHeader, SnapshotStatus,
-    StepError, WaitMode,
+    AgentFlags, AgentState, AgentStatus, Answer, ClientOptions, Decision, HostClient, SnapshotHeader, SnapshotStatus,
+    StepError, Transport, WaitMode,
 };
 
 use faults::{Expected, Fault};
@@ -67,6 +67,10 @@ pub struct MockHostOptions {
     pub profiles: u32,
     /// How long to wait for the service at start.
     pub connect_timeout: Duration,
+    /// Reach the service over zenoh, through `mrldm gateway`, at these
+    /// endpoints instead of over shared memory (empty: shared memory; needs
+    /// the `zenoh` feature).
+    pub zenoh_connect: Vec<String>,
 }
 
 impl Default for MockHostOptions {
@@ -85,6 +89,7 @@ impl Default for MockHostOptions {
             wait_mode: WaitMode::Spin,
             profiles: 5,
             connect_timeout: Duration::from_secs(10),
+            zenoh_connect: Vec::new(),
         }
     }
 }
@@ -279,7 +284,7 @@ fn inject(
 
 /// Runs the mock host against a service. `progress` is called every 100
 /// steps with the summary so far.
-pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Result<Summary, HostError> {
+pub fn run(options: &MockHostOptions, progress: impl FnMut(&Summary)) -> Result<Summary, HostError> {
     if !(options.dt_s > 0.0 && options.dt_s <= 1.0) {
         return Err(HostError::Options { field: "dt_s", value: options.dt_s.to_string(), rule: "in (0, 1] s" });
     }
@@ -293,11 +298,37 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
         profiles: options.profiles,
         ..Default::default()
     };
-    let mut traffic = Traffic::new(layout, traffic_config);
-    let client_options =
-        ClientOptions { max_agents: options.agents + 1, wait: options.wait_mode, ..ClientOptions::default() };
-    let mut client = HostClient::connect(&options.prefix, client_options)?;
+    let traffic = Traffic::new(layout, traffic_config);
+    if options.zenoh_connect.is_empty() {
+        let client_options =
+            ClientOptions { max_agents: options.agents + 1, wait: options.wait_mode, ..ClientOptions::default() };
+        let mut client = HostClient::connect(&options.prefix, client_options)?;
+        return drive(&mut client, options, layout, traffic, progress);
+    }
+    #[cfg(feature = "zenoh")]
+    {
+        let config = mrldm_ipc::remote::config(&[], &options.zenoh_connect).map_err(mrldm_ipc::IpcError::from)?;
+        let mut client = mrldm_ipc::RemoteClient::connect(&options.prefix, config)?;
+        drive(&mut client, options, layout, traffic, progress)
+    }
+    #[cfg(not(feature = "zenoh"))]
+    Err(HostError::Options {
+        field: "zenoh_connect",
+        value: options.zenoh_connect.join(","),
+        rule: "needs mrldm-mock-host's `zenoh` feature",
+    })
+}
+
+/// The run itself, over either transport.
+fn drive<C: Transport>(
+    client: &mut C,
+    options: &MockHostOptions,
+    layout: RoadLayout,
+    mut traffic: Traffic,
+    mut progress: impl FnMut(&Summary),
+) -> Result<Summary, HostError> {
     client.wait_for_service(options.connect_timeout).map_err(|_| HostError::NoService(options.prefix.clone()))?;
+    let session = client.session();
 
     let mut csv = options.csv.as_deref().map(trajectory::TrajectoryWriter::create).transpose()?;
 
@@ -351,19 +382,19 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
         };
         last = (header.sequence.max(last.0), header.time_s.max(last.1));
 
-        let sent = Instant::now();
-        let result = client.step(&header, &agents, sent + options.deadline);
-        let elapsed = sent.elapsed();
         summary.steps += 1;
         summary.agents_max = summary.agents_max.max(traffic.vehicles.len());
-        match result {
+        let sent = Instant::now();
+        // The response may borrow the client: it is used up inside this match.
+        let failed = match client.step(&header, &agents, sent + options.deadline) {
             Ok(response) => {
+                let elapsed = sent.elapsed();
                 let _ = round_trip.record(elapsed.as_nanos().max(1) as u64);
                 let h = *response.header();
                 let _ = compute.record(h.compute_ns.max(1));
                 capacity = Some(h.capacity);
                 summary.responses += 1;
-                if h.sequence != header.sequence || h.session != client.session() {
+                if h.sequence != header.sequence || h.session != session {
                     summary.mismatched_responses += 1;
                 }
                 let cmds = response.agents();
@@ -389,8 +420,13 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
                     }
                 }
                 traffic.advance(t, options.dt_s, Some(cmds));
+                None
             }
-            Err(StepError::Timeout) => {
+            Err(e) => Some(e),
+        };
+        match failed {
+            None => {}
+            Some(StepError::Timeout) => {
                 summary.timeouts += 1;
                 // Off the deadline: find out whether the service died.
                 if last_check.is_none_or(|c: Instant| c.elapsed() >= SERVICE_CHECK_INTERVAL) {
@@ -399,11 +435,11 @@ pub fn run(options: &MockHostOptions, mut progress: impl FnMut(&Summary)) -> Res
                 }
                 traffic.advance(t, options.dt_s, None);
             }
-            Err(StepError::ServiceGone) => {
+            Some(StepError::ServiceGone) => {
                 summary.service_gone += 1;
                 traffic.advance(t, options.dt_s, None);
             }
-            Err(e) => return Err(HostError::Step(e)),
+            Some(e) => return Err(HostError::Step(e)),
         }
         summary.mergers = traffic.mergers_spawned;
         summary.merged = traffic.merged;

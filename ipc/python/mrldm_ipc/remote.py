@@ -1,0 +1,127 @@
+"""A host on another machine: the wire contract over zenoh, through
+``mrldm gateway`` on the service's machine (the pinned ``eclipse-zenoh``,
+the same version as the gateway's).
+
+Same bytes as shared memory: a snapshot is the ``SnapshotHeader`` followed
+by the ``AgentState`` array, a response the ``ResponseHeader`` followed by
+the ``AgentCommand`` array, on the keys ``mrldm/<prefix>/snapshot`` and
+``mrldm/<prefix>/response``; the gateway holds the liveliness token
+``mrldm/<prefix>/gateway``.
+
+    with RemoteHost("mrldm", connect=["tcp/192.168.1.20:7447"]) as host:
+        host.wait_for_gateway(10.0)
+        header, commands = host.step(header, agents, deadline_s=0.005)
+"""
+
+import ctypes
+import os
+import time
+
+import zenoh
+
+from . import PROTOCOL_VERSION, AgentCommand, AgentState, ResponseHeader, SnapshotHeader, Timeout
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+LEASE_MS = 1000
+
+
+def keys(prefix: str):
+    """(snapshot, response, gateway liveliness) key expressions of ``prefix``."""
+    return (f"mrldm/{prefix}/snapshot", f"mrldm/{prefix}/response", f"mrldm/{prefix}/gateway")
+
+
+def config(listen=(), connect=()):
+    """The zenoh configuration mrldm uses by default (as ``mrldm_ipc::remote::config``):
+    peer mode, no multicast scouting, a 1 s lease, zenoh's shared memory off, connect retried in
+    the background."""
+    c = zenoh.Config()
+    as_list = lambda xs: "[" + ",".join(f'"{x}"' for x in xs) + "]"
+    for key, value in [
+        ("mode", '"peer"'),
+        ("scouting/multicast/enabled", "false"),
+        ("transport/link/tx/lease", str(LEASE_MS)),
+        ("transport/link/tx/keep_alive", "4"),
+        # zenoh's own shared-memory transport: off (the host is remote; with
+        # it on, the eclipse-zenoh wheel leaves a file in /dev/shm behind).
+        ("transport/shared_memory/enabled", "false"),
+        ("listen/endpoints", as_list(listen)),
+        ("connect/endpoints", as_list(connect)),
+        ("connect/timeout_ms", "-1"),
+        ("connect/exit_on_failure", "false"),
+        ("connect/retry", "{period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2}"),
+    ]:
+        c.insert_json5(key, value)
+    return c
+
+
+class RemoteHost:
+    """``Host``'s contract over zenoh: ``step`` returns (ResponseHeader,
+    [AgentCommand]) or raises ``Timeout`` at the deadline; stale and foreign
+    responses are dropped by session and sequence."""
+
+    def __init__(self, prefix: str, connect=(DEFAULT_ENDPOINT,), config_file=None):
+        snapshot_key, response_key, gateway_key = keys(prefix)
+        conf = zenoh.Config.from_file(config_file) if config_file else config(connect=connect)
+        self.zenoh = zenoh.open(conf)
+        self.publisher = self.zenoh.declare_publisher(
+            snapshot_key, congestion_control=zenoh.CongestionControl.DROP, express=True
+        )
+        self.subscriber = self.zenoh.declare_subscriber(response_key, zenoh.handlers.FifoChannel(64))
+        self._alive = False
+
+        def on_liveliness(sample):
+            self._alive = sample.kind == zenoh.SampleKind.PUT
+
+        self.liveliness = self.zenoh.liveliness().declare_subscriber(gateway_key, on_liveliness, history=True)
+        self.session = int.from_bytes(os.urandom(8), "little")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if getattr(self, "zenoh", None) is not None:
+            self.zenoh.close()
+            self.zenoh = None
+
+    def gateway_connected(self) -> bool:
+        """True while the gateway's liveliness token is seen (a dead gateway
+        disappears after the 1 s lease)."""
+        return self._alive
+
+    def wait_for_gateway(self, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while not self._alive and time.monotonic() < end:
+            time.sleep(0.005)
+        return self._alive
+
+    def step(self, header: SnapshotHeader, agents, deadline_s: float):
+        """Sends a snapshot; returns (ResponseHeader, [AgentCommand]) or raises
+        ``Timeout`` (also at once when no gateway is connected)."""
+        while self.subscriber.try_recv() is not None:
+            pass  # stale responses of earlier, timed-out steps
+        if not self._alive:
+            raise Timeout()
+        header.protocol_version = PROTOCOL_VERSION
+        header.session = self.session
+        payload = bytes(header) + b"".join(bytes(a) for a in agents) if not isinstance(agents, ctypes.Array) \
+            else bytes(header) + bytes(agents)
+        self.publisher.put(payload)
+        end = time.monotonic() + deadline_s
+        hsize, csize = ctypes.sizeof(ResponseHeader), ctypes.sizeof(AgentCommand)
+        while True:
+            sample = self.subscriber.try_recv()
+            if sample is not None:
+                data = sample.payload.to_bytes()
+                if len(data) >= hsize and (len(data) - hsize) % csize == 0:
+                    h = ResponseHeader.from_buffer_copy(data[:hsize])
+                    if h.session == self.session and h.sequence == header.sequence:
+                        n = min(h.agent_count, (len(data) - hsize) // csize)
+                        cmds = [AgentCommand.from_buffer_copy(data, hsize + i * csize) for i in range(n)]
+                        return h, cmds
+                continue
+            if time.monotonic() >= end:
+                raise Timeout()
+            time.sleep(0)
