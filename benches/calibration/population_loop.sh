@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The population closed loop (docs/DATA.md, "Populations"): calibrate a
 # population on SUMO merges, drive the same scenarios with it through the
-# SUMO host, label the simulated lags the same way, and compare label shares.
+# SUMO host, label the simulated lags the same way, and compare label shares
+# and the time-gap change (a picture of both: OUT_DIR/population_loop.png).
 #
 #   benches/calibration/population_loop.sh DATA_DIR OUT_DIR
 #
@@ -43,3 +44,6 @@ PY
 for f in data_same sim_all; do
   "$mrldm" label "$out/$f.csv" --out "$out/${f}_labels.csv" | sed "s/^/$f: /"
 done
+# The picture: shares side by side and the time-gap-change histograms.
+"$py" "$(dirname "$0")/loop_plot.py" "$out/data_same.csv" "$out/data_same_labels.csv" \
+  "$out/sim_all.csv" "$out/sim_all_labels.csv" "$out/population_loop.png"
