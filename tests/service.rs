@@ -233,17 +233,20 @@ fn a_killed_service_times_out_at_the_deadline_and_a_restarted_one_serves() {
     client.wait_for_service(Duration::from_secs(20)).unwrap();
     let deadline = Duration::from_millis(50);
     let mut seq = 0;
-    let mut step = |client: &mut HostClient| {
+    let mut step_within = |client: &mut HostClient, deadline: Duration| {
         seq += 1;
         let (h, a) = road_snapshot(seq);
         let start = Instant::now();
         let r = client.step(&h, &a, start + deadline).map(|r| (r.header().sequence, r.agents().len()));
         (r, start.elapsed(), seq)
     };
+    // The service answers (a generous deadline: the other tests of this file
+    // load the two cores meanwhile; what is under test is the kill below).
     for _ in 0..5 {
-        let (r, _, s) = step(&mut client);
+        let (r, _, s) = step_within(&mut client, Duration::from_secs(2));
         assert_eq!(r.unwrap(), (s, 2));
     }
+    let mut step = |client: &mut HostClient| step_within(client, deadline);
 
     rig.signal(serve, "-KILL");
     rig.wait(serve, Duration::from_secs(5));
@@ -261,7 +264,7 @@ fn a_killed_service_times_out_at_the_deadline_and_a_restarted_one_serves() {
 
     let again = rig.serve(&[]);
     client.wait_for_service(Duration::from_secs(20)).unwrap();
-    let (r, _, s) = step(&mut client);
+    let (r, _, s) = step_within(&mut client, Duration::from_secs(2));
     assert_eq!(r.unwrap(), (s, 2), "the restarted service answers");
     drop(client);
     rig.signal(again, "-TERM");
