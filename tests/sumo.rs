@@ -159,24 +159,33 @@ fn libsumo_and_traci_give_the_same_run() {
 
 #[test]
 fn without_an_answer_sumo_drives_and_the_host_counts_it() {
-    // A deadline no service can meet: every step times out, nothing is
+    // A service that is there but answers nothing (frozen with SIGSTOP after
+    // it came up): every step times out at its deadline, nothing is
     // commanded, SUMO drives everyone, and the run stays safe.
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp2", dir.path(), "30");
-    let prefix = format!("mrldmtest_sumo_late_{}", std::process::id());
+    let mut service = common::Served::start("sumo_late");
+    let mut probe = mrldm_ipc::HostClient::connect(&service.prefix, Default::default()).unwrap();
+    probe.wait_for_service(std::time::Duration::from_secs(20)).expect("the service comes up");
+    drop(probe);
+    service.freeze();
     let out = dir.path().join("run");
     let started = std::time::Instant::now();
-    let s = run_summary(&cfg, &out, &["--steps", "200", "--deadline-ms", "0.001", "--prefix", &prefix]);
+    let s = run_summary(&cfg, &out, &["--steps", "200", "--deadline-ms", "2", "--prefix", &service.prefix]);
+    let wall = started.elapsed();
+    service.stop();
     let n = |k: &str| s[k].as_u64().unwrap();
-    // A very fast answer can still beat the host's first look; nearly every
-    // step times out, and only answered agents are ever commanded.
-    assert!(n("timeouts") * 10 >= n("steps") * 9, "{s}");
-    let answered = n("controlled_agent_steps") - n("unanswered_agent_steps");
-    assert!(n("unanswered_agent_steps") > 0 && n("commands_applied") <= answered, "{s}");
-    assert!(answered * 5 <= n("controlled_agent_steps"), "{s}");
+    assert_eq!(n("timeouts"), n("steps"), "{s}");
+    assert!(n("controlled_agent_steps") > 0, "the ramp had vehicles to command: {s}");
+    assert_eq!(n("unanswered_agent_steps"), n("controlled_agent_steps"), "{s}");
+    assert_eq!(n("commands_applied"), 0, "{s}");
     assert_eq!((n("collisions"), n("teleports")), (0, 0), "{s}");
-    assert!(started.elapsed() < std::time::Duration::from_secs(60));
-    assert_eq!(shm_files(&prefix), Vec::<String>::new());
+    // 200 steps of a 2 ms deadline, and SUMO's own time: the host never
+    // waited much past its deadline.
+    assert!(wall < std::time::Duration::from_secs(60), "{wall:?}");
+    let step_ms = &s["step_ms"]["service"];
+    assert!(step_ms["p99"].as_f64().unwrap() < 20.0, "{s}");
+    assert_eq!(shm_files(&service.prefix), Vec::<String>::new());
 }
 
 #[test]

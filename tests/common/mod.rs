@@ -51,8 +51,22 @@ impl Served {
         }
     }
 
-    /// Stops the service with SIGTERM; returns how it exited.
+    /// Freezes the service with SIGSTOP: its ports stay open, it answers
+    /// nothing until [`Served::thaw`] (or [`Served::stop`], which thaws first).
+    pub fn freeze(&self) {
+        let ok = Command::new("kill").args(["-STOP", &self.pid().to_string()]).status().is_ok_and(|s| s.success());
+        assert!(ok, "SIGSTOP to the service");
+    }
+
+    /// Lets a frozen service go on (SIGCONT).
+    pub fn thaw(&self) {
+        let _ = Command::new("kill").args(["-CONT", &self.pid().to_string()]).status();
+    }
+
+    /// Stops the service with SIGTERM (after a SIGCONT, in case it is
+    /// frozen); returns how it exited.
     pub fn stop(&mut self) -> ExitStatus {
+        self.thaw();
         let mut child = self.child.take().expect("stopped once");
         let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
         let status = child.wait().expect("the service is our child");
