@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::{data, labels};
 use mrldm::model::LagAction;
 
@@ -42,7 +41,7 @@ pub fn run(args: LabelArgs) -> Result<()> {
     let (mut labelled, mut dropped) = (0usize, 0usize);
     let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
     let decisions = args.decisions.as_deref().map(|p| read_decisions(p).map(|m| (p, m))).transpose()?;
-    let mut agreement = Agreement::default();
+    let mut agreement = labels::Agreement::default();
     for it in &data.interactions {
         let Some(ls) = labels::label(it) else {
             dropped += 1;
@@ -74,49 +73,4 @@ pub fn run(args: LabelArgs) -> Result<()> {
     }
     text += &format!("wrote {}\n", args.out.display());
     super::emit(&text)
-}
-
-/// The labels against the decisions that generated the data.
-#[derive(Default)]
-struct Agreement {
-    /// (decision, label) -> samples.
-    cells: BTreeMap<(&'static str, &'static str), usize>,
-    /// Samples with a decision, and those whose label is the one it should leave.
-    decided: usize,
-    agree: usize,
-}
-
-impl Agreement {
-    fn add(&mut self, decision: Option<LagAction>, label: Label) {
-        *self.cells.entry((decision.map_or("none", |d| d.name()), label.name())).or_default() += 1;
-        if let Some(d) = decision {
-            self.decided += 1;
-            self.agree += usize::from(Label::of_decision(d) == label);
-        }
-    }
-
-    /// Samples per cell, and the share of decided samples whose label is
-    /// their decision's.
-    fn table(&self) -> String {
-        let labels = [Label::DoNothing, Label::YieldBehind, Label::GapClosing].map(Label::name);
-        let mut rows: Vec<&str> = self.cells.keys().map(|(d, _)| *d).collect();
-        rows.dedup();
-        let mut t = format!("labels against the generating decisions (samples):\n  {:<12}", "decision");
-        for l in labels {
-            t += &format!(" {l:>12}");
-        }
-        t += "\n";
-        for d in rows {
-            t += &format!("  {d:<12}");
-            for l in labels {
-                t += &format!(" {:>12}", self.cells.get(&(d, l)).copied().unwrap_or(0));
-            }
-            t += "\n";
-        }
-        let share = if self.decided > 0 { 100.0 * self.agree as f64 / self.decided as f64 } else { 0.0 };
-        t + &format!(
-            "  {share:.1} % of {} decided samples carry their decision's label (yield ahead and block: gap_closing)\n",
-            self.decided
-        )
-    }
 }

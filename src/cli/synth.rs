@@ -6,6 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use mrldm::calibrate::{data, synth};
+use mrldm::dynamics::Closing;
 use mrldm::profile::Profile;
 
 #[derive(Debug, Args)]
@@ -35,6 +36,17 @@ pub struct SynthArgs {
     /// compare with the labels (`mrldm label --decisions`).
     #[arg(long)]
     decisions: Option<PathBuf>,
+    /// How the lags execute yield ahead and block: `equilibrium` (the
+    /// paper's, and every profile's default) or `target`, which closes the
+    /// gap visibly (docs/MODEL.md, "Executing the four decisions"); overrides
+    /// the profiles' own setting.
+    #[arg(long)]
+    closing: Option<String>,
+    /// How the starts are drawn: `figure4` (default) or `ramp`, where the
+    /// merger is slower than the lag and the leader near its speed
+    /// (docs/DATA.md, "Synthetic data").
+    #[arg(long, default_value = "figure4")]
+    scenes: String,
 }
 
 pub fn run(args: SynthArgs) -> Result<()> {
@@ -53,7 +65,21 @@ pub fn run(args: SynthArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?,
     };
-    let generated = synth::population_with_decisions(&profiles, args.interactions, args.seed, args.noise)?;
+    let mut profiles: Vec<Profile> = profiles;
+    if let Some(name) = &args.closing {
+        let closing = match name.as_str() {
+            "equilibrium" => Closing::Equilibrium,
+            "target" => Closing::Target,
+            other => bail!("--closing {other}: must be equilibrium or target"),
+        };
+        profiles.iter_mut().for_each(|p| p.execution.closing = closing);
+    }
+    let scenes = match args.scenes.as_str() {
+        "figure4" => synth::Scenes::Figure4,
+        "ramp" => synth::Scenes::Ramp,
+        other => bail!("--scenes {other}: must be figure4 or ramp"),
+    };
+    let generated = synth::population_in(scenes, &profiles, args.interactions, args.seed, args.noise)?;
     super::output_dir(&args.out)?;
     if let Some(path) = &args.decisions {
         super::output_dir(path)?;

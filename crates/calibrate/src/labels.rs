@@ -2,6 +2,8 @@
 //! the lag's time gap to its leader, smoothed with a 2-second
 //! Savitzky-Golay filter, cut into epochs by its rate and total change.
 
+use std::collections::BTreeMap;
+
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
@@ -34,6 +36,9 @@ pub enum Label {
 }
 
 impl Label {
+    /// Every label, in file order.
+    pub const ALL: [Label; 3] = [Label::DoNothing, Label::YieldBehind, Label::GapClosing];
+
     /// The name in label files.
     pub fn name(self) -> &'static str {
         match self {
@@ -45,7 +50,7 @@ impl Label {
 
     /// Parses a name of [`Label::name`].
     pub fn parse(s: &str) -> Option<Label> {
-        [Label::DoNothing, Label::YieldBehind, Label::GapClosing].into_iter().find(|l| l.name() == s)
+        Label::ALL.into_iter().find(|l| l.name() == s)
     }
 
     /// The label a lag's decision should leave in its trajectory: yield ahead
@@ -173,6 +178,70 @@ pub fn label(interaction: &Interaction) -> Option<Vec<Label>> {
         start = end + 1;
     }
     Some(labels)
+}
+
+/// The labels of synthetic data against the decisions that generated it:
+/// how much of each decision the labels can see.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Agreement {
+    /// (decision, label) -> samples; `None`: before the lag's first decision.
+    cells: BTreeMap<(Option<LagAction>, Label), usize>,
+}
+
+impl Agreement {
+    /// Counts one sample.
+    pub fn add(&mut self, decision: Option<LagAction>, label: Label) {
+        *self.cells.entry((decision, label)).or_default() += 1;
+    }
+
+    /// Samples of `decision` labelled `label`.
+    pub fn count(&self, decision: Option<LagAction>, label: Label) -> usize {
+        self.cells.get(&(decision, label)).copied().unwrap_or(0)
+    }
+
+    /// Samples of `decision`, and those of them labelled as the decision
+    /// should leave ([`Label::of_decision`]).
+    pub fn of(&self, decision: LagAction) -> (usize, usize) {
+        let all = Label::ALL.iter().map(|l| self.count(Some(decision), *l)).sum();
+        (all, self.count(Some(decision), Label::of_decision(decision)))
+    }
+
+    /// The share of `decision`'s samples that carry its label, `None`
+    /// without samples.
+    pub fn share(&self, decision: LagAction) -> Option<f64> {
+        let (all, agree) = self.of(decision);
+        (all > 0).then(|| agree as f64 / all as f64)
+    }
+
+    /// All decided samples, and those that carry their decision's label.
+    pub fn total(&self) -> (usize, usize) {
+        LagAction::ALL.iter().map(|d| self.of(*d)).fold((0, 0), |(a, b), (c, d)| (a + c, b + d))
+    }
+
+    /// Samples per cell, each decision's share, and the overall share.
+    pub fn table(&self) -> String {
+        let mut t = format!("labels against the generating decisions (samples):\n  {:<12}", "decision");
+        for l in Label::ALL {
+            t += &format!(" {:>12}", l.name());
+        }
+        t += "   its label\n";
+        for d in LagAction::ALL {
+            let (all, agree) = self.of(d);
+            if all == 0 {
+                continue;
+            }
+            t += &format!("  {:<12}", d.name());
+            for l in Label::ALL {
+                t += &format!(" {:>12}", self.count(Some(d), l));
+            }
+            t += &format!(" {:>10.1} %\n", 100.0 * agree as f64 / all as f64);
+        }
+        let (all, agree) = self.total();
+        let share = if all > 0 { 100.0 * agree as f64 / all as f64 } else { 0.0 };
+        t + &format!(
+            "  {share:.1} % of {all} decided samples carry their decision's label (yield ahead and block: gap_closing)\n"
+        )
+    }
 }
 
 #[cfg(test)]

@@ -29,8 +29,33 @@ pub fn population(profiles: &[Profile], n: usize, seed: u64, noise: f64) -> Resu
 /// (`None` before its first decision): what the labels try to recover.
 pub type Decided = (Interaction, Vec<Option<LagAction>>);
 
+/// How the starts of the synthetic scenes are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Scenes {
+    /// Lag 20-28 m/s, merger 10 m behind to 60 m ahead at 16-26 m/s, leader
+    /// 30-90 m ahead of the merger at 22-28 m/s.
+    #[default]
+    Figure4,
+    /// As `Figure4`, but the merger 0-6 m/s slower than the lag (still
+    /// accelerating on its ramp) and the leader within 2 m/s of the lag's
+    /// speed, so that the lag's time gap to its leader moves with what the
+    /// lag does, not with speeds drawn apart.
+    Ramp,
+}
+
 /// As [`population`], each interaction with its decisions.
 pub fn population_with_decisions(
+    profiles: &[Profile],
+    n: usize,
+    seed: u64,
+    noise: f64,
+) -> Result<Vec<Decided>, SceneError> {
+    population_in(Scenes::Figure4, profiles, n, seed, noise)
+}
+
+/// As [`population_with_decisions`], in the given scenes.
+pub fn population_in(
+    scenes: Scenes,
     profiles: &[Profile],
     n: usize,
     seed: u64,
@@ -47,8 +72,12 @@ pub fn population_with_decisions(
         let v_lag = rng.random_range(20.0..28.0);
         let merger_s = rng.random_range(-10.0..60.0);
         scene.lag = Start { s: 0.0, v: v_lag };
-        scene.merger = Start { s: merger_s, v: rng.random_range(16.0..26.0) };
-        scene.leader = Some(Start { s: merger_s + rng.random_range(30.0..90.0), v: rng.random_range(22.0..28.0) });
+        let (merger_v, leader_v) = match scenes {
+            Scenes::Figure4 => (16.0..26.0, 22.0..28.0),
+            Scenes::Ramp => (v_lag - 6.0..v_lag, v_lag - 2.0..v_lag + 2.0),
+        };
+        scene.merger = Start { s: merger_s, v: rng.random_range(merger_v) };
+        scene.leader = Some(Start { s: merger_s + rng.random_range(30.0..90.0), v: rng.random_range(leader_v) });
         scene.gore_s = merger_s.max(0.0) + rng.random_range(20.0..80.0);
         scene.ramp_end_s = scene.gore_s + rng.random_range(150.0..300.0);
         let mut p = *profile;
@@ -77,9 +106,49 @@ pub fn population_with_decisions(
     Ok(out)
 }
 
+/// The labels of `n` interactions of `profile` against their decisions.
+pub fn agreement(
+    scenes: Scenes,
+    profile: &Profile,
+    n: usize,
+    seed: u64,
+) -> Result<crate::labels::Agreement, SceneError> {
+    let mut agreement = crate::labels::Agreement::default();
+    for (it, decisions) in population_in(scenes, std::slice::from_ref(profile), n, seed, 0.0)? {
+        for (d, l) in decisions.iter().zip(crate::labels::label(&it).unwrap_or_default()) {
+            agreement.add(*d, l);
+        }
+    }
+    Ok(agreement)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn with_target_closing_blocking_and_yielding_ahead_show_as_gap_closing() {
+        // The profiles that mostly block, yield ahead, do nothing and yield
+        // behind: most of each decision's samples carry its label
+        // (docs/DATA.md's table).
+        let target = |name| {
+            let mut p = Profile::builtin(name).unwrap();
+            p.execution.closing = mrldm_model::dynamics::Closing::Target;
+            p
+        };
+        let share = |name, d| agreement(Scenes::Ramp, &target(name), 60, 2).unwrap().share(d).unwrap();
+        let block = share("aggressive", LagAction::Block);
+        let ahead = share("cooperative", LagAction::YieldAhead);
+        let nothing = share("passive", LagAction::DoNothing);
+        let behind = share("polite", LagAction::YieldBehind);
+        assert!(block >= 0.6 && ahead >= 0.6 && nothing >= 0.6 && behind >= 0.6, "{block} {ahead} {nothing} {behind}");
+        // The paper's closing in the same scenes, and the target closing in
+        // the Figure 4 scenes: most blocks are not seen.
+        let paper = agreement(Scenes::Ramp, &Profile::builtin("aggressive").unwrap(), 60, 2).unwrap();
+        assert!(paper.share(LagAction::Block).unwrap() < 0.2, "{}", paper.table());
+        let figure4 = agreement(Scenes::Figure4, &target("aggressive"), 60, 2).unwrap();
+        assert!(figure4.share(LagAction::Block).unwrap() < 0.5, "{}", figure4.table());
+    }
 
     #[test]
     fn a_population_alternates_its_profiles_with_the_same_seeds() {

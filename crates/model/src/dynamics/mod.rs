@@ -10,7 +10,7 @@ pub mod lane_change;
 pub mod merger;
 pub mod mr_idm;
 
-pub use execution::{ExecutionParams, ExecutionState, Executor};
+pub use execution::{Closing, ExecutionParams, ExecutionState, Executor};
 pub use idm::{integrate, Idm, IdmParams};
 pub use lane_change::{lateral_progress, Gap, GapAcceptance, GapSeeking};
 pub use merger::{ramp_end_accel, Body, MergerDriver, MergerSituation, Urgency};
