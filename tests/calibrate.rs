@@ -209,6 +209,10 @@ fn rglc_from_the_command_line_calibrate_evaluate_report() {
     assert!(err.contains("profile"), "{err}");
     let err = mrldm(["synth", "--profile", "reckless", "--out", &p("x.csv")]).unwrap_err();
     assert!(err.contains("reckless"), "{err}");
+    let err = mrldm(["synth", "--profile", "polite", "--closing", "fast", "--out", &p("x.csv")]).unwrap_err();
+    assert!(err.contains("--closing fast: must be equilibrium or target"), "{err}");
+    let err = mrldm(["synth", "--profile", "polite", "--scenes", "city", "--out", &p("x.csv")]).unwrap_err();
+    assert!(err.contains("--scenes city: must be figure4 or ramp"), "{err}");
 }
 
 #[test]
@@ -243,6 +247,18 @@ fn label_compares_the_labels_with_the_generating_decisions() {
         .and_then(|x| x.parse().ok())
         .unwrap_or_else(|| panic!("{out}"));
     assert!(share > 50.0, "{out}");
+    // Aggressive lags in ramp scenes with the target closing: their blocks
+    // are seen as gap closing, each decision's row has its share.
+    let (agg, agg_decisions) = (p("aggressive.csv"), p("aggressive-decisions.csv"));
+    let mut synth = vec!["synth", "--profile", "aggressive", "--interactions", "30", "--seed", "2"];
+    synth.extend(["--scenes", "ramp", "--closing", "target", "--out", &agg, "--decisions", &agg_decisions]);
+    mrldm(synth).unwrap();
+    let out =
+        String::from_utf8(mrldm(["label", &agg, "--out", &labels, "--decisions", &agg_decisions]).unwrap()).unwrap();
+    let block = out.lines().find(|l| l.trim_start().starts_with("block")).unwrap_or_else(|| panic!("{out}"));
+    let cells: Vec<&str> = block.split_whitespace().collect();
+    let block_share: f64 = cells[cells.len() - 2].parse().unwrap_or_else(|_| panic!("{block}"));
+    assert!(block_share >= 50.0, "{out}");
     // A decisions file that does not cover the data is an error, not a silent gap.
     std::fs::write(&decisions, "interaction_id,t,decision\nsynth-0,0,block\n").unwrap();
     let err = mrldm(["label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();

@@ -11,13 +11,14 @@ use mrldm_fmu::variables::{vr, Mode, INSTANTIATION_TOKEN};
 use mrldm_ipc::{AgentFlags, AgentState, Lane, SnapshotHeader, MAX_LANES, PROTOCOL_VERSION};
 use mrldm_service::service::{ServiceConfig, Stepper};
 
-/// The cdylib of this package, which cargo builds beside the test binaries.
+/// The cdylib of this package, which cargo builds beside the test binaries
+/// (`target/<profile>/deps`; a `cargo build` also copies it one level up).
 fn shared_object() -> std::path::PathBuf {
     let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
-    let so = dir.join("libmrldm_fmu.so");
-    assert!(so.exists(), "{} not built", so.display());
-    so
+    let deps = exe.parent().unwrap();
+    let candidates = [deps.join("libmrldm_fmu.so"), deps.parent().unwrap().join("libmrldm_fmu.so")];
+    let so = candidates.iter().find(|p| p.exists());
+    so.unwrap_or_else(|| panic!("libmrldm_fmu.so not built: looked at {candidates:?}")).clone()
 }
 
 #[test]
