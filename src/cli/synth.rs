@@ -53,7 +53,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
     if !(args.noise.is_finite() && args.noise >= 0.0) {
         bail!("--noise {}: must be finite and >= 0", args.noise);
     }
-    let profiles = match &args.params {
+    let mut profiles: Vec<Profile> = match &args.params {
         Some(path) => vec![Profile { mrldm: mrldm::calibrate::params::read(path)?.0, ..Profile::default() }],
         None => args
             .profile
@@ -65,7 +65,6 @@ pub fn run(args: SynthArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?,
     };
-    let mut profiles: Vec<Profile> = profiles;
     if let Some(name) = &args.closing {
         let closing = match name.as_str() {
             "equilibrium" => Closing::Equilibrium,
