@@ -1,8 +1,10 @@
 //! Calibration on synthetic data with known parameters.
 
 use mrldm::calibrate::fit::{self, Calibrated};
-use mrldm::calibrate::{labels, objective, synth};
-use mrldm::model::{MergerSpacing, MrLdm};
+use mrldm::calibrate::labels::{self, Label};
+use mrldm::calibrate::{objective, synth};
+use mrldm::dynamics::Closing;
+use mrldm::model::{MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::profile::Profile;
 use mrldm::rglc::RglcParams;
 use mrldm::service::ServiceConfig;
@@ -66,6 +68,25 @@ fn every_search_method_improves_on_its_start_within_bounds_and_is_seeded() {
         fit::Search { starts: 16, seed: 3, max_iters: 20, method: fit::Method::ParticleSwarm, ..Default::default() };
     let f = fit::calibrate(&refs, setup, swarm, &fit::silent()).unwrap();
     assert!(f.score.mae < start_mae - 0.05, "swarm {} vs start {start_mae}", f.score.mae);
+    // Restarted Nelder-Mead goes on from where a run stopped: never worse,
+    // more evaluations, seeded.
+    for loss in [fit::Loss::Mae, fit::Loss::LogLoss] {
+        let once = fit::Search { starts: 1, seed: 8, max_iters: 40, loss, ..Default::default() };
+        let restarted = fit::Search { restarts: 3, ..once };
+        let (a, b) = (
+            fit::calibrate(&refs, setup, once, &fit::silent()).unwrap(),
+            fit::calibrate(&refs, setup, restarted, &fit::silent()).unwrap(),
+        );
+        assert!(
+            loss.of(&b.score) <= loss.of(&a.score),
+            "{loss:?}: {} after restarts, {} before",
+            loss.of(&b.score),
+            loss.of(&a.score)
+        );
+        assert!(b.evaluations > a.evaluations, "{loss:?}");
+        let again = fit::calibrate(&refs, setup, restarted, &fit::silent()).unwrap();
+        assert_eq!(bits(&b.params.values()), bits(&again.params.values()));
+    }
 }
 
 #[test]
@@ -259,6 +280,40 @@ fn label_compares_the_labels_with_the_generating_decisions() {
     let cells: Vec<&str> = block.split_whitespace().collect();
     let block_share: f64 = cells[cells.len() - 2].parse().unwrap_or_else(|_| panic!("{block}"));
     assert!(block_share >= 50.0, "{out}");
+    // A configuration given to --params drives the lag whole: the same
+    // aggressive profile with the target closing, from a file, is the same data.
+    let config = p("aggressive.toml");
+    let text = "[[profile]]\nname = \"x\"\nbase = \"aggressive\"\n[profile.execution]\nclosing = \"target\"\n";
+    std::fs::write(&config, text).unwrap();
+    let from_file = p("from-file.csv");
+    let args = ["synth", "--params", &config, "--interactions", "30", "--seed", "2", "--scenes", "ramp"];
+    mrldm(args.iter().copied().chain(["--out", from_file.as_str()])).unwrap();
+    assert!(std::fs::read(&from_file).unwrap() == std::fs::read(&agg).unwrap(), "--params dropped part of the profile");
+    // With --from-decisions every label is its sample's decision's.
+    let decided = p("decided.csv");
+    let out = mrldm(["label", &agg, "--out", &decided, "--decisions", &agg_decisions, "--from-decisions"]).unwrap();
+    assert!(String::from_utf8(out).unwrap().contains("--from-decisions"));
+    let rows = |path: &str| -> Vec<Vec<String>> {
+        let text = std::fs::read_to_string(path).unwrap();
+        text.lines().skip(1).map(|l| l.split(',').map(str::to_string).collect()).collect()
+    };
+    let by_sample: std::collections::HashMap<(String, String), String> =
+        rows(&agg_decisions).into_iter().map(|r| ((r[0].clone(), r[1].clone()), r[2].clone())).collect();
+    let (labelled, rule) = (rows(&decided), rows(&labels));
+    assert_eq!(labelled.len(), rule.len(), "the same samples as the rule's");
+    let mut closing = 0;
+    for r in &labelled {
+        let want = match by_sample[&(r[0].clone(), r[1].clone())].as_str() {
+            "yield_behind" => "yield_behind",
+            "yield_ahead" | "block" => "gap_closing",
+            _ => "do_nothing",
+        };
+        assert_eq!(r[2], want, "{r:?}");
+        closing += usize::from(want == "gap_closing");
+    }
+    assert!(closing > 0);
+    let err = mrldm(["label", &agg, "--out", &decided, "--from-decisions"]).unwrap_err();
+    assert!(err.contains("--decisions"), "{err}");
     // A decisions file that does not cover the data is an error, not a silent gap.
     std::fs::write(&decisions, "interaction_id,t,decision\nsynth-0,0,block\n").unwrap();
     let err = mrldm(["label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();
@@ -304,6 +359,28 @@ fn baselines_folds_and_annealing_from_the_command_line_are_seeded() {
     assert_eq!(stages.iter().map(|s| s["beta"].as_f64().unwrap()).collect::<Vec<_>>(), [1.0, 0.02]);
     assert_eq!(stages[1]["mae"], a["mae"], "the result is the last stage's");
     assert!(mrldm(["calibrate", "--global", "--anneal", "0", &data, "--out", &p("c.toml")]).is_err());
+}
+
+#[test]
+fn the_log_loss_search_is_seeded_and_lowers_the_log_loss() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("mix.csv");
+    synth_mix(&data, &["polite", "passive"], 24, 4);
+    let run = |loss: &str, out: &str| -> serde_json::Value {
+        let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "40", "--loss", loss];
+        serde_json::from_slice(&mrldm(args.iter().copied().chain([data.as_str(), "--out", out])).unwrap()).unwrap()
+    };
+    let (a, b, mae) = (run("log-loss", &p("a.toml")), run("log-loss", &p("b.toml")), run("mae", &p("m.toml")));
+    assert_eq!((a["loss"].as_str(), mae["loss"].as_str()), (Some("log_loss"), Some("mae")));
+    assert_eq!(a["params"], b["params"], "seeded");
+    let ll = |v: &serde_json::Value| v["log_loss"].as_f64().unwrap();
+    assert!(ll(&a) < ll(&mae), "searching the log-loss: {}, searching the MAE: {}", ll(&a), ll(&mae));
+    // The JSON's log-loss is what evaluate gives the written parameters.
+    let eval: serde_json::Value =
+        serde_json::from_slice(&mrldm(["evaluate", "--params", &p("a.toml"), &data]).unwrap()).unwrap();
+    assert!((ll(&eval) - ll(&a)).abs() < 1e-9, "{} vs {}", ll(&eval), ll(&a));
+    assert!((eval["mae"].as_f64().unwrap() - a["mae"].as_f64().unwrap()).abs() < 1e-9);
 }
 
 #[test]
@@ -394,23 +471,113 @@ fn on_a_synthetic_mixed_population_the_population_reproduces_the_label_shares() 
 }
 
 #[test]
-fn the_ramp_yield_extension_calibrates_and_loads_in_the_service() {
+fn on_a_synthetic_mixed_population_the_leader_rate_fit_beats_the_prior_held_out() {
+    // Polite, passive and aggressive lags in ramp scenes with the target
+    // closing, labelled by the paper's rule: one global set of the paper's
+    // payoffs stays on the prior here (docs/DATA.md), the leader-rate
+    // extension does not (measured: 0.2037 held out over 3 folds, the
+    // prior 0.3354).
+    let mut truth: Vec<Profile> = ["polite", "passive", "aggressive"].map(|n| Profile::builtin(n).unwrap()).to_vec();
+    for t in &mut truth {
+        t.execution.closing = Closing::Target;
+    }
+    let data = synth::population_in(synth::Scenes::Ramp, &truth, 90, 21, 0.05).unwrap();
+    let labelled: Vec<_> = data.iter().filter_map(|(i, _)| labels::label(i).map(|l| (i, l))).collect();
+    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+    let search = fit::Search { starts: 2, seed: 1, max_iters: 120, ..Default::default() };
+    let cv = fit::cross_validate(&refs, fit::MrLdmLeaderRate::new(setup), search, 3, 1, &fit::silent()).unwrap();
+    println!("held out {} against the prior's {}", cv.mae, cv.prior_mae);
+    assert!(cv.mae < cv.prior_mae - 0.1, "held out {} against the prior's {}", cv.mae, cv.prior_mae);
+}
+
+#[test]
+fn both_extensions_calibrate_and_load_in_the_service() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
     synth_mix(&data, &["polite", "passive"], 12, 8);
-    let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--extension", "ramp-yield"];
-    let out = mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("ry.toml")])).unwrap();
-    let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
-    assert_eq!(v["parameters"], 10);
-    let r = v["params"]["ramp_yield"].as_f64().unwrap();
-    assert!((0.0..=3.0).contains(&r), "{v}");
-    let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("ry.toml")).unwrap()).unwrap();
-    assert_eq!(config.profiles[0].1.mrldm.ramp_yield, r);
-    let err =
-        mrldm(["calibrate", "--global", "--extension", "ramp-yield", "--model", "rglc", &data, "--out", &p("x.toml")])
-            .unwrap_err();
-    assert!(err.contains("ramp-yield"), "{err}");
+    for (extension, field) in [("ramp-yield", "ramp_yield"), ("leader-rate", "leader_rate")] {
+        let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--extension", extension];
+        let out = mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("ext.toml")])).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
+        assert_eq!(v["parameters"], 10);
+        let r = v["params"][field].as_f64().unwrap();
+        assert!((0.0..=3.0).contains(&r), "{v}");
+        let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("ext.toml")).unwrap()).unwrap();
+        let params = config.profiles[0].1.mrldm;
+        assert_eq!(if field == "ramp_yield" { params.ramp_yield } else { params.leader_rate }, r);
+        let rglc = ["calibrate", "--global", "--extension", extension, "--model", "rglc", &data, "--out", &p("x.toml")];
+        let err = mrldm(rglc).unwrap_err();
+        assert!(err.contains("--extension is for MR-LDM"), "{err}");
+    }
+}
+
+/// Synthetic data labelled with the decisions that generated it (what
+/// `mrldm label --from-decisions` writes), from a set no built-in profile
+/// uses, in ramp scenes with the target closing and noise.
+fn decision_labelled(
+    truth: MrLdmParams,
+    n: usize,
+    seed: u64,
+) -> Vec<(mrldm::calibrate::data::Interaction, Vec<Label>)> {
+    let mut profile = Profile { mrldm: truth, ..Profile::default() };
+    profile.execution.closing = Closing::Target;
+    synth::population_in(synth::Scenes::Ramp, &[profile], n, seed, 0.05)
+        .unwrap()
+        .into_iter()
+        .filter(|(it, _)| labels::label(it).is_some())
+        .map(|(it, d)| (it, d.iter().map(|d| d.map_or(Label::DoNothing, Label::of_decision)).collect()))
+        .collect()
+}
+
+#[test]
+fn the_log_loss_gives_back_what_the_decisions_identify() {
+    let set = |p: [f64; 9], window_s: f64| MrLdmParams {
+        phi1: p[0],
+        phi2: p[1],
+        phi3: p[2],
+        phi4: p[3],
+        phi5: p[4],
+        phi6: p[5],
+        phi7: p[6],
+        phi8: p[7],
+        tau: p[8],
+        window_s,
+        ..MrLdmParams::default()
+    };
+    // The two sets of docs/DATA.md, "Recovering a generating set", 100
+    // interactions each: A with the default 2-s decision window (every
+    // decision but block common), B deciding every step (mostly do nothing
+    // and yield ahead); for each, the parameters its decisions pin down
+    // and the tolerance.
+    let a = set([1.6, 1.25, 2.5, 2.0, 2.5, 0.15, 1.8, 2.0, 1.5], 2.0);
+    let b = set([2.2, 1.6, 2.0, 2.5, 1.8, 0.35, 2.4, 1.5, 1.2], 0.0);
+    let cases: [(MrLdmParams, &[(usize, f64)]); 2] =
+        [(a, &[(0, 0.3), (1, 0.2), (5, 0.1), (6, 0.5)]), (b, &[(1, 0.2), (2, 0.15), (5, 0.1), (8, 0.2)])];
+    for (truth, identified) in cases {
+        let data = decision_labelled(truth, 100, 300);
+        let refs: Vec<_> = data.iter().map(|(i, l)| (i, l.as_slice())).collect();
+        let truth_score = objective::score(&MrLdm::new(truth).unwrap(), &SPACING, &refs);
+        let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+        let search = fit::Search { loss: fit::Loss::LogLoss, ..Default::default() };
+        let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
+        // The search reaches the generating set's likelihood, and its MAE
+        // is within 0.02 of the generating set's.
+        let (got, want) = (f.score.log_loss, truth_score.log_loss);
+        assert!(got <= want + 0.005, "log-loss {got} against the generating set's {want}");
+        assert!(f.score.mae <= truth_score.mae + 0.02, "MAE {} against {}", f.score.mae, truth_score.mae);
+        let (got, want) = (f.params.values(), fit::MrLdmSetup { params: truth, spacing: SPACING }.values());
+        for &(i, tol) in identified {
+            let name = fit::NAMES[i];
+            assert!(
+                (got[i] - want[i]).abs() <= tol,
+                "{name} = {}, generated with {} (tolerance {tol})",
+                got[i],
+                want[i]
+            );
+        }
+    }
 }
 
 #[test]

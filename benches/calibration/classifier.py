@@ -8,10 +8,12 @@ Makes its own venv (target/clfvenv, scikit-learn 1.5.2 from PyPI) on first
 use. Features per labelled observation: the lag's time headway to the
 merger and to its leader (gap over the lag's speed, floored at 1 m/s),
 the lateral offset, the merger's remaining ramp in seconds, and both
-speeds. Prints JSON: the classifier's held-out error rate and MAE (1 minus
+speeds; then the same six and a seventh, the lag's rate to its leader
+(`(v_Lead - v_Lag) / max(v_Lag, 0.5)`, what the leader-rate extension
+sees). Prints JSON: each classifier's held-out error rate and MAE (1 minus
 its probability of the true label), the label prior and frequencies on the
-same observations, and the majority label per bin of the merger headway
-and the remaining ramp.
+same observations, the majority label per bin of the merger headway and
+the remaining ramp, and the label shares per bin of the leader rate.
 """
 
 import os
@@ -57,7 +59,8 @@ def load(data_path, labels_path):
             gap_l = (float(r["leader_s"]) - float(r["leader_len"]) - float(r["lag_s"])) if r["leader_s"] else 200.0
             ramp = (float(r["ramp_end_s"]) - float(r["merger_s"])) / max(float(r["merger_v"]), 1.0)
             dy = abs(float(r["merger_d"]) - float(r["lag_d"]))
-            x.append([gap_m / v, gap_l / v, dy, ramp, float(r["lag_v"]), float(r["merger_v"])])
+            rate = (float(r["leader_v"]) - float(r["lag_v"])) / max(float(r["lag_v"]), 0.5) if r["leader_s"] else 0.0
+            x.append([gap_m / v, gap_l / v, dy, ramp, float(r["lag_v"]), float(r["merger_v"]), rate])
             y.append(LABELS.index(lab))
             groups.append(r["interaction_id"])
     return np.array(x), np.array(y), np.array(groups)
@@ -75,14 +78,29 @@ def main():
     shares = np.bincount(y, minlength=3) / n
     prior = 1.0 - shares.max()
     freq = float(sum(shares[k] * (1 - shares[k]) for k in range(3)))
-    wrong, mae = 0, 0.0
-    for train, test in GroupKFold(n_splits=a.folds).split(x, y, groups):
-        clf = HistGradientBoostingClassifier(random_state=a.seed, max_iter=200)
-        clf.fit(x[train], y[train])
-        proba = np.zeros((len(test), 3))
-        proba[:, clf.classes_] = clf.predict_proba(x[test])
-        wrong += int((proba.argmax(axis=1) != y[test]).sum())
-        mae += float((1.0 - proba[np.arange(len(test)), y[test]]).sum())
+
+    def held_out(features):
+        wrong, mae = 0, 0.0
+        for train, test in GroupKFold(n_splits=a.folds).split(features, y, groups):
+            clf = HistGradientBoostingClassifier(random_state=a.seed, max_iter=200)
+            clf.fit(features[train], y[train])
+            proba = np.zeros((len(test), 3))
+            proba[:, clf.classes_] = clf.predict_proba(features[test])
+            wrong += int((proba.argmax(axis=1) != y[test]).sum())
+            mae += float((1.0 - proba[np.arange(len(test)), y[test]]).sum())
+        return {"model": "HistGradientBoostingClassifier", "folds": a.folds, "features": features.shape[1],
+                "held_out_error_rate": wrong / n, "held_out_mae": mae / n}
+
+    six, seven = held_out(x[:, :6]), held_out(x)
+    # The label shares per bin of the leader rate, and the error of the
+    # majority label per bin.
+    eb = [-np.inf, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, np.inf]
+    by_rate = defaultdict(Counter)
+    for xi, yi in zip(x, y):
+        by_rate[int(np.searchsorted(eb, xi[6], side="right")) - 1][LABELS[yi]] += 1
+    rate_table = [{"leader_rate": [eb[k], eb[k + 1]], "observations": sum(c.values()),
+                   "shares": {l: c[l] / sum(c.values()) for l in LABELS}} for k, c in sorted(by_rate.items())]
+    rate_majority_error = sum(sum(c.values()) - c.most_common(1)[0][1] for c in by_rate.values()) / n
     # The majority label per bin of merger headway (s) and remaining ramp (s).
     hb = [-np.inf, -1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, np.inf]
     rb = [-np.inf, 2.0, 4.0, 8.0, 16.0, np.inf]
@@ -104,8 +122,10 @@ def main():
         "shares": dict(zip(LABELS, shares.tolist())),
         "label_prior_mae": prior,
         "label_frequencies_mae": freq,
-        "classifier": {"model": "HistGradientBoostingClassifier", "folds": a.folds,
-                       "held_out_error_rate": wrong / n, "held_out_mae": mae / n},
+        "classifier": six,
+        "classifier_with_leader_rate": seven,
+        "leader_rate_bins": rate_table,
+        "leader_rate_bins_majority_error": rate_majority_error,
         "observations_in_bins_with_another_majority": not_dn / n,
         "bins": table,
     }, indent=1, default=float))

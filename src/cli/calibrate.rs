@@ -53,6 +53,16 @@ pub struct CalibrateArgs {
     /// (docs/DATA.md, "Search methods").
     #[arg(long, value_enum, default_value = "nelder-mead")]
     method: SearchMethod,
+    /// What the search minimises: the paper's MAE, or the labels' negative
+    /// log-likelihood, a proper scoring rule (docs/DATA.md, "Recovering a
+    /// generating set"). The results are reported with the MAE either way.
+    #[arg(long, value_enum, default_value = "mae")]
+    loss: SearchLoss,
+    /// Nelder-Mead: when a start's run ends, run again from its best point,
+    /// at most this many times, while that still lowers the cost (each
+    /// restart has --max-iters of its own).
+    #[arg(long, default_value_t = 0)]
+    restarts: u32,
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
@@ -99,6 +109,9 @@ enum Extension {
     None,
     /// A yield-behind term that grows as the merger runs out of ramp.
     RampYield,
+    /// Yield-behind and yield-ahead terms that grow with the rate at which
+    /// the lag falls back from or closes up to its leader.
+    LeaderRate,
 }
 
 /// The search of `args`, with `--fix` applied for model `C`.
@@ -109,6 +122,11 @@ fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
         max_iters: args.max_iters,
         design: args.design.into(),
         method: args.method.into(),
+        loss: match args.loss {
+            SearchLoss::Mae => fit::Loss::Mae,
+            SearchLoss::LogLoss => fit::Loss::LogLoss,
+        },
+        restarts: args.restarts,
         ..fit::Search::default()
     };
     for f in &args.fix {
@@ -117,6 +135,15 @@ fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
         search.fix::<C>(name.trim(), value).map_err(anyhow::Error::msg)?;
     }
     Ok(search)
+}
+
+/// `--loss`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SearchLoss {
+    /// The paper's mean of `1 - q_label`.
+    Mae,
+    /// The labels' mean negative log-likelihood.
+    LogLoss,
 }
 
 /// `--method`.
@@ -193,17 +220,15 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
         if args.model != ModelKind::Mrldm || args.extension != Extension::None {
             bail!("--calibrate-beta is for the paper's MR-LDM (no --model rglc, no --extension)");
         }
-        let search = search_for::<fit::MrLdmWithBeta>(&args)?;
-        let base = fit::MrLdmWithBeta::new(mrldm);
-        return global(&args, &refs, started, |s: &fit::MrLdmWithBeta| profile_toml(&s.setup), 1, plain(base, search));
+        return extended::<fit::Beta>(&args, &refs, started, mrldm);
     }
-    if args.extension == Extension::RampYield {
-        if args.model != ModelKind::Mrldm || !betas.is_empty() {
-            bail!("--extension ramp-yield is for MR-LDM's plain global calibration (no --anneal, no --model rglc)");
-        }
-        let search = search_for::<fit::MrLdmRampYield>(&args)?;
-        let base = fit::MrLdmRampYield::new(mrldm);
-        return global(&args, &refs, started, |s: &fit::MrLdmRampYield| profile_toml(&s.setup), 1, plain(base, search));
+    if args.extension != Extension::None && (args.model != ModelKind::Mrldm || !betas.is_empty()) {
+        bail!("--extension is for MR-LDM's plain global calibration (no --anneal, no --model rglc)");
+    }
+    match args.extension {
+        Extension::None => {}
+        Extension::RampYield => return extended::<fit::RampYield>(&args, &refs, started, mrldm),
+        Extension::LeaderRate => return extended::<fit::LeaderRate>(&args, &refs, started, mrldm),
     }
     match (args.model, args.per_lag) {
         (ModelKind::Mrldm, false) if !betas.is_empty() => {
@@ -283,6 +308,18 @@ fn plain<C: Calibrated>(
     move |data, sink| fit::calibrate(data, base, search, sink).map(|f| (f, Vec::new()))
 }
 
+/// A global calibration of MR-LDM with the extra parameter `E` too.
+fn extended<E: fit::ExtraParam + std::fmt::Debug + PartialEq>(
+    args: &CalibrateArgs,
+    refs: &[(&Interaction, &[Label])],
+    started: Instant,
+    mrldm: fit::MrLdmSetup,
+) -> Result<()> {
+    let search = search_for::<fit::MrLdmWith<E>>(args)?;
+    let base = fit::MrLdmWith::<E>::new(mrldm);
+    global(args, refs, started, |s: &fit::MrLdmWith<E>| profile_toml(&s.setup), 1, plain(base, search))
+}
+
 fn global<C: Calibrated>(
     args: &CalibrateArgs,
     refs: &[(&Interaction, &[Label])],
@@ -326,6 +363,8 @@ fn global<C: Calibrated>(
         parameters: C::NAMES.len(),
         evaluations: f.evaluations,
         method: search.method,
+        loss: search.loss,
+        log_loss: Some(score.log_loss),
         time_s,
         us_per_decision: Some(decision_time_us(&f.params, refs, score.observations)?),
         params: C::NAMES.iter().map(|n| n.to_string()).zip(f.params.values()).collect(),

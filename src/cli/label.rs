@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use mrldm::calibrate::{data, labels};
+use mrldm::calibrate::data;
+use mrldm::calibrate::labels::{self, Label};
 use mrldm::model::LagAction;
 
 #[derive(Debug, Args)]
@@ -23,6 +24,13 @@ pub struct LabelArgs {
     /// print how the labels agree with them.
     #[arg(long)]
     decisions: Option<PathBuf>,
+    /// Write each sample's decision as its label (yield ahead and block as
+    /// gap_closing, no decision yet as do_nothing) instead of the paper's
+    /// rule: the labels a perfect observer would give synthetic data, to
+    /// tell what the rule hides from what the calibration cannot find.
+    /// Needs `--decisions`; the same interactions are kept as by the rule.
+    #[arg(long, requires = "decisions")]
+    from_decisions: bool,
 }
 
 /// Reads `interaction_id,t,decision` (empty: no decision yet).
@@ -48,15 +56,19 @@ pub fn run(args: LabelArgs) -> Result<()> {
             continue;
         };
         labelled += 1;
-        for (s, l) in it.samples.iter().zip(ls) {
-            *counts.entry(l.name()).or_default() += 1;
-            w.write_record([it.id.as_str(), &s.t.to_string(), l.name()])?;
+        for (s, rule) in it.samples.iter().zip(ls) {
+            let mut l = rule;
             if let Some((path, map)) = &decisions {
-                let d = map.get(&(it.id.clone(), s.t.to_bits())).with_context(|| {
+                let d = *map.get(&(it.id.clone(), s.t.to_bits())).with_context(|| {
                     format!("{}: no decision for interaction {} at t = {}", path.display(), it.id, s.t)
                 })?;
-                agreement.add(*d, l);
+                agreement.add(d, rule);
+                if args.from_decisions {
+                    l = d.map_or(Label::DoNothing, Label::of_decision);
+                }
             }
+            *counts.entry(l.name()).or_default() += 1;
+            w.write_record([it.id.as_str(), &s.t.to_string(), l.name()])?;
         }
     }
     w.flush()?;
@@ -65,6 +77,9 @@ pub fn run(args: LabelArgs) -> Result<()> {
         labels::MIN_DURATION_S,
         data.skipped_rows
     );
+    if args.from_decisions {
+        text += "labels: the generating decisions (--from-decisions), not the paper's rule\n";
+    }
     for (name, n) in counts {
         text += &format!("  {name}: {n} samples\n");
     }

@@ -11,7 +11,9 @@ use mrldm::profile::Profile;
 
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// The generating parameters (as `mrldm evaluate --params` reads them).
+    /// The generating driver: a TOML table of MR-LDM parameters, or a
+    /// service configuration whose first `[[profile]]` is used whole (its
+    /// base, MR-IDM and execution too).
     #[arg(long, required_unless_present = "profile", conflicts_with = "profile")]
     params: Option<PathBuf>,
     /// Built-in driver profiles instead of --params, repeatable: interaction
@@ -54,7 +56,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         bail!("--noise {}: must be finite and >= 0", args.noise);
     }
     let mut profiles: Vec<Profile> = match &args.params {
-        Some(path) => vec![Profile { mrldm: mrldm::calibrate::params::read(path)?.0, ..Profile::default() }],
+        Some(path) => vec![mrldm::calibrate::params::read_profile(path)?],
         None => args
             .profile
             .iter()

@@ -175,6 +175,23 @@ impl ExtraParam for RampYield {
     }
 }
 
+/// The leader-rate extension's weight (docs/MODEL.md section 15).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeaderRate;
+
+impl ExtraParam for LeaderRate {
+    const NAMES: [&'static str; 10] =
+        ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "leader_rate"];
+    const LOWER: f64 = 0.0;
+    const UPPER: f64 = 3.0;
+    fn get(params: &MrLdmParams) -> f64 {
+        params.leader_rate
+    }
+    fn set(params: &mut MrLdmParams, value: f64) {
+        params.leader_rate = value;
+    }
+}
+
 /// Bounded rationality, which the paper holds fixed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Beta;
@@ -193,6 +210,8 @@ impl ExtraParam for Beta {
 
 /// MR-LDM with the ramp-yield extension calibrated too.
 pub type MrLdmRampYield = MrLdmWith<RampYield>;
+/// MR-LDM with the leader-rate extension calibrated too.
+pub type MrLdmLeaderRate = MrLdmWith<LeaderRate>;
 /// MR-LDM with beta calibrated too.
 pub type MrLdmWithBeta = MrLdmWith<Beta>;
 
@@ -288,13 +307,14 @@ struct Objective<'a, C> {
     data: &'a [(&'a Interaction, &'a [Label])],
     base: C,
     space: &'a Space,
+    loss: Loss,
 }
 
 impl<C: Calibrated> CostFunction for Objective<'_, C> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, z: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(self.base.with_values(&self.space.to_full::<C>(z)).score(self.data)?.mae)
+        Ok(self.loss.of(&self.base.with_values(&self.space.to_full::<C>(z)).score(self.data)?))
     }
 }
 
@@ -329,8 +349,8 @@ impl<C: Calibrated> CostFunction for BoundedObjective<'_, C> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        let Objective { data, base, space } = &self.0;
-        Ok(base.with_values(&space.with_free(x)).score(data)?.mae)
+        let Objective { data, base, space, loss } = &self.0;
+        Ok(loss.of(&base.with_values(&space.with_free(x)).score(data)?))
     }
 }
 
@@ -359,6 +379,40 @@ pub struct Search {
     /// Parameters held at a value (by index in [`Calibrated::NAMES`]);
     /// the others are calibrated.
     pub fixed: [Option<f64>; 32],
+    /// What the search minimises; the result is reported with the paper's
+    /// MAE whatever it is.
+    pub loss: Loss,
+    /// Nelder-Mead: when a start's run ends, start again this many times at
+    /// most from a fresh simplex around its best point, as long as
+    /// each restart lowers the cost by more than [`SD_TOLERANCE`] (a
+    /// simplex collapsed in a curved valley stops short of its minimum; a
+    /// new one walks on). Each restart has `max_iters` of its own. 0, the
+    /// default, is one run per start.
+    pub restarts: u32,
+}
+
+/// What a calibration minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    /// The paper's objective, the mean of `1 - q_label` (the default).
+    #[default]
+    Mae,
+    /// The labels' mean negative log-likelihood ([`Score::log_loss`]): a
+    /// proper scoring rule, so on data a parameter set generated it is
+    /// lowest near that set, where the MAE prefers sharper predictions
+    /// than the data's own.
+    LogLoss,
+}
+
+impl Loss {
+    /// This loss of a score.
+    pub fn of(self, score: &Score) -> f64 {
+        match self {
+            Loss::Mae => score.mae,
+            Loss::LogLoss => score.log_loss,
+        }
+    }
 }
 
 impl Default for Search {
@@ -370,6 +424,8 @@ impl Default for Search {
             design: Design::Uniform,
             method: Method::NelderMead,
             fixed: [None; MAX_PARAMS],
+            loss: Loss::Mae,
+            restarts: 0,
         }
     }
 }
@@ -450,7 +506,8 @@ impl Search {
     pub fn iterations(&self) -> u64 {
         match self.method {
             Method::ParticleSwarm => self.max_iters,
-            Method::NelderMead | Method::Lbfgs => self.starts.max(1) as u64 * self.max_iters,
+            Method::Lbfgs => self.starts.max(1) as u64 * self.max_iters,
+            Method::NelderMead => self.starts.max(1) as u64 * self.max_iters * (1 + u64::from(self.restarts)),
         }
     }
 }
@@ -517,12 +574,12 @@ pub fn calibrate<C: Calibrated>(
     search: Search,
     progress: &ProgressSink,
 ) -> Result<Fit<C>, argmin::core::Error> {
-    let Search { starts, seed, max_iters, design, method, fixed } = search;
+    let Search { starts, seed, max_iters, design, method, fixed, loss, restarts } = search;
     let space = Space::new(&base, &fixed);
     let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed));
     let mut points = vec![base.values()];
     points.extend(design_points(design, starts.max(1) - 1, C::LOWER, C::UPPER, &mut rng));
-    let objective = Objective { data, base, space: &space };
+    let objective = Objective { data, base, space: &space, loss };
     let (x, evaluations) = match method {
         Method::ParticleSwarm => particle_swarm(objective, &points, max_iters, &mut rng, progress)?,
         Method::NelderMead | Method::Lbfgs => {
@@ -530,12 +587,15 @@ pub fn calibrate<C: Calibrated>(
                 .par_iter()
                 .map(|x0| {
                     let z0 = space.to_free::<C>(x0);
-                    let run = match method {
-                        Method::Lbfgs => lbfgs(&objective, &z0, max_iters, progress)?,
-                        _ => nelder_mead(&objective, &z0, max_iters, progress)?,
+                    let (run, budget) = match method {
+                        Method::Lbfgs => (lbfgs(&objective, &z0, max_iters, progress)?, max_iters),
+                        _ => (
+                            nelder_mead_restarted(&objective, &z0, max_iters, restarts, progress)?,
+                            max_iters * (1 + u64::from(restarts)),
+                        ),
                     };
                     // A start that converged early hands over the rest of its share.
-                    progress.advance(max_iters.saturating_sub(run.iters));
+                    progress.advance(budget.saturating_sub(run.iters));
                     Ok((run.cost, space.to_full::<C>(&run.z), run.evals))
                 })
                 .collect();
@@ -594,6 +654,32 @@ fn nelder_mead<C: Calibrated>(
         .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)
         .run()?;
     Ok(Run::of(res.state(), z0))
+}
+
+/// [`nelder_mead`] from `z0`, then again from each run's best point, at
+/// most `restarts` times, while a run lowers the cost by more than
+/// [`SD_TOLERANCE`]. Iterations and evaluations are summed over the runs.
+fn nelder_mead_restarted<C: Calibrated>(
+    objective: &Objective<'_, C>,
+    z0: &[f64],
+    max_iters: u64,
+    restarts: u32,
+    progress: &ProgressSink,
+) -> Result<Run, argmin::core::Error> {
+    let mut best = nelder_mead(objective, z0, max_iters, progress)?;
+    for _ in 0..restarts {
+        let next = nelder_mead(objective, &best.z, max_iters, progress)?;
+        let gained = best.cost - next.cost;
+        best = Run {
+            iters: best.iters + next.iters,
+            evals: best.evals + next.evals,
+            ..if gained > 0.0 { next } else { best }
+        };
+        if gained <= SD_TOLERANCE {
+            break;
+        }
+    }
+    Ok(best)
 }
 
 /// L-BFGS (memory 7) from `z0` (unbounded space) on central differences.

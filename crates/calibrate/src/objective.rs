@@ -23,11 +23,34 @@ pub fn label_probability(q: &[f64; 4], label: Label) -> f64 {
     }
 }
 
+/// The likelihood of a label under the model's decision probabilities:
+/// `q_DN`, `q_YB`, or for gap closing `q_YA + q_Bk` (either decision
+/// leaves it), floored at [`LIKELIHOOD_FLOOR`]. Unlike
+/// [`label_probability`] it sums to one over the three labels.
+pub fn label_likelihood(q: &[f64; 4], label: Label) -> f64 {
+    let p = match label {
+        Label::GapClosing => q[LagAction::YieldAhead.index()] + q[LagAction::Block.index()],
+        other => label_probability(q, other),
+    };
+    p.max(LIKELIHOOD_FLOOR)
+}
+
+/// Floor of [`label_likelihood`]: a label the model gives probability 0
+/// (RGLC's do nothing, a QRE far from it) costs `-ln(1e-6)`, about 13.8,
+/// instead of infinity.
+pub const LIKELIHOOD_FLOOR: f64 = 1e-6;
+
 /// MAE over observations, overall and per label.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Score {
     /// Mean of `1 - q_label` over all observations.
     pub mae: f64,
+    /// Mean negative log-likelihood of the labels,
+    /// `-ln label_likelihood(q, label)`: a proper scoring rule, lowest in
+    /// expectation for the probabilities that generated the labels, which
+    /// the MAE is not (it rewards putting all probability on the likelier
+    /// label).
+    pub log_loss: f64,
     /// The same over the yield-behind and gap-closing observations only (the
     /// two behaviours RGLC has), as the first MAE of the paper's Table II.
     pub mae_without_do_nothing: f64,
@@ -147,6 +170,7 @@ fn tally<M: Default, E>(
     mut predict: impl FnMut(&Sample, &mut M) -> Result<[f64; 4], E>,
 ) -> Result<Score, E> {
     let mut sums: BTreeMap<Label, (f64, usize)> = BTreeMap::new();
+    let mut log_loss = 0.0;
     for (it, labels) in labelled {
         let mut memory = M::default();
         for (s, l) in it.samples.iter().zip(labels.iter()) {
@@ -154,6 +178,7 @@ fn tally<M: Default, E>(
             let e = sums.entry(*l).or_default();
             e.0 += 1.0 - label_probability(&q, *l);
             e.1 += 1;
+            log_loss -= label_likelihood(&q, *l).ln();
         }
     }
     let mean = |(total, n): (f64, usize)| if n > 0 { total / n as f64 } else { 0.0 };
@@ -167,6 +192,7 @@ fn tally<M: Default, E>(
         beats_prior: mean(all) < baselines.prior_mae - 1e-12,
         baselines,
         mae: mean(all),
+        log_loss: mean((log_loss, all.1)),
         mae_without_do_nothing: mean(sum(Some(Label::DoNothing))),
         observations: all.1,
         per_label: sums
@@ -208,5 +234,15 @@ mod tests {
         assert_eq!(label_probability(&q, Label::GapClosing), 0.6);
         assert_eq!(label_probability(&q, Label::YieldBehind), 0.1);
         assert_eq!(label_probability(&q, Label::DoNothing), 0.1);
+    }
+
+    #[test]
+    fn the_likelihood_sums_yield_ahead_and_block_and_is_floored() {
+        // q in LagAction order: yield behind, yield ahead, block, do nothing.
+        let q = [0.1, 0.2, 0.6, 0.1];
+        assert_eq!(label_likelihood(&q, Label::GapClosing), 0.8);
+        let total: f64 = Label::ALL.iter().map(|l| label_likelihood(&q, *l)).sum();
+        assert!((total - 1.0).abs() < 1e-12);
+        assert_eq!(label_likelihood(&[0.0, 1.0, 0.0, 0.0], Label::DoNothing), LIKELIHOOD_FLOOR);
     }
 }

@@ -6,9 +6,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use mrldm_model::dynamics::IdmParams;
 use mrldm_model::model::{MergerSpacing, ModelError, MrLdm, MrLdmParams};
-use mrldm_model::profile::{ProfileEntry, ProfileSpecError};
+use mrldm_model::profile::{Profile, ProfileEntry, ProfileSpecError};
 
 /// Why a parameter file was refused; each names the file.
 #[derive(Debug, thiserror::Error)]
@@ -65,19 +64,27 @@ struct Profiles {
     profiles: Vec<ProfileEntry>,
 }
 
+/// The whole driver profile in `text`: a configuration's first
+/// `[[profile]]`, resolved (its base, MR-IDM and execution too), or a bare
+/// parameter table on the default profile.
+pub fn parse_profile(text: &str) -> Result<Profile, ParamsFault> {
+    let table: toml::Table = toml::from_str(text)?;
+    let profile = if table.contains_key("profile") {
+        let file: Profiles = toml::from_str(text)?;
+        file.profiles.first().ok_or(ParamsFault::NoProfile)?.resolve()?
+    } else {
+        Profile { mrldm: toml::from_str::<MrLdmParams>(text)?, ..Profile::default() }
+    };
+    MrLdm::new(profile.mrldm)?;
+    Ok(profile)
+}
+
 /// The parameters in `text` and the merger spacing of their car-following
 /// (the IDM defaults for a bare parameter table).
 pub fn parse(text: &str) -> Result<(MrLdmParams, MergerSpacing), ParamsFault> {
-    let table: toml::Table = toml::from_str(text)?;
-    let (params, idm) = if table.contains_key("profile") {
-        let file: Profiles = toml::from_str(text)?;
-        let p = file.profiles.first().ok_or(ParamsFault::NoProfile)?.resolve()?;
-        (p.mrldm, p.mr_idm.idm)
-    } else {
-        (toml::from_str::<MrLdmParams>(text)?, IdmParams::default())
-    };
-    MrLdm::new(params)?;
-    Ok((params, MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s }))
+    let p = parse_profile(text)?;
+    let idm = p.mr_idm.idm;
+    Ok((p.mrldm, MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s }))
 }
 
 /// What [`parse`] refused, before the file is named.
@@ -105,6 +112,16 @@ impl From<toml::de::Error> for ParamsFault {
 
 /// Reads MR-LDM parameters from `path` (either form).
 pub fn read(path: &Path) -> Result<(MrLdmParams, MergerSpacing), ParamsError> {
+    read_with(path, parse)
+}
+
+/// Reads a whole driver profile from `path` (either form; [`parse_profile`]).
+pub fn read_profile(path: &Path) -> Result<Profile, ParamsError> {
+    read_with(path, parse_profile)
+}
+
+/// Reads `path` and parses it with `parse`, the file named in every error.
+fn read_with<T>(path: &Path, parse: fn(&str) -> Result<T, ParamsFault>) -> Result<T, ParamsError> {
     let text = std::fs::read_to_string(path).map_err(|source| ParamsError::Read { path: path.into(), source })?;
     parse(&text).map_err(|fault| {
         let path = path.to_path_buf();
@@ -125,11 +142,21 @@ mod tests {
     fn both_forms_give_the_parameters() {
         let (p, spacing) = parse("phi1 = 1.3\n").unwrap();
         assert_eq!(p.phi1, 1.3);
-        assert_eq!(spacing.s0_m, IdmParams::default().s0_m);
+        assert_eq!(spacing.s0_m, mrldm_model::dynamics::IdmParams::default().s0_m);
         let text = "capacity = 8\n[[profile]]\nname = \"a\"\nbase = \"polite\"\n[profile.mr_idm.idm]\ns0_m = 3.0\n";
         let (p, spacing) = parse(text).unwrap();
         assert_eq!(p.phi1, 1.2);
         assert_eq!(spacing.s0_m, 3.0);
+    }
+
+    #[test]
+    fn a_configuration_gives_its_whole_profile() {
+        let text = "[[profile]]\nname = \"a\"\nbase = \"aggressive\"\n[profile.execution]\nclosing = \"target\"\n";
+        let p = parse_profile(text).unwrap();
+        assert_eq!(p.mrldm, Profile::builtin("aggressive").unwrap().mrldm);
+        assert_eq!(p.execution.closing, mrldm_model::dynamics::Closing::Target);
+        let bare = parse_profile("phi6 = 0.3\n").unwrap();
+        assert_eq!((bare.mrldm.phi6, bare.execution), (0.3, Profile::default().execution));
     }
 
     #[test]

@@ -114,6 +114,14 @@ pub struct GlobalSummary {
     /// The optimiser (summaries from before the field existed: Nelder-Mead).
     #[serde(default)]
     pub method: crate::fit::Method,
+    /// What the search minimised (summaries from before the field existed:
+    /// the MAE).
+    #[serde(default)]
+    pub loss: crate::fit::Loss,
+    /// The labels' mean negative log-likelihood under the calibrated
+    /// parameters (`None` in summaries from before the field existed).
+    #[serde(default)]
+    pub log_loss: Option<f64>,
     /// Wall time of the calibration, s.
     pub time_s: f64,
     /// Time of one decision of one lag, µs.

@@ -63,7 +63,7 @@ pub fn read<T>(
 }
 
 /// Each interaction with its labels: from the label file when one is given
-/// (samples it does not label are left out), else computed by the paper's
+/// (an interaction with a sample the file does not label is left out), else computed by the paper's
 /// rule (`labels::label`). Interactions without labels are left out.
 pub fn labelled<'a>(
     interactions: &'a [Interaction],

@@ -48,6 +48,14 @@ pub struct MrLdmParams {
     /// remaining ramp in seconds (docs/MODEL.md, "Extension: ramp yield").
     /// `0 <= ramp_yield <= 10`.
     pub ramp_yield: f64,
+    /// **Extension, not in the paper** (0, the default, is the paper's
+    /// model): weight of the leader-rate terms. With `r = (v_Lead - v_Lag) /
+    /// v_Lag`, the rate at which the lag's time gap to its leader opens, and
+    /// `x = tanh(r / 0.1)`: `leader_rate * max(x, 0)` is added to the
+    /// yield-behind payoff and `leader_rate * max(-x, 0)` to the yield-ahead
+    /// payoff (docs/MODEL.md, "Extension: leader rate").
+    /// `0 <= leader_rate <= 10`.
+    pub leader_rate: f64,
 }
 
 impl Default for MrLdmParams {
@@ -67,6 +75,7 @@ impl Default for MrLdmParams {
             sigma_s: 0.0,
             composition: Composition::default(),
             ramp_yield: 0.0,
+            leader_rate: 0.0,
         }
     }
 }
@@ -95,13 +104,14 @@ impl MrLdmParams {
                 return Err(ModelError::param(name, value, "must be finite and > 1 (usmht curvature c)"));
             }
         }
-        let checks: [(&'static str, f64, bool, &'static str); 6] = [
+        let checks: [(&'static str, f64, bool, &'static str); 7] = [
             ("phi6", self.phi6, self.phi6.abs() <= MAX_PHI6, "must be finite, |phi6| <= 1000"),
             ("tau", self.tau, (0.0..=MAX_TAU_S).contains(&self.tau), "must be in [0, 60] s"),
             ("beta", self.beta, (BETA_RANGE.0..=BETA_RANGE.1).contains(&self.beta), "must be in [1e-6, 1e6]"),
             ("window_s", self.window_s, (0.0..=MAX_WINDOW_S).contains(&self.window_s), "must be in [0, 3600] s"),
             ("sigma_s", self.sigma_s, (0.0..=MAX_WINDOW_S).contains(&self.sigma_s), "must be in [0, 3600] s"),
             ("ramp_yield", self.ramp_yield, (0.0..=10.0).contains(&self.ramp_yield), "must be in [0, 10]"),
+            ("leader_rate", self.leader_rate, (0.0..=10.0).contains(&self.leader_rate), "must be in [0, 10]"),
         ];
         for (name, value, ok, rule) in checks {
             // A NaN fails every range test above, so `ok` is false for it.

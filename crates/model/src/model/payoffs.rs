@@ -116,12 +116,19 @@ pub struct PayoffTrace {
 /// (docs/DATA.md, "Why the global fit collapses onto the prior").
 pub const RAMP_YIELD_TIME_S: f64 = 2.0;
 
+/// The rate scale of the leader-rate extension, s/s: the opening rate of
+/// the lag's time gap to its leader at which, in SUMO merges, yield behind
+/// and gap closing take the majority from do nothing (docs/DATA.md, "What
+/// the lag's approach to its leader says").
+pub const LEADER_RATE_SCALE: f64 = 0.1;
+
 /// The payoff functions of one parameter set, with every usmht shift solved.
 #[derive(Debug, Clone, Copy)]
 pub struct PayoffModel {
     tau: f64,
     phi6: f64,
     ramp_yield: f64,
+    leader_rate: f64,
     yb: Usmht,
     ya: Usmht,
     lead: Usmht,
@@ -139,6 +146,7 @@ impl PayoffModel {
             tau: params.tau,
             phi6: params.phi6,
             ramp_yield: params.ramp_yield,
+            leader_rate: params.leader_rate,
             yb: Usmht::new(params.phi1, 1.0)?,
             ya: Usmht::new(params.phi2, 1.0)?,
             lead: Usmht::new(params.phi3, 1.0)?,
@@ -180,6 +188,25 @@ impl PayoffModel {
         }
         let t_ramp = dx_ramp_m.max(0.0) / v_merger.max(SPEED_FLOOR_MPS);
         self.ramp_yield * (-t_ramp / RAMP_YIELD_TIME_S).exp()
+    }
+
+    /// The leader-rate extension's terms `(yield behind, yield ahead)`:
+    /// with `r = (v_Lead - v_Lag) / max(v_Lag, SPEED_FLOOR_MPS)`, the rate
+    /// at which the lag's time gap to its leader opens at constant speeds,
+    /// and `x = tanh(r / LEADER_RATE_SCALE)`: `leader_rate * max(x, 0)` for
+    /// yield behind (the lag is falling back) and `leader_rate * max(-x, 0)`
+    /// for yield ahead (it is closing up). Each in `[0, leader_rate]`; both
+    /// 0 without a leader and for the paper's model (`leader_rate = 0`).
+    #[inline]
+    pub fn leader_rate_terms(&self, lag: &Kinematics, leader: Option<&Kinematics>) -> (f64, f64) {
+        match leader {
+            Some(l) if self.leader_rate != 0.0 => {
+                let r = (l.v - lag.v) / lag.v.max(SPEED_FLOOR_MPS);
+                let x = (r / LEADER_RATE_SCALE).tanh();
+                (self.leader_rate * x.max(0.0), self.leader_rate * (-x).max(0.0))
+            }
+            _ => (0.0, 0.0),
+        }
     }
 
     /// `Q*_YA = usmht(Psi_Lag,MA, phi2, 1, -1) - usmht(Psi_Lag,Lead, phi3, 1, 1)`,
@@ -240,9 +267,10 @@ impl PayoffModel {
         let psi_merger_leader = pth_merger_leader.map(psi);
 
         let keep = self.p_keep(psi_merger_leader, psi_merger_lag);
+        let (rate_yb, rate_ya) = self.leader_rate_terms(&lag, leader.as_ref());
         let payoffs = ActionPayoffs {
-            yield_behind: self.q_yield_behind(psi_lag_merger) + self.ramp_yield_term(dx_ramp_m, merger.v),
-            yield_ahead: self.q_yield_ahead(psi_lag_merger, psi_lag_leader),
+            yield_behind: self.q_yield_behind(psi_lag_merger) + self.ramp_yield_term(dx_ramp_m, merger.v) + rate_yb,
+            yield_ahead: self.q_yield_ahead(psi_lag_merger, psi_lag_leader) + rate_ya,
             block: self.q_block(psi_lag_merger),
             do_nothing: self.q_do_nothing(),
             change: self.p_change(keep, merger.v, dx_ramp_m, spacing),
@@ -300,6 +328,35 @@ mod tests {
         assert!(on.ramp_yield_term(1e9, 30.0) >= 0.0);
         assert!(MrLdmParams { ramp_yield: -0.1, ..p }.validate().is_err());
         assert!(MrLdmParams { ramp_yield: f64::NAN, ..p }.validate().is_err());
+    }
+
+    #[test]
+    fn the_leader_rate_extension_is_off_by_default_and_follows_the_approach_rate() {
+        let p = MrLdmParams::default();
+        let off = PayoffModel::new(&p).unwrap();
+        let on = PayoffModel::new(&MrLdmParams { leader_rate: 0.8, ..p }).unwrap();
+        // The leader at 25 m/s; the lag slower (falling back), level, faster (closing up).
+        for (v_lag, yb, ya) in [
+            (20.0, 0.8 * (0.25f64 / 0.1).tanh(), 0.0),
+            (25.0, 0.0, 0.0),
+            (30.0, 0.0, 0.8 * (5.0f64 / 30.0 / 0.1).tanh()),
+        ] {
+            let mut st = state(30.0, Some(80.0));
+            st.lag.v = v_lag;
+            let (a, b) = (off.evaluate(&st, &SPACING).payoffs, on.evaluate(&st, &SPACING).payoffs);
+            assert!((b.yield_behind - a.yield_behind - yb).abs() < 1e-12, "v_lag {v_lag}");
+            assert!((b.yield_ahead - a.yield_ahead - ya).abs() < 1e-12, "v_lag {v_lag}");
+            assert_eq!((a.block, a.do_nothing, a.change, a.keep), (b.block, b.do_nothing, b.change, b.keep));
+        }
+        // Bounded by the weight, 0 without a leader, finite for a standing lag.
+        let lag = Kinematics { s: 0.0, d: 0.0, v: 0.0 };
+        let fast = Kinematics { s: 50.0, d: 0.0, v: 1e9 };
+        let (yb, ya) = on.leader_rate_terms(&lag, Some(&fast));
+        assert!(yb <= 0.8 && yb > 0.79 && ya == 0.0, "{yb} {ya}");
+        assert_eq!(on.leader_rate_terms(&lag, None), (0.0, 0.0));
+        assert_eq!(off.leader_rate_terms(&lag, Some(&fast)), (0.0, 0.0));
+        assert!(MrLdmParams { leader_rate: -0.1, ..p }.validate().is_err());
+        assert!(MrLdmParams { leader_rate: f64::INFINITY, ..p }.validate().is_err());
     }
 
     #[test]

@@ -1,0 +1,87 @@
+"""Does a calibration give back the parameters that generated its data?
+(docs/DATA.md, "Recovering a generating set").
+
+    benches/calibration/recovery.py GEN.toml OUT_DIR [--interactions 400] [--seed 5] [--noise 0.05]
+
+Synthesises interactions of the parameter set GEN.toml in ramp scenes with
+the target closing (`mrldm synth`), labels them twice (the paper's rule,
+and the generating decisions with `mrldm label --from-decisions`), scores
+the generating set on both, calibrates globally on each with the paper's
+MAE and with the log-likelihood (`--loss log-loss`), and profiles the
+log-likelihood along each parameter around the generating set on the
+decision labels (the others held at their generating values): where it
+stays within 0.01 of its minimum, the data do not tell the values apart.
+Prints a JSON summary. Uses `mrldm` from target/release (build it first)
+or $MRLDM; standard library only.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import tomllib
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+MRLDM = os.environ.get("MRLDM", os.path.join(HERE, "..", "..", "target", "release", "mrldm"))
+NAMES = ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau"]
+BOUNDS = {n: (1.01, 6.0) for n in NAMES} | {"phi6": (-0.5, 1.0), "tau": (0.0, 6.0)}
+
+
+def run(*args):
+    return subprocess.run([MRLDM, *args], check=True, capture_output=True, text=True).stdout
+
+
+def evaluate(params, data, labels, out):
+    with open(out, "w") as f:
+        f.write("".join(f"{k} = {v}\n" for k, v in params.items()))
+    return json.loads(run("evaluate", "--params", out, data, "--labels", labels))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("gen")
+    ap.add_argument("out")
+    ap.add_argument("--interactions", type=int, default=400)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--noise", type=float, default=0.05)
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    p = lambda name: os.path.join(a.out, name)  # noqa: E731
+    with open(a.gen, "rb") as f:
+        gen = {k: v for k, v in tomllib.load(f).items() if k in NAMES}
+    run("synth", "--params", a.gen, "--scenes", "ramp", "--closing", "target", "--noise", str(a.noise),
+        "--interactions", str(a.interactions), "--seed", str(a.seed), "--out", p("data.csv"),
+        "--decisions", p("decisions.csv"))
+    run("label", p("data.csv"), "--out", p("rule.csv"), "--decisions", p("decisions.csv"))
+    run("label", p("data.csv"), "--out", p("decided.csv"), "--decisions", p("decisions.csv"), "--from-decisions")
+    summary = {"generating": gen, "interactions": a.interactions, "seed": a.seed, "noise": a.noise}
+    for labels in ["rule", "decided"]:
+        g = evaluate(gen, p("data.csv"), p(f"{labels}.csv"), p("gen-params.toml"))
+        entry = {"observations": g["observations"], "label_shares": g["baselines"]["frequencies"],
+                 "prior_mae": g["baselines"]["prior_mae"],
+                 "generating_set": {"mae": g["mae"], "log_loss": g["log_loss"]}}
+        for loss in ["mae", "log-loss"]:
+            out = p(f"fit-{labels}-{loss}.toml")
+            run("calibrate", p("data.csv"), "--labels", p(f"{labels}.csv"), "--global", "--seed", "1",
+                "--loss", loss, "--out", out)
+            with open(out.replace(".toml", ".json")) as f:
+                c = json.load(f)
+            entry[f"fit_{loss}"] = {"mae": c["mae"], "log_loss": c["log_loss"], "time_s": c["time_s"],
+                                    "params": {n: c["params"][n] for n in NAMES}}
+        summary[labels] = entry
+    # The log-likelihood profile along each parameter on the decision labels.
+    base = summary["decided"]["generating_set"]["log_loss"]
+    profile = {}
+    for n in NAMES:
+        lo, hi = BOUNDS[n]
+        xs = sorted({lo + (hi - lo) * k / 12 for k in range(13)} | {gen[n]})
+        ll = [evaluate(gen | {n: x}, p("data.csv"), p("decided.csv"), p("profile.toml"))["log_loss"] for x in xs]
+        flat = [x for x, v in zip(xs, ll) if v <= min(ll) + 0.01]
+        profile[n] = {"values": xs, "log_loss_minus_generating": [v - base for v in ll],
+                      "within_0.01_of_the_minimum": [min(flat), max(flat)]}
+    summary["profile"] = profile
+    print(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
