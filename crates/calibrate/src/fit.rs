@@ -158,55 +158,41 @@ const fn with_extra(nine: [f64; 9], extra: f64) -> [f64; 10] {
     out
 }
 
-/// The ramp-yield extension's weight (docs/MODEL.md section 14).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RampYield;
+/// An [`ExtraParam`] named `$name`: the `MrLdmParams` field `$field`,
+/// searched within `[$lower, $upper]`.
+macro_rules! extra_param {
+    ($(#[$doc:meta])* $name:ident, $field:ident, $lower:expr, $upper:expr) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        pub struct $name;
 
-impl ExtraParam for RampYield {
-    const NAMES: [&'static str; 10] =
-        ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "ramp_yield"];
-    const LOWER: f64 = 0.0;
-    const UPPER: f64 = 3.0;
-    fn get(params: &MrLdmParams) -> f64 {
-        params.ramp_yield
-    }
-    fn set(params: &mut MrLdmParams, value: f64) {
-        params.ramp_yield = value;
-    }
+        impl ExtraParam for $name {
+            const NAMES: [&'static str; 10] =
+                ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", stringify!($field)];
+            const LOWER: f64 = $lower;
+            const UPPER: f64 = $upper;
+            fn get(params: &MrLdmParams) -> f64 {
+                params.$field
+            }
+            fn set(params: &mut MrLdmParams, value: f64) {
+                params.$field = value;
+            }
+        }
+    };
 }
 
-/// The leader-rate extension's weight (docs/MODEL.md section 15).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LeaderRate;
-
-impl ExtraParam for LeaderRate {
-    const NAMES: [&'static str; 10] =
-        ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "leader_rate"];
-    const LOWER: f64 = 0.0;
-    const UPPER: f64 = 3.0;
-    fn get(params: &MrLdmParams) -> f64 {
-        params.leader_rate
-    }
-    fn set(params: &mut MrLdmParams, value: f64) {
-        params.leader_rate = value;
-    }
-}
-
-/// Bounded rationality, which the paper holds fixed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Beta;
-
-impl ExtraParam for Beta {
-    const NAMES: [&'static str; 10] = ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau", "beta"];
-    const LOWER: f64 = 0.001;
-    const UPPER: f64 = 1.0;
-    fn get(params: &MrLdmParams) -> f64 {
-        params.beta
-    }
-    fn set(params: &mut MrLdmParams, value: f64) {
-        params.beta = value;
-    }
-}
+extra_param!(
+    /// The ramp-yield extension's weight (docs/MODEL.md section 14).
+    RampYield, ramp_yield, 0.0, 3.0
+);
+extra_param!(
+    /// The leader-rate extension's weight (docs/MODEL.md section 15).
+    LeaderRate, leader_rate, 0.0, 3.0
+);
+extra_param!(
+    /// Bounded rationality, which the paper holds fixed.
+    Beta, beta, 0.001, 1.0
+);
 
 /// MR-LDM with the ramp-yield extension calibrated too.
 pub type MrLdmRampYield = MrLdmWith<RampYield>;
