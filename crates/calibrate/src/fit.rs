@@ -1,6 +1,8 @@
 //! The upper level of the bi-level calibration: minimise the paper's
-//! objective `sum(1 - q_a)` within bounds (MR-LDM: phi1..phi8 and tau; the
-//! RGLC baseline: its 26 parameters) with a selectable method ([`Method`]):
+//! objective `sum(1 - q_a)`, or the labels' negative log-likelihood
+//! ([`Loss`]), within bounds (MR-LDM: phi1..phi8 and tau, and optionally
+//! one extra parameter; the RGLC baseline: its 26 parameters) with a
+//! selectable method ([`Method`]):
 //! Nelder-Mead from several seeded starts on a bounded transform (the
 //! default), L-BFGS on central differences from the same starts, or a
 //! particle swarm over the bounds (all argmin's).
@@ -340,8 +342,8 @@ impl<C: Calibrated> CostFunction for BoundedObjective<'_, C> {
     }
 }
 
-/// Nelder-Mead stops when the standard deviation of the simplex's MAEs falls
-/// below this: a tenth of a thousandth of the objective's 0-1 range.
+/// Nelder-Mead stops when the standard deviation of the simplex's costs
+/// falls below this: a tenth of a thousandth of the MAE's 0-1 range.
 pub const SD_TOLERANCE: f64 = 1e-5;
 
 /// Most calibrated parameters a model may have.
