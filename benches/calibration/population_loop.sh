@@ -8,6 +8,8 @@
 #
 # DATA_DIR is the output of hosts/sumo/sumo_data.sh (all.csv, the scenarios,
 # the runs). Needs the venv of docs/SUMO.md and a release build of mrldm.
+# LOSS=log-loss fits each lag by the log-likelihood instead of the MAE
+# (mrldm calibrate --loss).
 set -euo pipefail
 data=$1
 out=$2
@@ -16,7 +18,7 @@ mrldm=${MRLDM_BIN:-target/release/mrldm}
 mkdir -p "$out"
 "$mrldm" label "$data/all.csv" --out "$out/data_labels.csv" >/dev/null
 "$mrldm" calibrate "$data/all.csv" --labels "$out/data_labels.csv" --per-lag --starts 2 --max-iters 100 \
-  --out "$out/lags.csv" >/dev/null
+  --loss "${LOSS:-mae}" --out "$out/lags.csv" >/dev/null
 for net in ramp2 ramp3; do
   for seed in 1 2 3; do
     "$py" -m mrldm_sumo export "$data/$net-1.0/$net.sumocfg" --config "$out/lags.population.toml" \
