@@ -9,8 +9,10 @@ and the generating decisions with `mrldm label --from-decisions`), scores
 the generating set on both, calibrates globally on each with the paper's
 MAE and with the log-likelihood (`--loss log-loss`), and profiles the
 log-likelihood along each parameter around the generating set on the
-decision labels (the others held at their generating values): where it
-stays within 0.01 of its minimum, the data do not tell the values apart.
+decision labels (the others held at their generating values). A
+parameter whose profile rises by more than 0.05 above the generating
+set's log-likelihood on both sides of its value is `identified`, on one
+side `bounded below` or `bounded above`, on neither `not identified`.
 Prints a JSON summary. Uses `mrldm` from target/release (build it first)
 or $MRLDM; standard library only.
 """
@@ -25,6 +27,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 MRLDM = os.environ.get("MRLDM", os.path.join(HERE, "..", "..", "target", "release", "mrldm"))
 NAMES = ["phi1", "phi2", "phi3", "phi4", "phi5", "phi6", "phi7", "phi8", "tau"]
 BOUNDS = {n: (1.01, 6.0) for n in NAMES} | {"phi6": (-0.5, 1.0), "tau": (0.0, 6.0)}
+# How far the log-likelihood must rise above the generating set's for a
+# side of a parameter's profile to count as telling values apart.
+RISE = 0.05
 
 
 def run(*args):
@@ -76,9 +81,12 @@ def main():
         lo, hi = BOUNDS[n]
         xs = sorted({lo + (hi - lo) * k / 12 for k in range(13)} | {gen[n]})
         ll = [evaluate(gen | {n: x}, p("data.csv"), p("decided.csv"), p("profile.toml"))["log_loss"] for x in xs]
-        flat = [x for x, v in zip(xs, ll) if v <= min(ll) + 0.01]
-        profile[n] = {"values": xs, "log_loss_minus_generating": [v - base for v in ll],
-                      "within_0.01_of_the_minimum": [min(flat), max(flat)]}
+        rise = [v - base for v in ll]
+        below = any(r > RISE for x, r in zip(xs, rise) if x < gen[n])
+        above = any(r > RISE for x, r in zip(xs, rise) if x > gen[n])
+        verdict = {(True, True): "identified", (True, False): "bounded below",
+                   (False, True): "bounded above", (False, False): "not identified"}[(below, above)]
+        profile[n] = {"values": xs, "log_loss_minus_generating": rise, "verdict": verdict}
     summary["profile"] = profile
     print(json.dumps(summary, indent=1))
 
