@@ -26,7 +26,7 @@ fn global_calibration_reaches_the_generating_parameters_mae() {
     let start = Profile::default().mrldm;
     let start_mae = objective::score(&MrLdm::new(start).unwrap(), &SPACING, &refs).mae;
     let search = fit::Search { starts: 2, seed: 5, max_iters: 120, ..Default::default() };
-    let setup = fit::MrLdmSetup { params: start, spacing: SPACING };
+    let setup = fit::MrLdmSetup::new(start, SPACING);
     let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
     assert!(f.score.mae <= truth_mae + 0.02, "calibrated {} vs generating {truth_mae}", f.score.mae);
     assert!(f.score.mae < start_mae - 0.1, "calibrated {} barely improves on the start {start_mae}", f.score.mae);
@@ -46,7 +46,7 @@ fn every_search_method_improves_on_its_start_within_bounds_and_is_seeded() {
     let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
     let start = Profile::default().mrldm;
     let start_mae = objective::score(&MrLdm::new(start).unwrap(), &SPACING, &refs).mae;
-    let setup = fit::MrLdmSetup { params: start, spacing: SPACING };
+    let setup = fit::MrLdmSetup::new(start, SPACING);
     for (method, starts) in [(fit::Method::NelderMead, 2), (fit::Method::Lbfgs, 2), (fit::Method::ParticleSwarm, 12)] {
         let mut search = fit::Search { starts, seed: 8, max_iters: 25, method, ..Default::default() };
         search.fix::<fit::MrLdmSetup>("tau", 1.2).unwrap();
@@ -124,7 +124,7 @@ fn per_lag_calibration_separates_two_driver_populations() {
         let data = synth::interactions(&Profile::builtin(name).unwrap(), 25, 50, 0.0).unwrap();
         let labelled: Vec<_> = data.iter().filter_map(|i| labels::label(i).map(|l| (i, l))).collect();
         let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
-        let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+        let setup = fit::MrLdmSetup::new(Profile::default().mrldm, SPACING);
         let search = fit::Search { starts: 1, seed: 3, max_iters: 100, ..Default::default() };
         let fits = fit::calibrate_per_lag(&refs, setup, search, &fit::silent()).unwrap();
         assert_eq!(fits.len(), refs.len());
@@ -451,7 +451,7 @@ fn on_a_synthetic_mixed_population_the_population_reproduces_the_label_shares() 
     let data = synth::population(&truth, 90, 21, 0.05).unwrap();
     let labelled: Vec<_> = data.iter().filter_map(|i| labels::label(i).map(|l| (i, l))).collect();
     let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
-    let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+    let setup = fit::MrLdmSetup::new(Profile::default().mrldm, SPACING);
     // A population from per-lag fits, driven through the same scenes.
     let lags = fit::calibrate_per_lag(
         &refs,
@@ -484,7 +484,7 @@ fn on_a_synthetic_mixed_population_the_leader_rate_fit_beats_the_prior_held_out(
     let data = synth::population_in(synth::Scenes::Ramp, &truth, 90, 21, 0.05).unwrap();
     let labelled: Vec<_> = data.iter().filter_map(|(i, _)| labels::label(i).map(|l| (i, l))).collect();
     let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
-    let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+    let setup = fit::MrLdmSetup::new(Profile::default().mrldm, SPACING);
     let search = fit::Search { starts: 2, seed: 1, max_iters: 120, ..Default::default() };
     let cv = fit::cross_validate(&refs, fit::MrLdmLeaderRate::new(setup), search, 3, 1, &fit::silent()).unwrap();
     println!("held out {} against the prior's {}", cv.mae, cv.prior_mae);
@@ -559,7 +559,7 @@ fn the_log_loss_gives_back_what_the_decisions_identify() {
         let data = decision_labelled(truth, 100, 300);
         let refs: Vec<_> = data.iter().map(|(i, l)| (i, l.as_slice())).collect();
         let truth_score = objective::score(&MrLdm::new(truth).unwrap(), &SPACING, &refs);
-        let setup = fit::MrLdmSetup { params: Profile::default().mrldm, spacing: SPACING };
+        let setup = fit::MrLdmSetup::new(Profile::default().mrldm, SPACING);
         let search = fit::Search { loss: fit::Loss::LogLoss, ..Default::default() };
         let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
         // The search reaches the generating set's likelihood, and its MAE
@@ -567,7 +567,7 @@ fn the_log_loss_gives_back_what_the_decisions_identify() {
         let (got, want) = (f.score.log_loss, truth_score.log_loss);
         assert!(got <= want + 0.005, "log-loss {got} against the generating set's {want}");
         assert!(f.score.mae <= truth_score.mae + 0.02, "MAE {} against {}", f.score.mae, truth_score.mae);
-        let (got, want) = (f.params.values(), fit::MrLdmSetup { params: truth, spacing: SPACING }.values());
+        let (got, want) = (f.params.values(), fit::MrLdmSetup::new(truth, SPACING).values());
         for &(i, tol) in identified {
             let name = fit::NAMES[i];
             assert!(
@@ -627,4 +627,80 @@ fn the_report_draws_a_population() {
     let err =
         mrldm(["report", "--global", &p("g.json"), "--population", &p("plain.toml"), "--out", &p("r2")]).unwrap_err();
     assert!(err.contains("no population"), "{err}");
+}
+
+#[test]
+fn a_label_model_is_measured_from_the_decisions_and_the_log_likelihood_goes_through_it() {
+    use mrldm::calibrate::label_model::LabelModel;
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let (data, decisions, labels, model) = (p("agg.csv"), p("agg.dec.csv"), p("agg.lab.csv"), p("m.toml"));
+    let mut synth = vec!["synth", "--profile", "aggressive", "--interactions", "30", "--seed", "2"];
+    synth.extend(["--scenes", "ramp", "--closing", "target", "--out", &data, "--decisions", &decisions]);
+    mrldm(synth).unwrap();
+    mrldm(["label", &data, "--out", &labels, "--decisions", &decisions, "--label-model", &model]).unwrap();
+    // The file holds each decision's label shares as counted in process.
+    let mut target = Profile::builtin("aggressive").unwrap();
+    target.execution.closing = Closing::Target;
+    let agreement = synth::agreement(synth::Scenes::Ramp, &target, 30, 2).unwrap();
+    let (want, samples) = LabelModel::measured(&agreement);
+    let got = LabelModel::read(std::path::Path::new(&model)).unwrap();
+    assert_eq!(got, want);
+    assert!(!got.is_paper() && samples.iter().any(|n| *n >= 200), "{samples:?}");
+    // A log-likelihood fit through it: seeded, reported with the file, and
+    // its log-loss is the one the model gives the written parameters.
+    let run = |extra: &[&str], out: &str| -> Result<serde_json::Value, String> {
+        let mut args = vec!["calibrate", "--global", "--starts", "2", "--max-iters", "40", "--labels", &labels];
+        args.extend_from_slice(extra);
+        args.extend([data.as_str(), "--out", out]);
+        mrldm(args).map(|o| serde_json::from_slice(&o).unwrap())
+    };
+    let through = ["--loss", "log-loss", "--label-model", model.as_str()];
+    let (a, b) = (run(&through, &p("a.toml")).unwrap(), run(&through, &p("b.toml")).unwrap());
+    assert_eq!(a["params"], b["params"], "seeded");
+    assert_eq!(a["label_model"].as_str(), Some(model.as_str()));
+    let plain = run(&["--loss", "log-loss"], &p("c.toml")).unwrap();
+    assert!(plain.get("label_model").is_none());
+    let (params, spacing) = mrldm::calibrate::params::read(std::path::Path::new(&p("a.toml"))).unwrap();
+    let data_read = mrldm::calibrate::data::read(std::path::Path::new(&data), false).unwrap();
+    let labelled =
+        mrldm::calibrate::samples::labelled(&data_read.interactions, Some(std::path::Path::new(&labels))).unwrap();
+    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let model_ll = objective::score_through(&MrLdm::new(params).unwrap(), &spacing, &refs, &got).log_loss;
+    let paper_ll = objective::score(&MrLdm::new(params).unwrap(), &spacing, &refs).log_loss;
+    let ll = a["log_loss"].as_f64().unwrap();
+    assert!((ll - model_ll).abs() < 1e-9, "{ll} vs {model_ll}");
+    assert!((ll - paper_ll).abs() > 1e-6, "the label model changed nothing");
+    // The paper's MAE scores one label per decision: no label model there.
+    let err = run(&["--label-model", model.as_str()], &p("d.toml")).unwrap_err();
+    assert!(err.contains("--loss log-loss"), "{err}");
+    let err = mrldm(["label", &data, "--out", &labels, "--label-model", &model]).unwrap_err();
+    assert!(err.contains("--decisions"), "{err}");
+}
+
+#[test]
+fn shrinkage_holds_a_fit_of_few_observations_near_its_base() {
+    let data = synth::interactions(&Profile::builtin("polite").unwrap(), 2, 3, 0.05).unwrap();
+    let labelled: Vec<_> = data.iter().filter_map(|it| labels::label(it).map(|l| (it, l))).collect();
+    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let setup = fit::MrLdmSetup::new(Profile::default().mrldm, SPACING);
+    let base = setup.values();
+    let search = fit::Search { starts: 1, seed: 2, max_iters: 80, loss: fit::Loss::LogLoss, ..Default::default() };
+    let distance = |shrink: f64| {
+        let f = fit::calibrate(&refs, setup, fit::Search { shrink, ..search }, &fit::silent()).unwrap();
+        let d: f64 = f.params.values().iter().zip(&base).map(|(a, b)| (a - b).abs()).sum();
+        (d, f.score.log_loss)
+    };
+    let (free, free_ll) = distance(0.0);
+    let (some, some_ll) = distance(30.0);
+    let (held, _) = distance(1e9);
+    assert!(free > 0.1, "the free fit moves: {free}");
+    assert!(some < free, "shrinkage pulls towards the base: {some} vs {free}");
+    assert!(free_ll <= some_ll + 1e-12, "the free fit fits its data at least as well");
+    assert!(held < 1e-3, "a huge weight holds the base: {held}");
+    for bad in ["-1", "nan", "inf"] {
+        let arg = format!("--shrink={bad}");
+        let err = mrldm(["calibrate", "--global", &arg, "never.csv", "--out", "never.toml"]).unwrap_err();
+        assert!(err.contains("--shrink") && err.contains("finite weight"), "{bad}: {err}");
+    }
 }

@@ -137,6 +137,51 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
 }
 
 #[test]
+fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
+    // Two networks: the decisions file covers every sample of the data, the
+    // lags decided, and the label model is measured from them.
+    for (name, end) in [("ramp2", "60"), ("ramp3", "60")] {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = example(name, dir.path(), end);
+        let p = |f: &str| dir.path().join(f).to_str().unwrap().to_string();
+        let prefix = format!("mrldmtest_sumo_dec_{name}_{}", std::process::id());
+        let args = ["export", &cfg, "--steps", "700", "--deadline-ms", "100", "--prefix", &prefix];
+        let out = ok(&mrldm_sumo(
+            &args.iter().copied().chain(["--out", &p("d.csv"), "--decisions", &p("dec.csv")]).collect::<Vec<_>>(),
+        ));
+        let e: serde_json::Value = serde_json::from_str(out.trim().lines().last().unwrap()).unwrap();
+        assert!(e["interactions"].as_u64().unwrap() >= 3, "{name}: {e}");
+        assert_eq!(shm_files(&prefix), Vec::<String>::new(), "{name}: shared memory left behind");
+        let (data, decisions) =
+            (std::fs::read_to_string(p("d.csv")).unwrap(), std::fs::read_to_string(p("dec.csv")).unwrap());
+        assert_eq!(decisions.lines().next(), Some("interaction_id,t,decision"));
+        assert_eq!(data.lines().count(), decisions.lines().count(), "{name}: one decision row per sample");
+        for (d, r) in data.lines().zip(decisions.lines()).skip(1) {
+            let (d, r): (Vec<&str>, Vec<&str>) = (d.split(',').collect(), r.split(',').collect());
+            assert_eq!((d[0], d[1]), (r[0], r[1]), "{name}: the same interaction and time");
+        }
+        let decided = decisions.lines().skip(1).filter(|l| !l.ends_with(',')).count();
+        assert!(decided * 2 > decisions.lines().count(), "{name}: the lags decided ({decided} rows)");
+        let label = Command::new(env!("CARGO_BIN_EXE_mrldm"))
+            .args([
+                "label",
+                &p("d.csv"),
+                "--out",
+                &p("l.csv"),
+                "--decisions",
+                &p("dec.csv"),
+                "--label-model",
+                &p("m.toml"),
+            ])
+            .output()
+            .unwrap();
+        let text = ok(&label);
+        assert!(text.contains("labels against the generating decisions"), "{text}");
+        mrldm::calibrate::label_model::LabelModel::read(Path::new(&p("m.toml"))).unwrap();
+    }
+}
+
+#[test]
 fn libsumo_and_traci_give_the_same_run() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp2", dir.path(), "30");

@@ -58,6 +58,21 @@ pub struct CalibrateArgs {
     /// generating set"). The results are reported with the MAE either way.
     #[arg(long, value_enum, default_value = "mae")]
     loss: SearchLoss,
+    /// With --loss log-loss: score the labels through this label model
+    /// (`mrldm label --decisions --label-model`), what each decision
+    /// leaves of the labels in the traffic it was measured in, instead of
+    /// the paper's one label per decision (docs/DATA.md, "What each
+    /// decision leaves"). The MAE reported stays the paper's.
+    #[arg(long)]
+    label_model: Option<PathBuf>,
+    /// Shrink the fit towards the starting parameters (--params, else the
+    /// defaults): the cost gains `W / n` times the squared distance from
+    /// them in the search's logit space, `n` the observations fitted. For
+    /// per-lag fits of few observations, with --loss log-loss a prior
+    /// around a global fit (docs/DATA.md, "Populations, closed loop"). 0:
+    /// none.
+    #[arg(long, default_value_t = 0.0)]
+    shrink: f64,
     /// Nelder-Mead: when a start's run ends, run again from its best point,
     /// at most this many times, while that still lowers the cost (each
     /// restart has --max-iters of its own).
@@ -127,6 +142,7 @@ fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
             SearchLoss::LogLoss => fit::Loss::LogLoss,
         },
         restarts: args.restarts,
+        shrink: args.shrink,
         ..fit::Search::default()
     };
     for f in &args.fix {
@@ -189,6 +205,9 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     if !args.global && !args.per_lag {
         bail!("give --global or --per-lag");
     }
+    if !(args.shrink.is_finite() && args.shrink >= 0.0) {
+        bail!("--shrink {}: must be a finite weight >= 0", args.shrink);
+    }
     let started = Instant::now();
     let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
     let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
@@ -214,7 +233,13 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     if !args.anneal.is_empty() && args.model != ModelKind::Mrldm {
         bail!("--anneal is for MR-LDM (beta is its parameter)");
     }
-    let mrldm = fit::MrLdmSetup { params, spacing };
+    let mut mrldm = fit::MrLdmSetup::new(params, spacing);
+    if let Some(path) = &args.label_model {
+        if args.loss != SearchLoss::LogLoss || args.model != ModelKind::Mrldm {
+            bail!("--label-model is for MR-LDM with --loss log-loss (the paper's MAE scores one label per decision)");
+        }
+        mrldm.labels = mrldm::calibrate::label_model::LabelModel::read(path)?;
+    }
     let betas = args.anneal.clone();
     if args.calibrate_beta {
         if args.model != ModelKind::Mrldm || args.extension != Extension::None {
@@ -372,6 +397,7 @@ fn global<C: Calibrated>(
         beats_prior: Some(score.beats_prior),
         held_out,
         anneal,
+        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
     };
     warn_prior(score, report.held_out.as_ref());
     write_json(&args.out, &report)
@@ -466,6 +492,7 @@ fn per_lag<C: Calibrated>(
             let counts = mrldm::calibrate::objective::label_counts(refs);
             mrldm::calibrate::objective::Baselines::of(&counts, &counts)
         }),
+        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
     };
     write_json(&args.out, &report)?;
     Ok(fits)

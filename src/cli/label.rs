@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use mrldm::calibrate::data;
+use mrldm::calibrate::label_model::LabelModel;
 use mrldm::calibrate::labels::{self, Label};
 use mrldm::model::LagAction;
 
@@ -31,6 +32,12 @@ pub struct LabelArgs {
     /// Needs `--decisions`; the same interactions are kept as by the rule.
     #[arg(long, requires = "decisions")]
     from_decisions: bool,
+    /// Also write what labels each decision left (the label model `mrldm
+    /// calibrate --loss log-loss --label-model` takes): per decision with
+    /// at least 200 samples, the share of its samples with each label.
+    /// Needs `--decisions`.
+    #[arg(long, requires = "decisions")]
+    label_model: Option<PathBuf>,
 }
 
 /// Reads `interaction_id,t,decision` (empty: no decision yet).
@@ -85,6 +92,11 @@ pub fn run(args: LabelArgs) -> Result<()> {
     }
     if decisions.is_some() {
         text += &agreement.table();
+    }
+    if let Some(path) = &args.label_model {
+        let (model, samples) = LabelModel::measured(&agreement);
+        std::fs::write(path, model.to_toml(&samples)).with_context(|| format!("writing {}", path.display()))?;
+        text += &format!("wrote {} (what labels each decision left)\n", path.display());
     }
     text += &format!("wrote {}\n", args.out.display());
     super::emit(&text)

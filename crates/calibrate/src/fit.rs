@@ -23,6 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::data::Interaction;
+use crate::label_model::LabelModel;
 use crate::labels::Label;
 use crate::objective::{self, Baselines, Score};
 use mrldm_model::model::decision::mix64;
@@ -55,14 +56,27 @@ pub const LOWER: [f64; 9] = [1.01, 1.01, 1.01, 1.01, 1.01, -0.5, 1.01, 1.01, 0.0
 pub const UPPER: [f64; 9] = [6.0, 6.0, 6.0, 6.0, 6.0, 1.0, 6.0, 6.0, 6.0];
 
 /// MR-LDM as the calibration fits it: phi1..phi8 and tau of `params`, the
-/// other fields (beta, window, composition) and the lag's model of the
-/// merger's `spacing` held fixed.
+/// other fields (beta, window, composition), the lag's model of the
+/// merger's `spacing` and what each decision leaves of the labels held
+/// fixed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MrLdmSetup {
     /// The parameters.
     pub params: MrLdmParams,
     /// The lag's model of the merger's spacing (Eq. 9).
     pub spacing: MergerSpacing,
+    /// What labels each decision leaves, for the log-likelihood (the
+    /// paper's mapping unless a measured one is given).
+    #[serde(skip)]
+    pub labels: LabelModel,
+}
+
+impl MrLdmSetup {
+    /// `params` and `spacing` with the paper's mapping of decisions to
+    /// labels.
+    pub fn new(params: MrLdmParams, spacing: MergerSpacing) -> Self {
+        Self { params, spacing, labels: LabelModel::paper() }
+    }
 }
 
 impl Calibrated for MrLdmSetup {
@@ -96,7 +110,7 @@ impl Calibrated for MrLdmSetup {
     }
 
     fn score(&self, data: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
-        Ok(objective::score(&MrLdm::new(self.params)?, &self.spacing, data))
+        Ok(objective::score_through(&MrLdm::new(self.params)?, &self.spacing, data, &self.labels))
     }
 }
 
@@ -296,13 +310,37 @@ struct Objective<'a, C> {
     base: C,
     space: &'a Space,
     loss: Loss,
+    prior: Prior,
+}
+
+/// [`Search::shrink`] as the cost adds it: `weight / n * |z - centre|^2`
+/// over the free coordinates in the unbounded space, `n` the observations.
+#[derive(Clone)]
+struct Prior {
+    per_observation: f64,
+    centre: Vec<f64>,
+}
+
+impl Prior {
+    fn of<C: Calibrated>(shrink: f64, space: &Space, base: &C, data: &[(&Interaction, &[Label])]) -> Self {
+        let n: usize = data.iter().map(|(_, l)| l.len()).sum();
+        Prior { per_observation: shrink / n.max(1) as f64, centre: space.to_free::<C>(&base.values()) }
+    }
+
+    fn penalty(&self, z: &[f64]) -> f64 {
+        if self.per_observation == 0.0 {
+            return 0.0;
+        }
+        self.per_observation * z.iter().zip(&self.centre).map(|(a, b)| (a - b) * (a - b)).sum::<f64>()
+    }
 }
 
 impl<C: Calibrated> CostFunction for Objective<'_, C> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, z: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        Ok(self.loss.of(&self.base.with_values(&self.space.to_full::<C>(z)).score(self.data)?))
+        let score = self.base.with_values(&self.space.to_full::<C>(z)).score(self.data)?;
+        Ok(self.loss.of(&score) + self.prior.penalty(z))
     }
 }
 
@@ -337,8 +375,10 @@ impl<C: Calibrated> CostFunction for BoundedObjective<'_, C> {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, x: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        let Objective { data, base, space, loss } = &self.0;
-        Ok(loss.of(&base.with_values(&space.with_free(x)).score(data)?))
+        let Objective { data, base, space, loss, prior } = &self.0;
+        let full = space.with_free(x);
+        let z = space.to_free::<C>(&full);
+        Ok(loss.of(&base.with_values(&full).score(data)?) + prior.penalty(&z))
     }
 }
 
@@ -377,6 +417,14 @@ pub struct Search {
     /// new one walks on). Each restart has `max_iters` of its own. 0, the
     /// default, is one run per start.
     pub restarts: u32,
+    /// Shrinkage towards the base parameters, for fits on few
+    /// observations (one lag's): the cost gains `shrink / n * |z - z_base|^2`,
+    /// `z` the free parameters in the search's unbounded (logit) space and
+    /// `n` the observations. With the log-likelihood that is a Gaussian
+    /// prior of variance `1 / (2 shrink)` around the base in that space
+    /// (a maximum a posteriori fit); its weight falls as the data grow. 0,
+    /// the default, is none.
+    pub shrink: f64,
 }
 
 /// What a calibration minimises.
@@ -414,6 +462,7 @@ impl Default for Search {
             fixed: [None; MAX_PARAMS],
             loss: Loss::Mae,
             restarts: 0,
+            shrink: 0.0,
         }
     }
 }
@@ -562,12 +611,13 @@ pub fn calibrate<C: Calibrated>(
     search: Search,
     progress: &ProgressSink,
 ) -> Result<Fit<C>, argmin::core::Error> {
-    let Search { starts, seed, max_iters, design, method, fixed, loss, restarts } = search;
+    let Search { starts, seed, max_iters, design, method, fixed, loss, restarts, shrink } = search;
     let space = Space::new(&base, &fixed);
+    let prior = Prior::of(shrink, &space, &base, data);
     let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed));
     let mut points = vec![base.values()];
     points.extend(design_points(design, starts.max(1) - 1, C::LOWER, C::UPPER, &mut rng));
-    let objective = Objective { data, base, space: &space, loss };
+    let objective = Objective { data, base, space: &space, loss, prior };
     let (x, evaluations) = match method {
         Method::ParticleSwarm => particle_swarm(objective, &points, max_iters, &mut rng, progress)?,
         Method::NelderMead | Method::Lbfgs => {
@@ -1013,8 +1063,7 @@ mod tests {
         let dn = vec![Label::DoNothing; 10];
         let yb = vec![Label::YieldBehind; 10];
         let data: Vec<(&Interaction, &[Label])> = vec![(&its[0], &dn), (&its[1], &dn), (&its[2], &yb), (&its[3], &yb)];
-        let base =
-            MrLdmSetup { params: MrLdmParams::default(), spacing: MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 } };
+        let base = MrLdmSetup::new(MrLdmParams::default(), MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 });
         let search = Search { starts: 1, seed: 1, max_iters: 5, ..Search::default() };
         let seed = 3;
         let cv = cross_validate(&data, base, search, 2, seed, &silent()).unwrap();

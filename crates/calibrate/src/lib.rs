@@ -1,5 +1,6 @@
 //! Calibration of MR-LDM on trajectory data: the data format ([`data`]),
-//! the ground-truth labels ([`labels`]), per-sample label and decision
+//! the ground-truth labels ([`labels`]) and what each decision leaves of
+//! them ([`label_model`]), per-sample label and decision
 //! files ([`samples`]), parameter files ([`params`]), the bi-level fit with
 //! its RGLC baseline ([`fit`], [`objective`]), synthetic data from the
 //! scripted scene ([`synth`]) and the report ([`report`]).
@@ -13,6 +14,7 @@
 
 pub mod data;
 pub mod fit;
+pub mod label_model;
 pub mod labels;
 pub mod objective;
 pub mod params;

@@ -8,6 +8,7 @@ use std::convert::Infallible;
 use serde::Serialize;
 
 use crate::data::{Interaction, Sample};
+use crate::label_model::LabelModel;
 use crate::labels::Label;
 use mrldm_model::model::{Equilibrium, LagAction, MergerSpacing, ModelError, MrLdm};
 use mrldm_model::rglc::{Rglc, RglcHistory};
@@ -28,11 +29,7 @@ pub fn label_probability(q: &[f64; 4], label: Label) -> f64 {
 /// leaves it), floored at [`LIKELIHOOD_FLOOR`]. Unlike
 /// [`label_probability`] it sums to one over the three labels.
 pub fn label_likelihood(q: &[f64; 4], label: Label) -> f64 {
-    let p = match label {
-        Label::GapClosing => q[LagAction::YieldAhead.index()] + q[LagAction::Block.index()],
-        other => label_probability(q, other),
-    };
-    p.max(LIKELIHOOD_FLOOR)
+    LabelModel::paper().likelihood(q, label).max(LIKELIHOOD_FLOOR)
 }
 
 /// Floor of [`label_likelihood`]: a label the model gives probability 0
@@ -46,10 +43,11 @@ pub struct Score {
     /// Mean of `1 - q_label` over all observations.
     pub mae: f64,
     /// Mean negative log-likelihood of the labels,
-    /// `-ln label_likelihood(q, label)`: a proper scoring rule, lowest in
-    /// expectation for the probabilities that generated the labels, which
-    /// the MAE is not (it rewards putting all probability on the likelier
-    /// label).
+    /// `-ln label_likelihood(q, label)` (or, scored through a measured
+    /// [`LabelModel`], `-ln max(sum_d q_d P(label | d), floor)`): a proper
+    /// scoring rule, lowest in expectation for the probabilities that
+    /// generated the labels, which the MAE is not (it rewards putting all
+    /// probability on the likelier label).
     pub log_loss: f64,
     /// The same over the yield-behind and gap-closing observations only (the
     /// two behaviours RGLC has), as the first MAE of the paper's Table II.
@@ -144,7 +142,18 @@ pub struct LabelScore {
 /// The lower level: at every observation the game is solved afresh
 /// (equilibria, selection with continuity along the interaction, QRE).
 pub fn score(model: &MrLdm, spacing: &MergerSpacing, labelled: &[(&Interaction, &[Label])]) -> Score {
-    let scored = tally(labelled, |s, previous: &mut Option<Equilibrium>| {
+    score_through(model, spacing, labelled, &LabelModel::paper())
+}
+
+/// As [`score`], with the log-likelihood taken through `labels`, what each
+/// decision leaves; the MAE stays the paper's.
+pub fn score_through(
+    model: &MrLdm,
+    spacing: &MergerSpacing,
+    labelled: &[(&Interaction, &[Label])],
+    labels: &LabelModel,
+) -> Score {
+    let scored = tally(labelled, labels, |s, previous: &mut Option<Equilibrium>| {
         let (eq, q) = model.respond(&s.game_state(), spacing, previous.as_ref());
         *previous = Some(eq);
         Ok::<_, Infallible>(q)
@@ -160,13 +169,15 @@ pub fn score(model: &MrLdm, spacing: &MergerSpacing, labelled: &[(&Interaction, 
 /// observation counts an error of 1 in [`Score::mae`];
 /// [`Score::mae_without_do_nothing`] is its MAE on its own two behaviours.
 pub fn score_rglc(model: &Rglc, labelled: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
-    tally(labelled, |s, history: &mut RglcHistory| model.step(s.t, &s.rglc_state(), history))
+    tally(labelled, &LabelModel::paper(), |s, history: &mut RglcHistory| model.step(s.t, &s.rglc_state(), history))
 }
 
 /// The scoring loop both models share: `predict` gives the probabilities of
-/// one sample, with a memory `M` that starts afresh for every interaction.
+/// one sample, with a memory `M` that starts afresh for every interaction;
+/// the log-likelihood goes through `label_model`.
 fn tally<M: Default, E>(
     labelled: &[(&Interaction, &[Label])],
+    label_model: &LabelModel,
     mut predict: impl FnMut(&Sample, &mut M) -> Result<[f64; 4], E>,
 ) -> Result<Score, E> {
     let mut sums: BTreeMap<Label, (f64, usize)> = BTreeMap::new();
@@ -178,7 +189,7 @@ fn tally<M: Default, E>(
             let e = sums.entry(*l).or_default();
             e.0 += 1.0 - label_probability(&q, *l);
             e.1 += 1;
-            log_loss -= label_likelihood(&q, *l).ln();
+            log_loss -= label_model.likelihood(&q, *l).max(LIKELIHOOD_FLOOR).ln();
         }
     }
     let mean = |(total, n): (f64, usize)| if n > 0 { total / n as f64 } else { 0.0 };

@@ -143,6 +143,10 @@ pub struct GlobalSummary {
     /// With `--anneal`: each stage's beta and MAE.
     #[serde(default)]
     pub anneal: Vec<crate::fit::AnnealStage>,
+    /// With `--label-model FILE`: the file the log-likelihood went
+    /// through (`None`: the paper's mapping).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_model: Option<String>,
 }
 
 /// What `mrldm calibrate --per-lag` reports beside its CSV: the pooled
@@ -173,6 +177,10 @@ pub struct PerLagSummary {
     /// The label prior and label frequencies on the same observations.
     #[serde(default)]
     pub baselines: Option<crate::objective::Baselines>,
+    /// With `--label-model FILE`: the file the log-likelihood went
+    /// through (`None`: the paper's mapping).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_model: Option<String>,
 }
 
 fn mrldm_name() -> String {

@@ -76,6 +76,8 @@ def main(argv=None):
     e.add_argument("--profile", default="default")
     e.add_argument("--sumo-only", action="store_true", help="export SUMO's own merging")
     e.add_argument("--out", required=True, help="the data file to write")
+    e.add_argument("--decisions", default=None,
+                   help="also write the lags' decisions at every sample (interaction_id,t,decision)")
     b = sub.add_parser("bench", help="cost per step: SUMO, the host, the service round trip")
     b.add_argument("--vehicles", default="20,100,1000", help="comma list of vehicle counts")
     b.add_argument("--steps", type=int, default=300, help="measured steps per count")
@@ -105,8 +107,10 @@ def main(argv=None):
             s, host = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=None))
             found, without_lag = export.interactions(host.rows, set(host.merged_at), host.merge.end_s)
             rows = export.write(a.out, found)
+            if a.decisions:
+                export.write_decisions(a.decisions, found)
             print(json.dumps({"merges": s["merges"], "interactions": len(found), "merges_without_lag": without_lag,
-                              "rows": rows, "out": a.out}))
+                              "rows": rows, "timeouts": s["timeouts"], "out": a.out}))
     except (NetworkError, ServiceError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -12,7 +12,10 @@ One interaction per merge that had a lag (docs/SUMO.md, "Export"):
   entered the zone);
 - the **leader** at a step is the vehicle nearest ahead of the lag in the
   lag's lane other than the merger (empty when none);
-- ``ramp_end_s`` is where the acceleration lane ends, in the same frame.
+- ``ramp_end_s`` is where the acceleration lane ends, in the same frame;
+- the **decision** at a step (``write_decisions``) is the one the service
+  answered for the lag that step, empty before its first or without
+  mrldm.
 """
 
 import csv
@@ -51,18 +54,33 @@ def interactions(rows, merged, end_s):
             window.append((t, m, lag, leader))
         window.reverse()
         veh = lambda r: [r[4], r[5], r[6], r[7]] if r is not None else ["", "", "", ""]
-        samples = [[f"{mid}|{final[1]}", t] + veh(lag) + veh(m) + veh(leader) + [end_s] for t, m, lag, leader in window]
-        out.append((f"{mid}|{final[1]}", samples))
+        iid = f"{mid}|{final[1]}"
+        samples = [[iid, t] + veh(lag) + veh(m) + veh(leader) + [end_s] for t, m, lag, leader in window]
+        # The lag's decision answered for that step ("" when none yet, or in SUMO-only runs).
+        decisions = [[iid, t, lag[8] or ""] for t, m, lag, leader in window]
+        out.append((iid, samples, decisions))
     return out, without_lag
 
 
 def write(path, found):
     """Writes ``interactions`` output as a data file; returns the row count."""
+    return _write(path, COLUMNS, (samples for _, samples, _ in found))
+
+
+def write_decisions(path, found):
+    """Writes the lags' decisions at every sample of ``interactions`` output
+    (``interaction_id,t,decision``, the format of ``mrldm synth
+    --decisions``, which ``mrldm label --decisions`` reads); returns the
+    row count."""
+    return _write(path, ["interaction_id", "t", "decision"], (decisions for _, _, decisions in found))
+
+
+def _write(path, header, groups):
     n = 0
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for _, samples in found:
-            w.writerows(samples)
-            n += len(samples)
+        w.writerow(header)
+        for rows in groups:
+            w.writerows(rows)
+            n += len(rows)
     return n
