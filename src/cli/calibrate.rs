@@ -61,8 +61,8 @@ pub struct CalibrateArgs {
     /// With --loss log-loss: score the labels through this label model
     /// (`mrldm label --decisions --label-model`), what each decision
     /// leaves of the labels in the traffic it was measured in, instead of
-    /// the paper's one label per decision (docs/DATA.md, "What each
-    /// decision leaves"). The MAE reported stays the paper's.
+    /// the paper's one label per decision (docs/DATA.md, "Labels"). The
+    /// JSON's log_loss is then through it; the MAE stays the paper's.
     #[arg(long)]
     label_model: Option<PathBuf>,
     /// Shrink the fit towards the starting parameters (--params, else the
