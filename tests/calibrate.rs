@@ -2,7 +2,8 @@
 
 use mrldm::calibrate::fit::{self, Calibrated};
 use mrldm::calibrate::labels::{self, Label};
-use mrldm::calibrate::{objective, synth};
+use mrldm::calibrate::objective::{self, Scoring};
+use mrldm::calibrate::synth;
 use mrldm::dynamics::Closing;
 use mrldm::model::{MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::profile::Profile;
@@ -549,30 +550,48 @@ fn the_log_loss_gives_back_what_the_decisions_identify() {
     // The two sets of docs/DATA.md, "Recovering a generating set", 100
     // interactions each: A with the default 2-s decision window (every
     // decision but block common), B deciding every step (mostly do nothing
-    // and yield ahead); for each, the parameters its decisions pin down
-    // and the tolerance.
+    // and yield ahead), and B with the 2-s window scored as the lag holds
+    // its decisions; for each, the parameters its decisions pin down and
+    // the tolerance.
     let a = set([1.6, 1.25, 2.5, 2.0, 2.5, 0.15, 1.8, 2.0, 1.5], 2.0);
-    let b = set([2.2, 1.6, 2.0, 2.5, 1.8, 0.35, 2.4, 1.5, 1.2], 0.0);
-    let cases: [(MrLdmParams, &[(usize, f64)]); 2] =
-        [(a, &[(0, 0.3), (1, 0.2), (5, 0.1), (6, 0.5)]), (b, &[(1, 0.2), (2, 0.15), (5, 0.1), (8, 0.2)])];
-    for (truth, identified) in cases {
+    let b = |window_s| set([2.2, 1.6, 2.0, 2.5, 1.8, 0.35, 2.4, 1.5, 1.2], window_s);
+    let b_identified: &[(usize, f64)] = &[(1, 0.2), (2, 0.15), (5, 0.1), (8, 0.2)];
+    // A held decision is one draw a window: with the 2-s window the
+    // parameters wander along a valley of equal likelihood (docs/DATA.md),
+    // so that case checks the likelihood and the MAE only.
+    type Case<'a> = (MrLdmParams, Scoring, &'a [(usize, f64)]);
+    let cases: [Case; 3] = [
+        (a, Scoring::EachSample, &[(0, 0.3), (1, 0.2), (5, 0.1), (6, 0.5)]),
+        (b(0.0), Scoring::EachSample, b_identified),
+        (b(2.0), Scoring::HeldWindow, &[]),
+    ];
+    for (truth, scoring, identified) in cases {
         let data = decision_labelled(truth, 100, 300);
         let refs: Vec<_> = data.iter().map(|(i, l)| (i, l.as_slice())).collect();
-        let truth_score = objective::score(&MrLdm::new(truth).unwrap(), &SPACING, &refs);
-        let setup = fit::MrLdmSetup::new(Profile::default().mrldm, SPACING);
+        let paper = mrldm::calibrate::label_model::LabelModel::paper();
+        let truth_score = objective::score_through(&MrLdm::new(truth).unwrap(), &SPACING, &refs, &paper, scoring);
+        if scoring == Scoring::HeldWindow {
+            // Scored as the lag decided, the generating set explains its
+            // decisions far better than sample by sample.
+            let each = objective::score(&MrLdm::new(truth).unwrap(), &SPACING, &refs).log_loss;
+            assert!(truth_score.log_loss < 0.5 * each, "held {} against each sample {each}", truth_score.log_loss);
+        }
+        // From the defaults, with the generating window (not searched).
+        let start = MrLdmParams { window_s: truth.window_s, ..Profile::default().mrldm };
+        let setup = fit::MrLdmSetup { scoring, ..fit::MrLdmSetup::new(start, SPACING) };
         let search = fit::Search { loss: fit::Loss::LogLoss, ..Default::default() };
         let f = fit::calibrate(&refs, setup, search, &fit::silent()).unwrap();
         // The search reaches the generating set's likelihood, and its MAE
         // is within 0.02 of the generating set's.
         let (got, want) = (f.score.log_loss, truth_score.log_loss);
-        assert!(got <= want + 0.005, "log-loss {got} against the generating set's {want}");
+        assert!(got <= want + 0.005, "{scoring:?}: log-loss {got} against the generating set's {want}");
         assert!(f.score.mae <= truth_score.mae + 0.02, "MAE {} against {}", f.score.mae, truth_score.mae);
         let (got, want) = (f.params.values(), fit::MrLdmSetup::new(truth, SPACING).values());
         for &(i, tol) in identified {
             let name = fit::NAMES[i];
             assert!(
                 (got[i] - want[i]).abs() <= tol,
-                "{name} = {}, generated with {} (tolerance {tol})",
+                "{scoring:?}: {name} = {}, generated with {} (tolerance {tol})",
                 got[i],
                 want[i]
             );
@@ -666,7 +685,8 @@ fn a_label_model_is_measured_from_the_decisions_and_the_log_likelihood_goes_thro
     let labelled =
         mrldm::calibrate::samples::labelled(&data_read.interactions, Some(std::path::Path::new(&labels))).unwrap();
     let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
-    let model_ll = objective::score_through(&MrLdm::new(params).unwrap(), &spacing, &refs, &got).log_loss;
+    let model_ll =
+        objective::score_through(&MrLdm::new(params).unwrap(), &spacing, &refs, &got, Scoring::EachSample).log_loss;
     let paper_ll = objective::score(&MrLdm::new(params).unwrap(), &spacing, &refs).log_loss;
     let ll = a["log_loss"].as_f64().unwrap();
     assert!((ll - model_ll).abs() < 1e-9, "{ll} vs {model_ll}");
@@ -703,4 +723,42 @@ fn shrinkage_holds_a_fit_of_few_observations_near_its_base() {
         let err = mrldm(["calibrate", "--global", &arg, "never.csv", "--out", "never.toml"]).unwrap_err();
         assert!(err.contains("--shrink") && err.contains("finite weight"), "{bad}: {err}");
     }
+}
+
+#[test]
+fn held_window_scoring_is_chosen_on_the_command_line_and_named_in_the_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let (data, decisions, labels) = (p("d.csv"), p("d.dec.csv"), p("d.lab.csv"));
+    let synth = ["synth", "--profile", "default", "--interactions", "12", "--seed", "4", "--scenes", "ramp"];
+    mrldm(synth.iter().copied().chain(["--out", &data, "--decisions", &decisions])).unwrap();
+    mrldm(["label", &data, "--out", &labels, "--decisions", &decisions, "--from-decisions"]).unwrap();
+    std::fs::write(p("default.toml"), "window_s = 2.0\n").unwrap();
+    let evaluate = |scoring: &str| -> serde_json::Value {
+        let args = ["evaluate", "--params", &p("default.toml"), &data, "--labels", &labels, "--scoring", scoring];
+        serde_json::from_slice(&mrldm(args).unwrap()).unwrap()
+    };
+    let (held, each) = (evaluate("held-window"), evaluate("each-sample"));
+    // The command scores as the library does.
+    let data_read = mrldm::calibrate::data::read(std::path::Path::new(&data), false).unwrap();
+    let labelled =
+        mrldm::calibrate::samples::labelled(&data_read.interactions, Some(std::path::Path::new(&labels))).unwrap();
+    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let paper = mrldm::calibrate::label_model::LabelModel::paper();
+    let model = MrLdm::new(Profile::default().mrldm).unwrap();
+    let want = objective::score_through(&model, &SPACING, &refs, &paper, Scoring::HeldWindow);
+    assert_eq!(held["log_loss"].as_f64().unwrap().to_bits(), want.log_loss.to_bits());
+    assert!(held["log_loss"].as_f64().unwrap() < each["log_loss"].as_f64().unwrap(), "{held} {each}");
+    // Calibration names it in its JSON (and not otherwise); RGLC refuses it.
+    let calibrate = |extra: &[&str], out: &str| {
+        let mut args = vec!["calibrate", "--global", "--starts", "1", "--max-iters", "20", "--labels", &labels];
+        args.extend_from_slice(extra);
+        args.extend([data.as_str(), "--out", out]);
+        mrldm(args).map(|o| serde_json::from_slice::<serde_json::Value>(&o).unwrap())
+    };
+    let c = calibrate(&["--scoring", "held-window"], &p("c.toml")).unwrap();
+    assert_eq!(c["scoring"].as_str(), Some("held-window"));
+    assert!(calibrate(&[], &p("e.toml")).unwrap().get("scoring").is_none());
+    let err = calibrate(&["--scoring", "held-window", "--model", "rglc"], &p("r.toml")).unwrap_err();
+    assert!(err.contains("--scoring is for MR-LDM"), "{err}");
 }

@@ -2,6 +2,7 @@
 (docs/DATA.md, "Recovering a generating set").
 
     benches/calibration/recovery.py GEN.toml OUT_DIR [--interactions 400] [--seed 5] [--noise 0.05]
+        [--scoring each-sample|held-window]
 
 Synthesises interactions of the parameter set GEN.toml in ramp scenes with
 the target closing (`mrldm synth`), labels them twice (the paper's rule,
@@ -13,6 +14,9 @@ decision labels (the others held at their generating values). A
 parameter whose profile rises by more than 0.05 above the generating
 set's log-likelihood on both sides of its value is `identified`, on one
 side `bounded below` or `bounded above`, on neither `not identified`.
+`--scoring` is passed to every `mrldm evaluate` and `mrldm calibrate`.
+GEN.toml's other MR-LDM fields (`window_s`, `beta`, ...) go with every
+evaluation; the calibrations start from the defaults with those fields.
 Prints a JSON summary. Uses `mrldm` from target/release (build it first)
 or $MRLDM; standard library only.
 """
@@ -36,10 +40,14 @@ def run(*args):
     return subprocess.run([MRLDM, *args], check=True, capture_output=True, text=True).stdout
 
 
-def evaluate(params, data, labels, out):
+def write_params(params, out):
     with open(out, "w") as f:
-        f.write("".join(f"{k} = {v}\n" for k, v in params.items()))
-    return json.loads(run("evaluate", "--params", out, data, "--labels", labels))
+        f.write("".join(f"{k} = {json.dumps(v)}\n" for k, v in params.items()))
+
+
+def evaluate(params, data, labels, out, scoring):
+    write_params(params, out)
+    return json.loads(run("evaluate", "--params", out, data, "--labels", labels, "--scoring", scoring))
 
 
 def main():
@@ -49,26 +57,33 @@ def main():
     ap.add_argument("--interactions", type=int, default=400)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--noise", type=float, default=0.05)
+    ap.add_argument("--scoring", default="each-sample", choices=["each-sample", "held-window"])
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     p = lambda name: os.path.join(a.out, name)  # noqa: E731
     with open(a.gen, "rb") as f:
-        gen = {k: v for k, v in tomllib.load(f).items() if k in NAMES}
+        table = tomllib.load(f)
+    gen = {k: v for k, v in table.items() if k in NAMES}
+    # What the calibration does not search (the window, beta): as generated.
+    fixed = {k: v for k, v in table.items() if k not in NAMES}
+    write_params(fixed, p("start.toml"))
+    ev = lambda params, labels, out: evaluate(fixed | params, p("data.csv"), p(f"{labels}.csv"), out, a.scoring)  # noqa: E731
     run("synth", "--params", a.gen, "--scenes", "ramp", "--closing", "target", "--noise", str(a.noise),
         "--interactions", str(a.interactions), "--seed", str(a.seed), "--out", p("data.csv"),
         "--decisions", p("decisions.csv"))
     run("label", p("data.csv"), "--out", p("rule.csv"), "--decisions", p("decisions.csv"))
     run("label", p("data.csv"), "--out", p("decided.csv"), "--decisions", p("decisions.csv"), "--from-decisions")
-    summary = {"generating": gen, "interactions": a.interactions, "seed": a.seed, "noise": a.noise}
+    summary = {"generating": gen | fixed, "interactions": a.interactions, "seed": a.seed, "noise": a.noise,
+               "scoring": a.scoring}
     for labels in ["rule", "decided"]:
-        g = evaluate(gen, p("data.csv"), p(f"{labels}.csv"), p("gen-params.toml"))
+        g = ev(gen, labels, p("gen-params.toml"))
         entry = {"observations": g["observations"], "label_shares": g["baselines"]["frequencies"],
                  "prior_mae": g["baselines"]["prior_mae"],
                  "generating_set": {"mae": g["mae"], "log_loss": g["log_loss"]}}
         for loss in ["mae", "log-loss"]:
             out = p(f"fit-{labels}-{loss}.toml")
             run("calibrate", p("data.csv"), "--labels", p(f"{labels}.csv"), "--global", "--seed", "1",
-                "--loss", loss, "--out", out)
+                "--loss", loss, "--params", p("start.toml"), "--scoring", a.scoring, "--out", out)
             with open(out.replace(".toml", ".json")) as f:
                 c = json.load(f)
             entry[f"fit_{loss}"] = {"mae": c["mae"], "log_loss": c["log_loss"], "time_s": c["time_s"],
@@ -80,7 +95,7 @@ def main():
     for n in NAMES:
         lo, hi = BOUNDS[n]
         xs = sorted({lo + (hi - lo) * k / 12 for k in range(13)} | {gen[n]})
-        ll = [evaluate(gen | {n: x}, p("data.csv"), p("decided.csv"), p("profile.toml"))["log_loss"] for x in xs]
+        ll = [ev(gen | {n: x}, "decided", p("profile.toml"))["log_loss"] for x in xs]
         rise = [v - base for v in ll]
         below = any(r > RISE for x, r in zip(xs, rise) if x < gen[n])
         above = any(r > RISE for x, r in zip(xs, rise) if x > gen[n])

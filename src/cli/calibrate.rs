@@ -15,7 +15,7 @@ use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
 use mrldm::model::{MergerSpacing, MrLdmParams};
 use mrldm::rglc::RglcParams;
 
-use super::ModelKind;
+use super::{ModelKind, ScoringArg};
 
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
@@ -65,6 +65,11 @@ pub struct CalibrateArgs {
     /// JSON's log_loss is then through it; the MAE stays the paper's.
     #[arg(long)]
     label_model: Option<PathBuf>,
+    /// MR-LDM: score each sample by the QRE of its own state (the paper's),
+    /// or by the QRE where its decision window began, as the lag holds its
+    /// decisions (docs/DATA.md, "Recovering a generating set").
+    #[arg(long, value_enum, default_value = "each-sample")]
+    scoring: ScoringArg,
     /// Shrink the fit towards the starting parameters (--params, else the
     /// defaults): the cost gains `W / n` times the squared distance from
     /// them in the search's logit space, `n` the observations fitted. For
@@ -240,6 +245,10 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
         }
         mrldm.labels = mrldm::calibrate::label_model::LabelModel::read(path)?;
     }
+    if args.scoring != ScoringArg::EachSample && args.model != ModelKind::Mrldm {
+        bail!("--scoring is for MR-LDM (RGLC's stage games accumulate along the interaction)");
+    }
+    mrldm.scoring = args.scoring.scoring();
     let betas = args.anneal.clone();
     if args.calibrate_beta {
         if args.model != ModelKind::Mrldm || args.extension != Extension::None {
@@ -398,9 +407,15 @@ fn global<C: Calibrated>(
         held_out,
         anneal,
         label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
+        scoring: scoring_name(args),
     };
     warn_prior(score, report.held_out.as_ref());
     write_json(&args.out, &report)
+}
+
+/// The JSON's `scoring`: absent for the paper's.
+fn scoring_name(args: &CalibrateArgs) -> Option<String> {
+    (args.scoring != ScoringArg::EachSample).then(|| "held-window".to_string())
 }
 
 /// Says so on stderr when a calibration does not beat the label prior.
@@ -493,6 +508,7 @@ fn per_lag<C: Calibrated>(
             mrldm::calibrate::objective::Baselines::of(&counts, &counts)
         }),
         label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
+        scoring: scoring_name(args),
     };
     write_json(&args.out, &report)?;
     Ok(fits)

@@ -10,7 +10,7 @@ use mrldm::calibrate::{data, objective};
 use mrldm::model::MrLdm;
 use mrldm::rglc::{Rglc, RglcParams};
 
-use super::ModelKind;
+use super::{ModelKind, ScoringArg};
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
@@ -27,6 +27,10 @@ pub struct EvaluateArgs {
     /// Labels from `mrldm label`; computed from the data when absent.
     #[arg(long)]
     labels: Option<PathBuf>,
+    /// MR-LDM: score each sample by its own state's QRE (the paper's) or by
+    /// the QRE where its decision window began.
+    #[arg(long, value_enum, default_value = "each-sample")]
+    scoring: ScoringArg,
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
@@ -46,7 +50,11 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     let score = match args.model {
         ModelKind::Mrldm => {
             let (params, spacing) = mrldm::calibrate::params::read(&args.params)?;
-            objective::score(&MrLdm::new(params)?, &spacing, &refs)
+            let paper = mrldm::calibrate::label_model::LabelModel::paper();
+            objective::score_through(&MrLdm::new(params)?, &spacing, &refs, &paper, args.scoring.scoring())
+        }
+        ModelKind::Rglc if args.scoring != ScoringArg::EachSample => {
+            anyhow::bail!("--scoring is for MR-LDM (RGLC's stage games accumulate along the interaction)")
         }
         ModelKind::Rglc => objective::score_rglc(&read_rglc(&args.params)?, &refs)?,
     };

@@ -41,6 +41,28 @@ impl ModelKind {
     }
 }
 
+/// `--scoring` of `calibrate` and `evaluate`: which state's probabilities
+/// score a sample (docs/DATA.md, "Recovering a generating set").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScoringArg {
+    /// The paper's: each sample by the QRE of its own state.
+    EachSample,
+    /// As the lag decides: each sample by the QRE where its decision window
+    /// began (windows of the parameters' window_s from the first sample).
+    HeldWindow,
+}
+
+impl ScoringArg {
+    /// The objective's scoring.
+    pub fn scoring(self) -> mrldm::calibrate::objective::Scoring {
+        use mrldm::calibrate::objective::Scoring;
+        match self {
+            ScoringArg::EachSample => Scoring::EachSample,
+            ScoringArg::HeldWindow => Scoring::HeldWindow,
+        }
+    }
+}
+
 /// mrldm: merge-reactive traffic behaviour (MR-LDM + MR-IDM) for driving simulators.
 #[derive(Debug, Parser)]
 #[command(name = "mrldm", version, about)]

@@ -25,7 +25,7 @@ use serde::Serialize;
 use crate::data::Interaction;
 use crate::label_model::LabelModel;
 use crate::labels::Label;
-use crate::objective::{self, Baselines, Score};
+use crate::objective::{self, Baselines, Score, Scoring};
 use mrldm_model::model::decision::mix64;
 use mrldm_model::model::{MergerSpacing, ModelError, MrLdm, MrLdmParams};
 use mrldm_model::rglc::{Rglc, RglcParams};
@@ -69,13 +69,16 @@ pub struct MrLdmSetup {
     /// paper's mapping unless a measured one is given).
     #[serde(skip)]
     pub labels: LabelModel,
+    /// Which state's probabilities score a sample (the paper's: its own).
+    #[serde(skip)]
+    pub scoring: Scoring,
 }
 
 impl MrLdmSetup {
     /// `params` and `spacing` with the paper's mapping of decisions to
     /// labels.
     pub fn new(params: MrLdmParams, spacing: MergerSpacing) -> Self {
-        Self { params, spacing, labels: LabelModel::paper() }
+        Self { params, spacing, labels: LabelModel::paper(), scoring: Scoring::EachSample }
     }
 }
 
@@ -110,7 +113,7 @@ impl Calibrated for MrLdmSetup {
     }
 
     fn score(&self, data: &[(&Interaction, &[Label])]) -> Result<Score, ModelError> {
-        Ok(objective::score_through(&MrLdm::new(self.params)?, &self.spacing, data, &self.labels))
+        Ok(objective::score_through(&MrLdm::new(self.params)?, &self.spacing, data, &self.labels, self.scoring))
     }
 }
 

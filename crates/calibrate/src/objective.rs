@@ -10,6 +10,7 @@ use serde::Serialize;
 use crate::data::{Interaction, Sample};
 use crate::label_model::LabelModel;
 use crate::labels::Label;
+use mrldm_model::model::decision::window_expired;
 use mrldm_model::model::{Equilibrium, LagAction, MergerSpacing, ModelError, MrLdm};
 use mrldm_model::rglc::{Rglc, RglcHistory};
 
@@ -138,25 +139,69 @@ pub struct LabelScore {
     pub observations: usize,
 }
 
+/// Which state's probabilities a sample is scored by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Scoring {
+    /// The paper's: every sample by the QRE of its own state.
+    #[default]
+    EachSample,
+    /// As the lag decides (the decision window): a sample by the QRE of the
+    /// state where the window in force began, windows of `window_s` from the
+    /// interaction's first sample (with `sigma_s > 0` the model draws their
+    /// lengths; this scoring takes the mean).
+    HeldWindow,
+}
+
+/// What one interaction's scoring remembers: the equilibrium last selected
+/// (continuity) and, for [`Scoring::HeldWindow`], the probabilities held,
+/// the time left in their window and the last sample's time.
+#[derive(Default)]
+struct Held {
+    previous: Option<Equilibrium>,
+    held: Option<[f64; 4]>,
+    remaining_s: f64,
+    last_t: Option<f64>,
+}
+
 /// Scores `model` on interactions and their labels (one label per sample).
 /// The lower level: at every observation the game is solved afresh
 /// (equilibria, selection with continuity along the interaction, QRE).
 pub fn score(model: &MrLdm, spacing: &MergerSpacing, labelled: &[(&Interaction, &[Label])]) -> Score {
-    score_through(model, spacing, labelled, &LabelModel::paper())
+    score_through(model, spacing, labelled, &LabelModel::paper(), Scoring::EachSample)
 }
 
 /// As [`score`], with the log-likelihood taken through `labels`, what each
-/// decision leaves; the MAE stays the paper's.
+/// decision leaves (the MAE stays the paper's), and each sample scored as
+/// `scoring` says. The game is solved at every sample either way, so that
+/// equilibrium continuity follows the interaction as the lag's does.
 pub fn score_through(
     model: &MrLdm,
     spacing: &MergerSpacing,
     labelled: &[(&Interaction, &[Label])],
     labels: &LabelModel,
+    scoring: Scoring,
 ) -> Score {
-    let scored = tally(labelled, labels, |s, previous: &mut Option<Equilibrium>| {
-        let (eq, q) = model.respond(&s.game_state(), spacing, previous.as_ref());
-        *previous = Some(eq);
-        Ok::<_, Infallible>(q)
+    let window_s = model.params().window_s;
+    let scored = tally(labelled, labels, |s, m: &mut Held| {
+        let (eq, q) = model.respond(&s.game_state(), spacing, m.previous.as_ref());
+        m.previous = Some(eq);
+        if scoring == Scoring::EachSample {
+            return Ok::<_, Infallible>(q);
+        }
+        // The lag's own rule (`LagDecision::step`): a decision is taken when
+        // the window has expired and held for `window_s`.
+        let dt = m.last_t.map_or(0.0, |t0| s.t - t0);
+        m.last_t = Some(s.t);
+        m.remaining_s -= dt;
+        match m.held {
+            Some(held) if !window_expired(m.remaining_s, dt) => Ok(held),
+            _ => {
+                m.held = Some(q);
+                m.remaining_s = window_s;
+                Ok(q)
+            }
+        }
     });
     match scored {
         Ok(score) => score,
@@ -255,5 +300,68 @@ mod tests {
         let total: f64 = Label::ALL.iter().map(|l| label_likelihood(&q, *l)).sum();
         assert!((total - 1.0).abs() < 1e-12);
         assert_eq!(label_likelihood(&[0.0, 1.0, 0.0, 0.0], Label::DoNothing), LIKELIHOOD_FLOOR);
+    }
+
+    /// The merger's spacing the synthetic scenes' lags assume.
+    fn scene_spacing() -> MergerSpacing {
+        let idm = mrldm_model::dynamics::IdmParams::default();
+        MergerSpacing { s0_m: idm.s0_m, time_headway_s: idm.time_headway_s }
+    }
+
+    /// Synthetic interactions of the default profile (2-s windows, no
+    /// noise) with their decisions, and those decisions as labels.
+    fn decided(n: usize) -> (Vec<crate::synth::Decided>, Vec<Vec<Label>>) {
+        let profile = mrldm_model::profile::Profile::builtin("default").unwrap();
+        let runs = crate::synth::population_in(crate::synth::Scenes::Ramp, &[profile], n, 3, 0.0).unwrap();
+        let labels = runs.iter().map(|(_, d)| d.iter().map(|d| Label::of_decision(d.unwrap())).collect()).collect();
+        (runs, labels)
+    }
+
+    /// The default profile with `window_s`, and its held-window and
+    /// each-sample scores on `runs` labelled `labels`.
+    fn held_and_each(window_s: f64, runs: &[crate::synth::Decided], labels: &[Vec<Label>]) -> (MrLdm, Score, Score) {
+        let mut profile = mrldm_model::profile::Profile::builtin("default").unwrap();
+        profile.mrldm.window_s = window_s;
+        let model = MrLdm::new(profile.mrldm).unwrap();
+        let refs: Vec<(&Interaction, &[Label])> =
+            runs.iter().zip(labels).map(|((i, _), l)| (i, l.as_slice())).collect();
+        let score = |scoring| score_through(&model, &scene_spacing(), &refs, &LabelModel::paper(), scoring);
+        let (held, each) = (score(Scoring::HeldWindow), score(Scoring::EachSample));
+        (model, held, each)
+    }
+
+    #[test]
+    fn held_window_scoring_holds_the_probabilities_where_the_lag_held_its_decision() {
+        let (runs, labels) = decided(6);
+        let (model, held, each) = held_and_each(2.0, &runs, &labels);
+        let spacing = scene_spacing();
+        // By hand, by index: 0.1-s samples, a window every 20 of them.
+        let (mut total, mut n) = (0.0, 0);
+        for ((it, ds), ls) in runs.iter().zip(&labels) {
+            let mut previous = None;
+            let mut window_q = [0.0; 4];
+            for (k, (s, l)) in it.samples.iter().zip(ls).enumerate() {
+                let (eq, q) = model.respond(&s.game_state(), &spacing, previous.as_ref());
+                previous = Some(eq);
+                if k % 20 == 0 {
+                    window_q = q;
+                } else {
+                    // The lag changed its decision only where a window began.
+                    assert_eq!(ds[k], ds[k - 1], "{} changed decision inside a window at sample {k}", it.id);
+                }
+                total += 1.0 - label_probability(&window_q, *l);
+                n += 1;
+            }
+        }
+        assert_eq!(held.observations, n);
+        assert!((held.mae - total / n as f64).abs() < 1e-12, "{} against {}", held.mae, total / n as f64);
+        assert!((held.mae - each.mae).abs() > 1e-3, "held {} and each-sample {} should differ", held.mae, each.mae);
+    }
+
+    #[test]
+    fn with_a_zero_window_held_window_scoring_is_the_papers() {
+        let (runs, labels) = decided(3);
+        let (_, held, each) = held_and_each(0.0, &runs, &labels);
+        assert_eq!(held, each);
     }
 }

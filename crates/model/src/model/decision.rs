@@ -14,6 +14,14 @@ use crate::model::{ModelError, MrLdm};
 /// float round-off in `window - n dt` does not hold a decision one step long.
 const WINDOW_ROUNDING: f64 = 1e-6;
 
+/// Whether a window with `remaining_s` left has expired at a step of
+/// `dt_s`: the rule [`LagDecision::step`] resamples by, and that a scorer
+/// holding decisions the same way (the calibration's held-window scoring)
+/// must follow.
+pub fn window_expired(remaining_s: f64, dt_s: f64) -> bool {
+    remaining_s <= WINDOW_ROUNDING * dt_s
+}
+
 /// Mixes a 64-bit value (SplitMix64 finaliser): decorrelates nearby seeds.
 pub fn mix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -94,7 +102,7 @@ impl LagDecision {
         let (equilibrium, probabilities) = model.respond(state, spacing, self.previous.as_ref());
         self.previous = Some(equilibrium);
 
-        let expired = self.held.is_none() || self.remaining_s <= WINDOW_ROUNDING * dt_s;
+        let expired = self.held.is_none() || window_expired(self.remaining_s, dt_s);
         if expired {
             let u: f64 = self.rng.random();
             self.held = Some(sample(&probabilities, u));
