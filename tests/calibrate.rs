@@ -762,3 +762,33 @@ fn held_window_scoring_is_chosen_on_the_command_line_and_named_in_the_json() {
     let err = calibrate(&["--scoring", "held-window", "--model", "rglc"], &p("r.toml")).unwrap_err();
     assert!(err.contains("--scoring is for MR-LDM"), "{err}");
 }
+
+#[test]
+fn car_following_calibration_writes_a_loadable_profile_that_replays_the_lags_better() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let data = p("passive.csv");
+    let synth = ["synth", "--profile", "passive", "--interactions", "20", "--seed", "6", "--scenes", "ramp"];
+    mrldm(synth.iter().copied().chain(["--out", data.as_str()])).unwrap();
+    std::fs::write(p("start.toml"), "[[profile]]\nname = \"mine\"\nbase = \"polite\"\n").unwrap();
+    let run = |out: &str| -> serde_json::Value {
+        let args = ["calibrate", "--car-following", &data, "--params", &p("start.toml"), "--starts", "2"];
+        serde_json::from_slice(&mrldm(args.iter().copied().chain(["--max-iters", "150", "--out", out])).unwrap())
+            .unwrap()
+    };
+    let (a, b) = (run(&p("a.toml")), run(&p("b.toml")));
+    assert_eq!(a["params"], b["params"], "seeded");
+    let (fit, start) = (a["score"]["rmse_gap_m"].as_f64().unwrap(), a["start_score"]["rmse_gap_m"].as_f64().unwrap());
+    assert!(fit < start, "the fit replays the lags better: {fit} against {start}");
+    // The written profile is the starting one with the fitted IDM.
+    let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("a.toml")).unwrap()).unwrap();
+    let profile = &config.profiles[0].1;
+    assert_eq!(profile.mrldm, Profile::builtin("polite").unwrap().mrldm);
+    let idm = profile.mr_idm.idm;
+    assert_eq!(a["params"]["time_headway_s"].as_f64().unwrap(), idm.time_headway_s);
+    assert_eq!(a["params"]["a_mps2"].as_f64().unwrap(), idm.a_mps2);
+    // Not with RGLC, nor beside --global.
+    let args = ["calibrate", "--car-following", "--model", "rglc", data.as_str(), "--out", "never.toml"];
+    assert!(mrldm(args).unwrap_err().contains("no --model rglc"));
+    assert!(mrldm(["calibrate", "--car-following", "--global", &data, "--out", "never.toml"]).is_err());
+}

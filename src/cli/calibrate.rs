@@ -30,6 +30,14 @@ pub struct CalibrateArgs {
     /// One parameter set per interaction (a CSV row each).
     #[arg(long)]
     per_lag: bool,
+    /// The lags' car-following instead of MR-LDM: the IDM parameters
+    /// (v0, T, s0, a, b) under which each lag, replayed from its first
+    /// recorded state behind the recorded vehicles ahead, keeps its
+    /// recorded positions (docs/DATA.md, "Car-following calibration"). Writes
+    /// the --params profile (else the default) with that IDM; --starts,
+    /// --seed and --max-iters apply.
+    #[arg(long, conflicts_with_all = ["global", "per_lag", "labels", "folds"])]
+    car_following: bool,
     /// The model to calibrate: MR-LDM (9 parameters) or the RGLC baseline (26).
     #[arg(long, value_enum, default_value = "mrldm")]
     model: ModelKind,
@@ -207,8 +215,11 @@ impl From<StartDesign> for fit::Design {
 }
 
 pub fn run(args: CalibrateArgs) -> Result<()> {
+    if args.car_following {
+        return car_following(&args);
+    }
     if !args.global && !args.per_lag {
-        bail!("give --global or --per-lag");
+        bail!("give --global, --per-lag or --car-following");
     }
     if !(args.shrink.is_finite() && args.shrink >= 0.0) {
         bail!("--shrink {}: must be a finite weight >= 0", args.shrink);
@@ -286,6 +297,46 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
         }
         (ModelKind::Rglc, true) => per_lag(&args, &refs, RglcParams::default(), started).map(|_| ()),
     }
+}
+
+/// `--car-following`: the lags' IDM, written into the starting profile.
+fn car_following(args: &CalibrateArgs) -> Result<()> {
+    use mrldm::calibrate::following;
+    if args.model != ModelKind::Mrldm {
+        bail!("--car-following calibrates MR-IDM's car-following (no --model rglc)");
+    }
+    let started = Instant::now();
+    let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
+    let mut profile = match &args.params {
+        Some(p) => mrldm::calibrate::params::read_profile(p)?,
+        None => mrldm::profile::Profile::default(),
+    };
+    let refs: Vec<&Interaction> = data.interactions.iter().collect();
+    let search = following::FollowingSearch { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
+    let fit = following::calibrate(&refs, profile.mr_idm.idm, search)?;
+    profile.mr_idm.idm = fit.params;
+    let entry = mrldm::profile::ProfileEntry::of("calibrated", &profile, &[]);
+    let mut root = toml::Table::new();
+    root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
+    let header = format!(
+        "# Car-following calibrated by mrldm calibrate --car-following on {} ({} samples, gap RMSE {:.3} m).\n# Load with: mrldm serve --config {}\n",
+        args.input.display(),
+        fit.score.samples,
+        fit.score.rmse_gap_m,
+        args.out.display()
+    );
+    std::fs::write(&args.out, header + &toml::to_string(&root)?)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let report = mrldm::calibrate::report::FollowingSummary {
+        data: args.input.display().to_string(),
+        params: following::NAMES.iter().map(|n| n.to_string()).zip(following::values(&fit.params)).collect(),
+        score: fit.score,
+        start: following::NAMES.iter().map(|n| n.to_string()).zip(following::values(&fit.base_params)).collect(),
+        start_score: fit.base_score,
+        evaluations: fit.evaluations,
+        time_s: started.elapsed().as_secs_f64(),
+    };
+    write_json(&args.out, &report)
 }
 
 /// MR-LDM's result: a `[[profile]]` the service loads.

@@ -244,15 +244,23 @@ impl<E: ExtraParam + std::fmt::Debug + PartialEq> Calibrated for MrLdmWith<E> {
     }
 }
 
-/// From the unbounded search space to the bounds (a logistic per parameter).
+/// From the bounds to the unbounded search space (a logit per parameter;
+/// the inverse of [`bounded`]).
 fn to_unbounded<C: Calibrated>(x: &[f64]) -> Vec<f64> {
-    x.iter()
-        .zip(C::LOWER.iter().zip(C::UPPER))
-        .map(|(x, (lo, hi))| {
-            let u = ((x - lo) / (hi - lo)).clamp(1e-6, 1.0 - 1e-6);
-            (u / (1.0 - u)).ln()
-        })
-        .collect()
+    x.iter().zip(C::LOWER.iter().zip(C::UPPER)).map(|(x, (lo, hi))| unbounded(*x, *lo, *hi)).collect()
+}
+
+/// `x` in `[lo, hi]` as a coordinate of the unbounded search space: the
+/// logit of its place in the interval (clamped 1e-6 inside the bounds).
+pub(crate) fn unbounded(x: f64, lo: f64, hi: f64) -> f64 {
+    let u = ((x - lo) / (hi - lo)).clamp(1e-6, 1.0 - 1e-6);
+    (u / (1.0 - u)).ln()
+}
+
+/// A coordinate `z` of the unbounded search space in `[lo, hi]` (a
+/// logistic).
+pub(crate) fn bounded(z: f64, lo: f64, hi: f64) -> f64 {
+    lo + (hi - lo) / (1.0 + (-z).exp())
 }
 
 /// The parameters the optimiser moves: the free ones, in an unbounded
@@ -301,7 +309,7 @@ impl Space {
     fn to_full<C: Calibrated>(&self, z: &[f64]) -> Vec<f64> {
         let mut x = self.template.clone();
         for (&i, z) in self.free.iter().zip(z) {
-            x[i] = C::LOWER[i] + (C::UPPER[i] - C::LOWER[i]) / (1.0 + (-z).exp());
+            x[i] = bounded(*z, C::LOWER[i], C::UPPER[i]);
         }
         x
     }
@@ -675,6 +683,18 @@ impl Run {
     }
 }
 
+/// The starting simplex around `z0` in the unbounded space: `z0` and one
+/// vertex 0.7 along each axis.
+pub(crate) fn simplex_around(z0: &[f64]) -> Vec<Vec<f64>> {
+    std::iter::once(z0.to_vec())
+        .chain((0..z0.len()).map(|i| {
+            let mut z = z0.to_vec();
+            z[i] += 0.7;
+            z
+        }))
+        .collect()
+}
+
 /// Nelder-Mead from `z0` (unbounded space) for at most `max_iters`.
 fn nelder_mead<C: Calibrated>(
     objective: &Objective<'_, C>,
@@ -682,14 +702,7 @@ fn nelder_mead<C: Calibrated>(
     max_iters: u64,
     progress: &ProgressSink,
 ) -> Result<Run, argmin::core::Error> {
-    let simplex: Vec<Vec<f64>> = std::iter::once(z0.to_vec())
-        .chain((0..z0.len()).map(|i| {
-            let mut z = z0.to_vec();
-            z[i] += 0.7;
-            z
-        }))
-        .collect();
-    let solver = NelderMead::new(simplex).with_sd_tolerance(SD_TOLERANCE)?;
+    let solver = NelderMead::new(simplex_around(z0)).with_sd_tolerance(SD_TOLERANCE)?;
     let res = Executor::new(objective.clone(), solver)
         .configure(|s| s.max_iters(max_iters))
         .add_observer(Tick(Arc::clone(progress)), ObserverMode::Always)

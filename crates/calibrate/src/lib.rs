@@ -2,7 +2,8 @@
 //! the ground-truth labels ([`labels`]) and what each decision leaves of
 //! them ([`label_model`]), per-sample label and decision
 //! files ([`samples`]), parameter files ([`params`]), the bi-level fit with
-//! its RGLC baseline ([`fit`], [`objective`]), synthetic data from the
+//! its RGLC baseline ([`fit`], [`objective`]), the lag's car-following
+//! ([`following`]), synthetic data from the
 //! scripted scene ([`synth`]) and the report ([`report`]).
 //!
 //! What it may depend on: the model, the scripted scenes (for synthetic
@@ -14,6 +15,7 @@
 
 pub mod data;
 pub mod fit;
+pub mod following;
 pub mod label_model;
 pub mod labels;
 pub mod objective;

@@ -191,6 +191,25 @@ pub struct PerLagSummary {
     pub scoring: Option<String>,
 }
 
+/// What `mrldm calibrate --car-following` reports beside its TOML.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FollowingSummary {
+    /// The data file.
+    pub data: String,
+    /// The calibrated IDM parameters by name.
+    pub params: std::collections::BTreeMap<String, f64>,
+    /// Their replay's errors.
+    pub score: crate::following::FollowingScore,
+    /// The starting parameters by name.
+    pub start: std::collections::BTreeMap<String, f64>,
+    /// The starting parameters' replay errors.
+    pub start_score: crate::following::FollowingScore,
+    /// Cost evaluations.
+    pub evaluations: u64,
+    /// Wall time, s.
+    pub time_s: f64,
+}
+
 fn mrldm_name() -> String {
     "mrldm".into()
 }
