@@ -791,4 +791,9 @@ fn car_following_calibration_writes_a_loadable_profile_that_replays_the_lags_bet
     let args = ["calibrate", "--car-following", "--model", "rglc", data.as_str(), "--out", "never.toml"];
     assert!(mrldm(args).unwrap_err().contains("no --model rglc"));
     assert!(mrldm(["calibrate", "--car-following", "--global", &data, "--out", "never.toml"]).is_err());
+    for extra in [["--loss", "log-loss"], ["--scoring", "held-window"], ["--fix", "tau=1.5"], ["--method", "pso"]] {
+        let args = ["calibrate", "--car-following", extra[0], extra[1], data.as_str(), "--out", "never.toml"];
+        let err = mrldm(args).unwrap_err();
+        assert!(err.contains(&format!("{} is for MR-LDM's calibration", extra[0])), "{err}");
+    }
 }

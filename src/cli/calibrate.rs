@@ -35,7 +35,7 @@ pub struct CalibrateArgs {
     /// recorded state behind the recorded vehicles ahead, keeps its
     /// recorded positions (docs/DATA.md, "Car-following calibration"). Writes
     /// the --params profile (else the default) with that IDM; --starts,
-    /// --seed and --max-iters apply.
+    /// --seed and --max-iters apply, the MR-LDM options are refused.
     #[arg(long, conflicts_with_all = ["global", "per_lag", "labels", "folds"])]
     car_following: bool,
     /// The model to calibrate: MR-LDM (9 parameters) or the RGLC baseline (26).
@@ -304,6 +304,23 @@ fn car_following(args: &CalibrateArgs) -> Result<()> {
     use mrldm::calibrate::following;
     if args.model != ModelKind::Mrldm {
         bail!("--car-following calibrates MR-IDM's car-following (no --model rglc)");
+    }
+    let mrldm_only = [
+        (args.label_model.is_some(), "--label-model"),
+        (args.shrink != 0.0, "--shrink"),
+        (args.scoring != ScoringArg::EachSample, "--scoring"),
+        (args.loss != SearchLoss::Mae, "--loss"),
+        (!args.anneal.is_empty(), "--anneal"),
+        (!args.fix.is_empty(), "--fix"),
+        (args.extension != Extension::None, "--extension"),
+        (args.calibrate_beta, "--calibrate-beta"),
+        (args.beta.is_some(), "--beta"),
+        (args.method != SearchMethod::NelderMead, "--method"),
+        (args.restarts != 0, "--restarts"),
+        (args.design != StartDesign::Uniform, "--design"),
+    ];
+    if let Some((_, flag)) = mrldm_only.iter().find(|(given, _)| *given) {
+        bail!("{flag} is for MR-LDM's calibration; --car-following takes --params, --starts, --seed and --max-iters");
     }
     let started = Instant::now();
     let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
