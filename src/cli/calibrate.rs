@@ -482,8 +482,8 @@ fn global<C: Calibrated>(
 }
 
 /// The JSON's `scoring`: absent for the paper's.
-fn scoring_name(args: &CalibrateArgs) -> Option<String> {
-    (args.scoring != ScoringArg::EachSample).then(|| "held-window".to_string())
+fn scoring_name(args: &CalibrateArgs) -> Option<mrldm::calibrate::objective::Scoring> {
+    (args.scoring != ScoringArg::EachSample).then(|| args.scoring.scoring())
 }
 
 /// Says so on stderr when a calibration does not beat the label prior.

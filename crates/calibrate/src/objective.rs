@@ -140,7 +140,7 @@ pub struct LabelScore {
 }
 
 /// Which state's probabilities a sample is scored by.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Scoring {
     /// The paper's: every sample by the QRE of its own state.

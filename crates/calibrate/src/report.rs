@@ -147,10 +147,10 @@ pub struct GlobalSummary {
     /// through (`None`: the paper's mapping).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub label_model: Option<String>,
-    /// With `--scoring held-window`: its name (`None`: each sample by its
-    /// own state, the paper's).
+    /// With `--scoring held-window`: that scoring (`None`: each sample by
+    /// its own state, the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scoring: Option<String>,
+    pub scoring: Option<crate::objective::Scoring>,
 }
 
 /// What `mrldm calibrate --per-lag` reports beside its CSV: the pooled
@@ -185,10 +185,10 @@ pub struct PerLagSummary {
     /// through (`None`: the paper's mapping).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub label_model: Option<String>,
-    /// With `--scoring held-window`: its name (`None`: each sample by its
-    /// own state, the paper's).
+    /// With `--scoring held-window`: that scoring (`None`: each sample by
+    /// its own state, the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scoring: Option<String>,
+    pub scoring: Option<crate::objective::Scoring>,
 }
 
 /// What `mrldm calibrate --car-following` reports beside its TOML.
