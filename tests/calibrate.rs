@@ -234,7 +234,7 @@ fn rglc_from_the_command_line_calibrate_evaluate_report() {
     let err = mrldm(["synth", "--profile", "polite", "--closing", "fast", "--out", &p("x.csv")]).unwrap_err();
     assert!(err.contains("--closing fast: must be equilibrium or target"), "{err}");
     let err = mrldm(["synth", "--profile", "polite", "--scenes", "city", "--out", &p("x.csv")]).unwrap_err();
-    assert!(err.contains("--scenes city: must be figure4 or ramp"), "{err}");
+    assert!(err.contains("--scenes city: must be figure4, ramp or merger-ahead"), "{err}");
 }
 
 #[test]

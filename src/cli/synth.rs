@@ -44,8 +44,9 @@ pub struct SynthArgs {
     /// the profiles' own setting.
     #[arg(long)]
     closing: Option<String>,
-    /// How the starts are drawn: `figure4` (default) or `ramp`, where the
-    /// merger is slower than the lag and the leader near its speed
+    /// How the starts are drawn: `figure4` (default); `ramp`, where the
+    /// merger is slower than the lag and the leader near its speed; or
+    /// `merger-ahead`, as `ramp` with the merger starting ahead of the lag
     /// (docs/DATA.md, "Synthetic data").
     #[arg(long, default_value = "figure4")]
     scenes: String,
@@ -78,7 +79,8 @@ pub fn run(args: SynthArgs) -> Result<()> {
     let scenes = match args.scenes.as_str() {
         "figure4" => synth::Scenes::Figure4,
         "ramp" => synth::Scenes::Ramp,
-        other => bail!("--scenes {other}: must be figure4 or ramp"),
+        "merger-ahead" => synth::Scenes::MergerAhead,
+        other => bail!("--scenes {other}: must be figure4, ramp or merger-ahead"),
     };
     let generated = synth::population_in(scenes, &profiles, args.interactions, args.seed, args.noise)?;
     super::output_dir(&args.out)?;

@@ -41,6 +41,11 @@ pub enum Scenes {
     /// speed, so that the lag's time gap to its leader moves with what the
     /// lag does, not with speeds drawn apart.
     Ramp,
+    /// As `Ramp`, but the merger's front 0-60 m ahead of the lag's: the lag
+    /// starts behind the merger, as it does in recorded merges (a lag is the
+    /// main-lane vehicle behind the merger), so yielding ahead or blocking
+    /// means closing on the leader to come beside or ahead of it.
+    MergerAhead,
 }
 
 /// As [`population`], each interaction with its decisions.
@@ -70,11 +75,12 @@ pub fn population_in(
         let mut rng = ChaCha8Rng::seed_from_u64(mix64(seed.wrapping_add(k)));
         let mut scene = MergeScene::default();
         let v_lag = rng.random_range(20.0..28.0);
-        let merger_s = rng.random_range(-10.0..60.0);
+        let merger_from_m = if scenes == Scenes::MergerAhead { 0.0 } else { -10.0 };
+        let merger_s = rng.random_range(merger_from_m..60.0);
         scene.lag = Start { s: 0.0, v: v_lag };
         let (merger_v, leader_v) = match scenes {
             Scenes::Figure4 => (16.0..26.0, 22.0..28.0),
-            Scenes::Ramp => (v_lag - 6.0..v_lag, v_lag - 2.0..v_lag + 2.0),
+            Scenes::Ramp | Scenes::MergerAhead => (v_lag - 6.0..v_lag, v_lag - 2.0..v_lag + 2.0),
         };
         scene.merger = Start { s: merger_s, v: rng.random_range(merger_v) };
         scene.leader = Some(Start { s: merger_s + rng.random_range(30.0..90.0), v: rng.random_range(leader_v) });
@@ -148,6 +154,33 @@ mod tests {
         assert!(paper.share(LagAction::Block).unwrap() < 0.2, "{}", paper.table());
         let figure4 = agreement(Scenes::Figure4, &target("aggressive"), 60, 2).unwrap();
         assert!(figure4.share(LagAction::Block).unwrap() < 0.5, "{}", figure4.table());
+    }
+
+    #[test]
+    fn with_the_merger_ahead_every_closing_decision_shows_as_gap_closing() {
+        // Every lag starts behind its merger, as in recorded merges; with the
+        // hardest target closing, the closing decisions that make up most of
+        // a profile's samples carry gap closing (docs/DATA.md's table).
+        let hard = |name| {
+            let mut p = Profile::builtin(name).unwrap();
+            p.execution.closing = mrldm_model::dynamics::Closing::Target;
+            p.execution.closing_accel_factor = 4.0;
+            p
+        };
+        for (it, _) in population_in(Scenes::MergerAhead, &[hard("aggressive")], 60, 2, 0.0).unwrap() {
+            assert!(it.samples[0].merger.kin.s >= it.samples[0].lag.kin.s, "{}", it.id);
+        }
+        let aggressive = agreement(Scenes::MergerAhead, &hard("aggressive"), 60, 2).unwrap();
+        let cooperative = agreement(Scenes::MergerAhead, &hard("cooperative"), 60, 2).unwrap();
+        let ramp = agreement(Scenes::Ramp, &hard("aggressive"), 60, 2).unwrap();
+        let (ahead, block) =
+            (aggressive.share(LagAction::YieldAhead).unwrap(), aggressive.share(LagAction::Block).unwrap());
+        let cooperative_ahead = cooperative.share(LagAction::YieldAhead).unwrap();
+        let ramp_ahead = ramp.share(LagAction::YieldAhead).unwrap();
+        assert!(ahead >= 0.6 && block >= 0.6 && cooperative_ahead >= 0.6, "{ahead} {block} {cooperative_ahead}");
+        // In ramp scenes some mergers start behind the lag: a yield ahead
+        // there has nothing to close, and fewer are seen.
+        assert!(ramp_ahead < ahead, "ramp {ramp_ahead}, merger ahead {ahead}");
     }
 
     #[test]
