@@ -254,6 +254,13 @@ mod tests {
         p.prepare().unwrap();
         let bad: Profile = toml::from_str("[mr_idm.idm]\nb_mps2 = -1.0\n").unwrap();
         assert!(bad.prepare().unwrap_err().to_string().contains("b_mps2"));
+        // The enhanced IDM's coolness: off unless given, refused outside [0, 1].
+        assert_eq!(p.mr_idm.idm.coolness, 0.0);
+        let cool: Profile = toml::from_str("[mr_idm.idm]\ncoolness = 0.99\n").unwrap();
+        assert_eq!(cool.mr_idm.idm.coolness, 0.99);
+        cool.prepare().unwrap();
+        let bad: Profile = toml::from_str("[mr_idm.idm]\ncoolness = 1.5\n").unwrap();
+        assert!(bad.prepare().unwrap_err().to_string().contains("coolness"));
     }
 
     #[test]

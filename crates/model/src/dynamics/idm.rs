@@ -1,10 +1,18 @@
 //! The Intelligent Driver Model (Treiber, Hennecke, Helbing 2000) with the
-//! usual safeguards, and the ballistic position update.
+//! usual safeguards, its optional blend with the constant-acceleration
+//! heuristic (the enhanced IDM of Kesting, Treiber, Helbing 2010), and the
+//! ballistic position update.
 //!
 //! ```text
 //! s*(v, dv) = s0 + max(0, v T + v dv / (2 sqrt(a b)))          dv = v - v_lead
-//! a_IDM     = a [1 - (v / v0)^delta - (s* / max(s, s_min))^2], bounded below by -b_max
+//! a_IDM     = a [1 - (v / v0)^delta - (s* / max(s, s_min))^2]
+//! a_CAH     = -max(v - v_lead, 0)^2 / (2 max(s, s_min))        the leader keeps its speed
+//! a         = a_IDM                                             if c = 0 or a_IDM >= a_CAH
+//!           = (1 - c) a_IDM + c [a_CAH + b tanh((a_IDM - a_CAH) / b)]   otherwise
 //! ```
+//!
+//! bounded below by `-b_max`. `c` is the coolness: 0 (the default) is the
+//! IDM exactly.
 
 use serde::{Deserialize, Serialize};
 
@@ -32,18 +40,32 @@ pub struct IdmParams {
     pub delta: f64,
     /// Largest deceleration ever commanded (physical limit), m/s^2.
     pub b_max_mps2: f64,
+    /// Coolness `c` in [0, 1] of the enhanced IDM: how far a follower that
+    /// finds itself closer than its desired gap, without closing in (a
+    /// vehicle that cut in), trusts the situation instead of braking as
+    /// IDM does. 0 is the IDM; 0.99 is the published enhanced IDM.
+    pub coolness: f64,
 }
 
 impl Default for IdmParams {
     fn default() -> Self {
-        Self { v0_mps: 30.0, time_headway_s: 1.5, s0_m: 2.0, a_mps2: 1.4, b_mps2: 2.0, delta: 4.0, b_max_mps2: 9.0 }
+        Self {
+            v0_mps: 30.0,
+            time_headway_s: 1.5,
+            s0_m: 2.0,
+            a_mps2: 1.4,
+            b_mps2: 2.0,
+            delta: 4.0,
+            b_max_mps2: 9.0,
+            coolness: 0.0,
+        }
     }
 }
 
 impl IdmParams {
     /// Checks every field; the error names the field.
     pub fn validate(&self) -> Result<(), DynamicsError> {
-        let rules: [(&'static str, f64, bool, &'static str); 7] = [
+        let rules: [(&'static str, f64, bool, &'static str); 8] = [
             ("v0_mps", self.v0_mps, self.v0_mps > 0.0 && self.v0_mps <= 100.0, "must be in (0, 100] m/s"),
             (
                 "time_headway_s",
@@ -61,6 +83,7 @@ impl IdmParams {
                 self.b_max_mps2 >= self.b_mps2 && self.b_max_mps2 <= 50.0,
                 "must be in [b_mps2, 50] m/s^2",
             ),
+            ("coolness", self.coolness, (0.0..=1.0).contains(&self.coolness), "must be in [0, 1]"),
         ];
         for (name, value, ok, rule) in rules {
             if !ok {
@@ -96,14 +119,26 @@ impl IdmParams {
     /// `v_lead_mps`, or on a free road. Bounded below by `-b_max`.
     #[inline]
     pub fn acceleration(&self, v_mps: f64, leader: Option<LeaderGap>) -> f64 {
-        let interaction = match leader {
-            Some(LeaderGap { gap_m, v_mps: v_lead_mps }) => {
-                let ratio = self.desired_gap(v_mps, v_mps - v_lead_mps) / gap_m.max(GAP_FLOOR_M);
-                ratio * ratio
-            }
-            None => 0.0,
+        let Some(LeaderGap { gap_m, v_mps: v_lead_mps }) = leader else {
+            return (self.a_mps2 * self.free_term(v_mps)).max(-self.b_max_mps2);
         };
-        (self.a_mps2 * (self.free_term(v_mps) - interaction)).max(-self.b_max_mps2)
+        let gap = gap_m.max(GAP_FLOOR_M);
+        let ratio = self.desired_gap(v_mps, v_mps - v_lead_mps) / gap;
+        let idm = self.a_mps2 * (self.free_term(v_mps) - ratio * ratio);
+        if self.coolness == 0.0 {
+            return idm.max(-self.b_max_mps2);
+        }
+        // The constant-acceleration heuristic with the leader keeping its
+        // speed: the deceleration that just avoids running into it.
+        let closing = (v_mps.max(0.0) - v_lead_mps.max(0.0)).max(0.0);
+        let cah = -closing * closing / (2.0 * gap);
+        let a = if idm >= cah {
+            idm
+        } else {
+            let b = self.b_mps2;
+            (1.0 - self.coolness) * idm + self.coolness * (cah + b * ((idm - cah) / b).tanh())
+        };
+        a.max(-self.b_max_mps2)
     }
 
     /// The gap at which a follower at speed `v` behind a leader at the same
@@ -193,10 +228,60 @@ mod tests {
     }
 
     #[test]
+    fn coolness_zero_is_the_idm_and_coolness_never_brakes_harder() {
+        let idm = IdmParams::default();
+        let cool = IdmParams { coolness: 0.99, ..idm };
+        let half = IdmParams { coolness: 0.5, ..idm };
+        let mut blended = 0;
+        for v in [0.0, 0.5, 5.0, 15.0, 25.0, 35.0] {
+            for gap in [-1.0, 0.0, 0.5, 3.0, 10.0, 30.0, 80.0, 300.0] {
+                for v_lead in [0.0, 5.0, 15.0, 25.0, 40.0] {
+                    let leader = Some(LeaderGap::new(gap, v_lead));
+                    let a_idm = idm.acceleration(v, leader);
+                    // Bit for bit the formula of the plain IDM.
+                    let ratio = idm.desired_gap(v, v - v_lead) / f64::max(gap, GAP_FLOOR_M);
+                    assert_eq!(a_idm, (idm.a_mps2 * (idm.free_term(v) - ratio * ratio)).max(-idm.b_max_mps2));
+                    let (a_cool, a_half) = (cool.acceleration(v, leader), half.acceleration(v, leader));
+                    assert!(a_cool.is_finite() && a_cool >= a_idm && a_half >= a_idm, "v {v} gap {gap} lead {v_lead}");
+                    assert!(a_cool >= -cool.b_max_mps2 && a_cool <= cool.a_mps2);
+                    blended += usize::from(a_cool > a_idm);
+                }
+            }
+            assert_eq!(cool.acceleration(v, None), idm.acceleration(v, None));
+        }
+        assert!(blended > 20, "{blended}");
+    }
+
+    #[test]
+    fn a_cool_follower_lets_a_cut_in_be_and_still_brakes_for_what_it_must() {
+        let idm = IdmParams::default();
+        let cool = IdmParams { coolness: 0.99, ..idm };
+        // A vehicle cuts in 8 m ahead at the follower's own 25 m/s: IDM
+        // brakes at its limit, the cool follower at about b.
+        let cut_in = Some(LeaderGap::new(8.0, 25.0));
+        assert_eq!(idm.acceleration(25.0, cut_in), -idm.b_max_mps2);
+        let a = cool.acceleration(25.0, cut_in);
+        assert!(a < 0.0 && a > -1.2 * cool.b_mps2, "{a}");
+        // Closing at 20 m/s on a standing vehicle 30 m ahead: it brakes at
+        // least as hard as stopping there needs.
+        let a = cool.acceleration(20.0, Some(LeaderGap::new(30.0, 0.0)));
+        assert!(a <= -20.0 * 20.0 / (2.0 * 30.0), "{a}");
+        // The equilibrium is the IDM's.
+        for v in [10.0, 25.0] {
+            let gap = cool.equilibrium_gap(v);
+            assert!(cool.acceleration(v, Some(LeaderGap::new(gap, v))).abs() < 1e-12);
+        }
+    }
+
+    #[test]
     fn invalid_params_name_the_field() {
         let p = IdmParams { b_max_mps2: 1.0, ..Default::default() };
         assert!(p.validate().unwrap_err().to_string().contains("b_max_mps2"));
         let p = IdmParams { v0_mps: f64::NAN, ..Default::default() };
         assert!(p.validate().unwrap_err().to_string().contains("v0_mps"));
+        for c in [-0.1, 1.5, f64::NAN] {
+            let p = IdmParams { coolness: c, ..Default::default() };
+            assert!(p.validate().unwrap_err().to_string().contains("coolness"), "{c}");
+        }
     }
 }
