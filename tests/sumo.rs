@@ -265,3 +265,38 @@ fn decisions_show_in_sumo_outputs_and_a_network_with_routes_runs() {
         .count();
     assert!(tagged >= 1, "SUMO's own output carries the decisions");
 }
+
+/// `benches/calibration/commands.py RUN`: (positive commands, of them
+/// realised at least 0.1 m/s² lower).
+fn capped_positive_commands(run: &Path) -> (u64, u64) {
+    let o = python_cmd().arg(root().join("benches/calibration/commands.py")).arg(run).output().unwrap();
+    let text = ok(&o);
+    let line = text.lines().find(|l| l.trim_start().starts_with("positive commands:")).expect(&text);
+    let numbers: Vec<u64> =
+        line.split(|c: char| !c.is_ascii_digit() && c != '.').filter_map(|w| w.parse().ok()).collect();
+    (numbers[0], numbers[2])
+}
+
+#[test]
+fn without_the_safe_speed_check_sumo_realises_the_lags_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = example("ramp2", dir.path(), "120");
+    let prefix = format!("mrldmtest_sumo_speedmode_{}", std::process::id());
+    let args = ["--steps", "1500", "--deadline-ms", "100", "--prefix", &prefix, "--profile", "passive"];
+    let default = dir.path().join("default");
+    let s = run_summary(&cfg, &default, &args);
+    assert!(s["speed_mode"].is_null(), "{s}");
+    let (positive, capped) = capped_positive_commands(&default);
+    assert!(
+        positive > 100 && capped > positive / 10,
+        "SUMO's safe speed caps the lags' commands: {capped} of {positive}"
+    );
+    let free = dir.path().join("free");
+    let s = run_summary(&cfg, &free, &[&args[..], &["--speed-mode", "30"]].concat());
+    assert_eq!(s["speed_mode"], 30, "{s}");
+    let (positive, capped) = capped_positive_commands(&free);
+    assert!(positive > 100 && capped == 0, "with speed mode 30: {capped} of {positive} capped");
+    let o = mrldm_sumo(&["run", &cfg, "--speed-mode", "128", "--out", dir.path().join("x").to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("0-127"), "{o:?}");
+    assert_eq!(shm_files(&prefix), Vec::<String>::new(), "shared memory left behind");
+}

@@ -18,6 +18,7 @@
 #   PROFILE=NAME         no calibration: drive every lag with this profile
 #   CONFIG=FILE          ... of this configuration (else a built-in profile)
 #   SEEDS="1 2 3"        the SUMO seeds driven, and the data's runs compared (demand 1.0, these seeds)
+#   SPEED_MODE=N         SUMO speed mode of the commanded lags (mrldm_sumo --speed-mode; 30: no safe-speed check)
 #   COMPARE=DIR          compare with the runs of this data directory instead of DATA_DIR's
 #                        (e.g. seeds DATA_DIR's calibration never saw)
 set -euo pipefail
@@ -44,7 +45,7 @@ rm -f "$out"/sim-*.csv "$out"/dec-*.csv
 for net in ramp2 ramp3; do
   for seed in ${SEEDS:-1 2 3}; do
     "$py" -m mrldm_sumo export "$data/$net-1.0/$net.sumocfg" ${config:+--config "$config"} \
-      --profile "$profile" --seed "$seed" --steps 12000 --deadline-ms 20 \
+      --profile "$profile" --seed "$seed" --steps 12000 --deadline-ms 20 ${SPEED_MODE:+--speed-mode "$SPEED_MODE"} \
       --out "$out/sim-$net-$seed.csv" --decisions "$out/dec-$net-$seed.csv" | tail -1
   done
 done

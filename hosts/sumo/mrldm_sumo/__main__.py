@@ -39,7 +39,20 @@ def _common(p):
     p.add_argument("--downstream-m", type=float, default=200.0, help="zone after the acceleration lane, m")
     p.add_argument("--apply", default="lags", choices=["lags", "all"],
                    help="apply answers to the lags only (default) or to every controlled vehicle")
+    p.add_argument("--speed-mode", type=_speed_mode, default=None,
+                   help="SUMO speed mode of the commanded vehicles (0-127; default SUMO's 31; "
+                        "30 drops the safe-speed check)")
     p.add_argument("--sumo-arg", action="append", default=[], help="an extra SUMO option (repeatable)")
+
+
+def _speed_mode(text):
+    try:
+        mode = int(text)
+    except ValueError:
+        mode = -1
+    if not 0 <= mode <= 127:
+        raise argparse.ArgumentTypeError(f"{text!r}: a SUMO speed mode is an integer in 0-127 (bits 0-6)")
+    return mode
 
 
 def _options(a, **over):
@@ -47,7 +60,7 @@ def _options(a, **over):
         steps=a.steps, seed=a.seed, prefix=a.prefix or f"mrldm-sumo-{os.getpid()}", config=a.config,
         mrldm_bin=a.mrldm_bin, deadline_ms=a.deadline_ms, wait_mode=a.wait_mode, traci=a.traci or a.gui, gui=a.gui,
         ramp_lane=a.ramp_lane, main_lane=a.main_lane, upstream_m=a.upstream_m, downstream_m=a.downstream_m,
-        apply=a.apply, sumo_args=[x for arg in a.sumo_arg for x in arg.split()], routes=a.routes,
+        apply=a.apply, speed_mode=a.speed_mode, sumo_args=[x for arg in a.sumo_arg for x in arg.split()], routes=a.routes,
     )
     for k, v in over.items():
         setattr(o, k, v)

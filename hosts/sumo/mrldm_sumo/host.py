@@ -14,9 +14,12 @@ Each step (docs/SUMO.md, "One step"):
    for one step, to the lags (vehicles reacting to a merger) or, with
    ``apply="all"``, to every controlled vehicle. SUMO's safe-speed checks
    stay on (the default speed mode), so an answer can never drive a vehicle
-   into its leader. Everyone else, and every vehicle on a step without an
-   answer, is driven by SUMO as usual; a vehicle leaving the zone is simply
-   not commanded again, and continues from its current speed.
+   into its leader, unless ``speed_mode`` sets another mode on the
+   commanded vehicles (30: all but the safe-speed check, to measure what
+   that check takes from the commands). Everyone else, and every vehicle
+   on a step without an answer, is driven by SUMO as usual; a vehicle
+   leaving the zone is simply not commanded again, and continues from its
+   current speed.
 """
 
 import math
@@ -121,6 +124,7 @@ class SumoHost:
         downstream_m=200.0,
         apply="lags",
         record_every=1,
+        speed_mode=None,
     ):
         self.sim = sim
         self.merge = merge
@@ -129,6 +133,10 @@ class SumoHost:
         self.deadline_s = deadline_s
         self.zone = (-upstream_m, merge.end_s + downstream_m)
         self.apply_all = apply == "all"
+        # SUMO's speed mode for the vehicles mrldm commands (None: SUMO's
+        # default, 31, safe speed included), set once per vehicle.
+        self.speed_mode = speed_mode
+        self.speed_mode_set = set()
         self.record_every = max(1, record_every)
         self.dt = sim.simulation.getDeltaT()
         radius = max(upstream_m, merge.end_s + downstream_m) + 50.0
@@ -264,6 +272,9 @@ class SumoHost:
                     lag = c[C_MERGER] != ipc.NO_MERGER
                     accel = c[C_ACCEL]
                     if (lag or self.apply_all) and math.isfinite(accel):
+                        if self.speed_mode is not None and vid not in self.speed_mode_set:
+                            self.sim.vehicle.setSpeedMode(vid, self.speed_mode)
+                            self.speed_mode_set.add(vid)
                         self.sim.vehicle.setAcceleration(vid, accel, self.dt)
                         self.counts["commands_applied"] += 1
                     if record and lag:

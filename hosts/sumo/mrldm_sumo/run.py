@@ -39,6 +39,7 @@ class RunOptions:
     upstream_m: float = 400.0
     downstream_m: float = 200.0
     apply: str = "lags"
+    speed_mode: int = None
     sumo_args: list = field(default_factory=list)
     out: str = None
     routes: str = None
@@ -158,7 +159,8 @@ def run(sumocfg, opts):
             profile = 0
         sim.start(args)
         host = SumoHost(
-            sim, merge, client, profile, opts.deadline_ms / 1e3, opts.upstream_m, opts.downstream_m, opts.apply
+            sim, merge, client, profile, opts.deadline_ms / 1e3, opts.upstream_m, opts.downstream_m, opts.apply,
+            speed_mode=opts.speed_mode,
         )
         started = time.perf_counter()
         for _ in range(opts.steps):
@@ -205,6 +207,7 @@ def summarize(host, merge, opts, wall, still_merging, log):
         "scenario": opts.out and os.path.basename(os.path.normpath(opts.out)),
         "mrldm": opts.mrldm,
         "profile": opts.profile if opts.mrldm else None,
+        "speed_mode": opts.speed_mode,
         "seed": opts.seed,
         "steps": host.step_index,
         "dt_s": host.dt,
