@@ -271,10 +271,13 @@ fn decisions_show_in_sumo_outputs_and_a_network_with_routes_runs() {
 fn capped_positive_commands(run: &Path) -> (u64, u64) {
     let o = python_cmd().arg(root().join("benches/calibration/commands.py")).arg(run).output().unwrap();
     let text = ok(&o);
+    // "  positive commands: 871, realised at least 0.1 m/s^2 lower: 445 (51.1 %)"
     let line = text.lines().find(|l| l.trim_start().starts_with("positive commands:")).expect(&text);
-    let numbers: Vec<u64> =
-        line.split(|c: char| !c.is_ascii_digit() && c != '.').filter_map(|w| w.parse().ok()).collect();
-    (numbers[0], numbers[2])
+    let count_after = |key: &str| -> u64 {
+        let rest = line.split(key).nth(1).unwrap_or_else(|| panic!("{key} in {line}"));
+        rest.trim_start().split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().expect(line)
+    };
+    (count_after("positive commands:"), count_after("lower:"))
 }
 
 #[test]
