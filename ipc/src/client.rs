@@ -255,14 +255,16 @@ impl HostClient {
     }
 }
 
-/// A session id that differs between runs and processes: 64 bits from the
-/// operating system's random source (the time and process id as a fallback,
-/// should that ever fail, so that a host never refuses to start over it).
 /// In hybrid mode, the longest sleep once polling has stopped: short, so a
 /// response is seen soon after it arrives.
 const HYBRID_SLEEP: Duration = Duration::from_micros(50);
 
-pub(crate) fn new_session() -> u64 {
+/// A session id that differs between runs and processes: 64 bits from the
+/// operating system's random source (the time and process id as a fallback,
+/// should that ever fail, so that a host never refuses to start over it).
+/// Every client (of shared memory or of another transport) starts its
+/// session with one.
+pub fn new_session() -> u64 {
     getrandom::u64().unwrap_or_else(|_| {
         let nanos =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);

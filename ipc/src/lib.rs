@@ -11,13 +11,12 @@
 //!   snapshot, its answer, and the wait for the next;
 //! - [`signals`]: SIGINT and SIGTERM once iceoryx2 owns them;
 //! - [`transport`]: [`Transport`], what a host needs of either client;
-//! - `remote` and `gateway` (feature `zenoh`): the same contract over
-//!   zenoh, `RemoteClient` for a host on another machine and the gateway
-//!   beside the service.
 //!
-//! It is the only crate of mrldm that uses iceoryx2 (and, with feature
-//! `zenoh`, zenoh); it may depend on those, serde and small crates, and is
-//! not for model code: nothing here knows about MR-LDM or IDM.
+//! The same contract over a network (zenoh) is the crate `mrldm-remote`.
+//!
+//! It is the only crate of mrldm that uses iceoryx2; it may depend on it,
+//! serde and small crates, and is not for model code: nothing here knows
+//! about MR-LDM or IDM.
 //!
 //! ```
 //! // A host refuses a service that speaks another protocol.
@@ -30,10 +29,6 @@
 pub mod channels;
 pub mod client;
 pub mod endpoint;
-#[cfg(feature = "zenoh")]
-pub mod gateway;
-#[cfg(feature = "zenoh")]
-pub mod remote;
 pub mod signals;
 pub mod transport;
 pub mod wire;
@@ -41,8 +36,6 @@ pub mod wire;
 pub use channels::WaitMode;
 pub use client::{ClientOptions, HostClient, Response, StepError};
 pub use endpoint::{EndpointOptions, Received, ServiceEndpoint, Snapshot};
-#[cfg(feature = "zenoh")]
-pub use remote::{RemoteClient, RemoteResponse};
 pub use transport::{Answer, Transport};
 pub use wire::*;
 

@@ -1,6 +1,6 @@
 //! What a host needs of its connection to the service, whatever carries it:
 //! shared memory ([`crate::HostClient`]) or the network
-//! (`RemoteClient`, feature `zenoh`). Hosts written against [`Transport`]
+//! (`RemoteClient`, in `mrldm-remote`). Hosts written against [`Transport`]
 //! run over either.
 
 use std::time::{Duration, Instant};

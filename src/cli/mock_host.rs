@@ -50,10 +50,6 @@ pub struct MockHostArgs {
     /// How long to wait for the service at start, s.
     #[arg(long, default_value_t = 10.0)]
     pub connect_timeout_s: f64,
-    /// Reach the service over zenoh through `mrldm gateway` at this endpoint
-    /// (repeatable; e.g. tcp/127.0.0.1:7447) instead of shared memory.
-    #[arg(long, value_name = "ENDPOINT")]
-    pub zenoh_connect: Vec<String>,
 }
 
 impl MockHostArgs {
@@ -73,7 +69,6 @@ impl MockHostArgs {
             wait_mode: self.wait_mode,
             profiles: self.profiles.max(1),
             connect_timeout: Duration::try_from_secs_f64(self.connect_timeout_s).context("--connect-timeout-s")?,
-            zenoh_connect: self.zenoh_connect.clone(),
         })
     }
 }

@@ -67,10 +67,6 @@ pub struct MockHostOptions {
     pub profiles: u32,
     /// How long to wait for the service at start.
     pub connect_timeout: Duration,
-    /// Reach the service over zenoh, through `mrldm gateway`, at these
-    /// endpoints instead of over shared memory (empty: shared memory; needs
-    /// the `zenoh` feature).
-    pub zenoh_connect: Vec<String>,
 }
 
 impl Default for MockHostOptions {
@@ -89,7 +85,6 @@ impl Default for MockHostOptions {
             wait_mode: WaitMode::Spin,
             profiles: 5,
             connect_timeout: Duration::from_secs(10),
-            zenoh_connect: Vec::new(),
         }
     }
 }
@@ -282,15 +277,24 @@ fn inject(
     Some(Injection { fault, command })
 }
 
-/// Runs the mock host against a service. `progress` is called every 100
-/// steps with the summary so far.
+/// Runs the mock host against a service over shared memory. `progress` is
+/// called every 100 steps with the summary so far.
 pub fn run(options: &MockHostOptions, progress: impl FnMut(&Summary)) -> Result<Summary, HostError> {
-    if !(options.dt_s > 0.0 && options.dt_s <= 1.0) {
-        return Err(HostError::Options { field: "dt_s", value: options.dt_s.to_string(), rule: "in (0, 1] s" });
-    }
-    if options.agents < 2 {
-        return Err(HostError::Options { field: "agents", value: options.agents.to_string(), rule: "at least 2" });
-    }
+    check(options)?;
+    let client_options =
+        ClientOptions { max_agents: options.agents + 1, wait: options.wait_mode, ..ClientOptions::default() };
+    let mut client = HostClient::connect(&options.prefix, client_options)?;
+    run_with(&mut client, options, progress)
+}
+
+/// Runs the mock host over any transport (for example `mrldm-remote`'s
+/// `RemoteClient`, for a service on another machine).
+pub fn run_with<C: Transport>(
+    client: &mut C,
+    options: &MockHostOptions,
+    progress: impl FnMut(&Summary),
+) -> Result<Summary, HostError> {
+    check(options)?;
     let layout = RoadLayout::default();
     let traffic_config = TrafficConfig {
         max_agents: options.agents,
@@ -299,24 +303,18 @@ pub fn run(options: &MockHostOptions, progress: impl FnMut(&Summary)) -> Result<
         ..Default::default()
     };
     let traffic = Traffic::new(layout, traffic_config);
-    if options.zenoh_connect.is_empty() {
-        let client_options =
-            ClientOptions { max_agents: options.agents + 1, wait: options.wait_mode, ..ClientOptions::default() };
-        let mut client = HostClient::connect(&options.prefix, client_options)?;
-        return drive(&mut client, options, layout, traffic, progress);
+    drive(client, options, layout, traffic, progress)
+}
+
+/// Refuses options no run can use.
+fn check(options: &MockHostOptions) -> Result<(), HostError> {
+    if !(options.dt_s > 0.0 && options.dt_s <= 1.0) {
+        return Err(HostError::Options { field: "dt_s", value: options.dt_s.to_string(), rule: "in (0, 1] s" });
     }
-    #[cfg(feature = "zenoh")]
-    {
-        let config = mrldm_ipc::remote::config(&[], &options.zenoh_connect).map_err(mrldm_ipc::IpcError::from)?;
-        let mut client = mrldm_ipc::RemoteClient::connect(&options.prefix, config)?;
-        drive(&mut client, options, layout, traffic, progress)
+    if options.agents < 2 {
+        return Err(HostError::Options { field: "agents", value: options.agents.to_string(), rule: "at least 2" });
     }
-    #[cfg(not(feature = "zenoh"))]
-    Err(HostError::Options {
-        field: "zenoh_connect",
-        value: options.zenoh_connect.join(","),
-        rule: "needs mrldm-mock-host's `zenoh` feature",
-    })
+    Ok(())
 }
 
 /// The run itself, over either transport.

@@ -1,5 +1,5 @@
 """A host on another machine: the wire contract over zenoh, through
-``mrldm gateway`` on the service's machine (the pinned ``eclipse-zenoh``,
+``mrldm-gateway`` on the service's machine (the pinned ``eclipse-zenoh``,
 the same version as the gateway's).
 
 Same bytes as shared memory: a snapshot is the ``SnapshotHeader`` followed

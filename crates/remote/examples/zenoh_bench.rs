@@ -1,22 +1,23 @@
 //! Round trips over the network beside shared memory, in one run: the same
 //! synthetic merge scene stepped through the Rust host client (shared
 //! memory) and through `RemoteClient` -> zenoh over loopback TCP ->
-//! `mrldm gateway` -> shared memory.
+//! `mrldm-gateway` -> shared memory.
 //!
 //! ```sh
-//! cargo build --release
-//! cargo run --release --example zenoh_bench -- [--agents 1,20,100,1000] [--steps 3000]
+//! cargo build --release --bins --workspace
+//! cargo run --release -p mrldm-remote --example zenoh_bench -- [--agents 1,20,100,1000] [--steps 3000]
 //! ```
 //!
-//! It starts `mrldm serve` (spin mode) and `mrldm gateway` from the same
+//! It starts `mrldm serve` (spin mode) and `mrldm-gateway` from the same
 //! target directory and prints one Markdown table.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use mrldm::host::synthetic::SyntheticScene;
-use mrldm_ipc::{remote, ClientOptions, HostClient, RemoteClient, Transport, WaitMode};
+use mrldm_ipc::{ClientOptions, HostClient, Transport, WaitMode};
+use mrldm_mock_host::synthetic::SyntheticScene;
+use mrldm_remote::{self as remote, RemoteClient};
 
 struct Stop(Child);
 
@@ -27,11 +28,12 @@ impl Drop for Stop {
     }
 }
 
-fn spawn(args: &[&str]) -> Stop {
+/// Starts `program` (`mrldm` or `mrldm-gateway`) of this target folder.
+fn spawn(program: &str, args: &[&str]) -> Stop {
     let exe = std::env::current_exe().unwrap();
-    let mrldm = exe.parent().and_then(|d| d.parent()).unwrap().join("mrldm");
-    assert!(mrldm.exists(), "{} is missing: run `cargo build --release` first", mrldm.display());
-    Stop(Command::new(mrldm).args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("mrldm starts"))
+    let path = exe.parent().and_then(|d| d.parent()).unwrap().join(program);
+    assert!(path.exists(), "{} is missing: run `cargo build --release --bins --workspace` first", path.display());
+    Stop(Command::new(path).args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("mrldm starts"))
 }
 
 fn measure<C: Transport>(client: &mut C, n: usize, steps: u64) -> (Histogram<u64>, u64) {
@@ -64,8 +66,8 @@ fn main() {
     }
     let prefix = format!("mrldm_zbench_{}", std::process::id());
     let endpoint = format!("tcp/127.0.0.1:{}", 27000 + std::process::id() % 1000);
-    let _service = spawn(&["serve", "--prefix", &prefix, "--wait-mode", "spin", "--capacity", "2048"]);
-    let _gateway = spawn(&["gateway", "--prefix", &prefix, "--listen", &endpoint]);
+    let _service = spawn("mrldm", &["serve", "--prefix", &prefix, "--wait-mode", "spin", "--capacity", "2048"]);
+    let _gateway = spawn("mrldm-gateway", &["--prefix", &prefix, "--listen", &endpoint]);
     println!("| agents | transport | p50 µs | p99 µs | max µs | unanswered | steps |\n| ---: | --- | ---: | ---: | ---: | ---: | ---: |");
     for &n in &agents {
         let mut shm =

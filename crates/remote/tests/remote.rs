@@ -1,24 +1,23 @@
-//! Hosts on another machine: `mrldm gateway` over zenoh on loopback, with
+//! Hosts on another machine: `mrldm-gateway` over zenoh on loopback, with
 //! a real `mrldm serve` behind it. The same mock-host run over the network
 //! and over shared memory, bit for bit; a gateway killed with -9 and
 //! restarted; stale and duplicated responses dropped; two network
 //! namespaces joined by a veth pair where the test may create them.
 
-mod common;
-
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use mrldm::host::{self as host, MockHostOptions};
-use mrldm_ipc::remote::{self, zenoh};
-use mrldm_ipc::{AgentState, Answer, RemoteClient, SnapshotHeader, StepError, Transport};
+use mrldm_ipc::{AgentState, Answer, SnapshotHeader, StepError, Transport};
+use mrldm_mock_host::{self as host, MockHostOptions};
+use mrldm_remote::{self as remote, zenoh, RemoteClient};
+use mrldm_testkit as common;
 
 /// A port of this test process's own (tests run in parallel).
 fn port(offset: u16) -> u16 {
     20000 + (std::process::id() % 20000) as u16 + offset
 }
 
-/// A `mrldm gateway` child, stopped when dropped.
+/// A `mrldm-gateway` child, stopped when dropped.
 struct Gateway(Child, bool);
 
 impl Gateway {
@@ -27,7 +26,7 @@ impl Gateway {
     }
 
     fn start_in(netns: Option<&str>, prefix: &str, endpoint: &str) -> Self {
-        let exe = env!("CARGO_BIN_EXE_mrldm");
+        let exe = env!("CARGO_BIN_EXE_mrldm-gateway");
         let mut cmd = match netns {
             Some(ns) => {
                 let mut c = Command::new("ip");
@@ -37,11 +36,11 @@ impl Gateway {
             None => Command::new(exe),
         };
         let child = cmd
-            .args(["gateway", "--prefix", prefix, "--listen", endpoint])
+            .args(["--prefix", prefix, "--listen", endpoint])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
-            .expect("mrldm gateway starts");
+            .expect("mrldm-gateway starts");
         Gateway(child, true)
     }
 
@@ -61,6 +60,8 @@ impl Drop for Gateway {
     }
 }
 
+/// The mock host's run over shared memory, or over zenoh through the
+/// gateway at `zenoh_connect`.
 fn mock_run(prefix: &str, csv: &std::path::Path, zenoh_connect: Vec<String>) -> host::Summary {
     let options = MockHostOptions {
         prefix: prefix.into(),
@@ -69,10 +70,14 @@ fn mock_run(prefix: &str, csv: &std::path::Path, zenoh_connect: Vec<String>) -> 
         deadline: Duration::from_secs(2),
         csv: Some(csv.to_path_buf()),
         connect_timeout: Duration::from_secs(20),
-        zenoh_connect,
         ..MockHostOptions::default()
     };
-    host::run(&options, |_| {}).expect("the mock host runs")
+    if zenoh_connect.is_empty() {
+        return host::run(&options, |_| {}).expect("the mock host runs");
+    }
+    let config = remote::config(&[], &zenoh_connect).unwrap();
+    let mut client = RemoteClient::connect(prefix, config).unwrap();
+    host::run_with(&mut client, &options, |_| {}).expect("the mock host runs over zenoh")
 }
 
 #[test]
@@ -242,7 +247,7 @@ fn over_a_veth_pair_between_two_network_namespaces_with_delay() {
     let ns = format!("mrldm{}", std::process::id() % 100000);
     let ok = |args: &[&str]| Command::new("ip").args(args).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
     if !ok(&["netns", "add", &ns]) {
-        eprintln!("skipped: cannot create a network namespace here (needs root and iproute2)");
+        common::cannot_run("cannot create a network namespace here (needs root and iproute2)");
         return;
     }
     struct Cleanup(String);
@@ -266,7 +271,7 @@ fn over_a_veth_pair_between_two_network_namespaces_with_delay() {
     ];
     for s in &setup {
         if !ok(s) {
-            eprintln!("skipped: setting up the veth pair failed at `ip {}`", s.join(" "));
+            common::cannot_run(&format!("setting up the veth pair failed at `ip {}`", s.join(" ")));
             return;
         }
     }
@@ -284,8 +289,7 @@ fn over_a_veth_pair_between_two_network_namespaces_with_delay() {
             "netns",
             "exec",
             &ns,
-            env!("CARGO_BIN_EXE_mrldm"),
-            "mock-host",
+            common::example("mock_host").to_str().unwrap(),
             "--prefix",
             &service.prefix,
             "--steps",
@@ -294,7 +298,7 @@ fn over_a_veth_pair_between_two_network_namespaces_with_delay() {
             "20",
             "--deadline-us",
             "1000000",
-            "--zenoh-connect",
+            "--connect",
             &endpoint,
         ])
         .output()
@@ -317,9 +321,9 @@ fn a_python_host_over_the_gateway_gets_the_answers_of_shared_memory() {
     let _gateway = Gateway::start(&service.prefix, &endpoint);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("remote.json");
-    let script = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/python/remote_host.py");
+    let script = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/remote_host.py");
     // The kit of this checkout, not a copy installed in the venv earlier.
-    let kit = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("ipc/python");
+    let kit = common::root().join("ipc/python");
     let run = Command::new(common::python())
         .env("PYTHONPATH", kit)
         .arg(script)
@@ -370,8 +374,7 @@ fn a_python_host_over_the_gateway_gets_the_answers_of_shared_memory() {
 
 #[test]
 fn the_security_example_of_the_docs_is_a_zenoh_configuration() {
-    let docs =
-        std::fs::read_to_string(std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/REMOTE.md")).unwrap();
+    let docs = std::fs::read_to_string(common::root().join("docs/REMOTE.md")).unwrap();
     let start = docs.find("```json5\n").expect("a json5 block") + "```json5\n".len();
     let end = start + docs[start..].find("```").unwrap();
     zenoh::Config::from_json5(&docs[start..end]).unwrap_or_else(|e| panic!("docs/REMOTE.md's configuration: {e}"));

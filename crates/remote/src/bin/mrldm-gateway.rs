@@ -1,25 +1,27 @@
-//! `mrldm gateway`: carry a prefix's snapshots and responses between zenoh
-//! and the local service, for hosts on other machines (docs/REMOTE.md).
+//! `mrldm-gateway`: carry a prefix's snapshots and responses between zenoh
+//! and the local `mrldm serve`, for hosts on other machines
+//! (docs/REMOTE.md). A program of its own, so that the `mrldm` binary does
+//! not build zenoh.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::Result;
-use clap::Args;
-use mrldm_ipc::gateway::{self, GatewayOptions};
-use mrldm_ipc::remote;
+use clap::Parser;
+use mrldm_remote::gateway::{self, GatewayOptions};
 
-#[derive(Debug, Args)]
-pub struct GatewayArgs {
+/// Carry a prefix's snapshots and responses between zenoh and the local service.
+#[derive(Debug, Parser)]
+#[command(name = "mrldm-gateway", version, about)]
+struct Args {
     /// The prefix of the local `mrldm serve`.
     #[arg(long, default_value = "mrldm")]
     prefix: String,
-    /// A zenoh configuration file (JSON5: endpoints, TLS, access control);
-    /// replaces the defaults and the --listen/--connect flags.
+    /// A zenoh configuration file (JSON5: endpoints, TLS, access control) instead of the defaults.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["listen", "connect"])]
     zenoh_config: Option<PathBuf>,
     /// Where to listen for remote hosts (repeatable); default loopback only.
-    #[arg(long, value_name = "ENDPOINT", default_value = remote::DEFAULT_ENDPOINT)]
+    #[arg(long, value_name = "ENDPOINT", default_value = mrldm_remote::DEFAULT_ENDPOINT)]
     listen: Vec<String>,
     /// Peers to connect to instead of (or besides) listening (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
@@ -29,23 +31,33 @@ pub struct GatewayArgs {
     deadline_ms: u64,
 }
 
-pub fn run(args: GatewayArgs) -> Result<()> {
-    super::init_logging();
+fn run(args: Args) -> anyhow::Result<()> {
+    mrldm_ipc::channels::quiet_transport_logs();
     mrldm_ipc::signals::install();
     let zenoh = match &args.zenoh_config {
-        Some(path) => remote::config_file(path)?,
-        None => remote::config(&args.listen, &args.connect)?,
+        Some(path) => mrldm_remote::config_file(path)?,
+        None => mrldm_remote::config(&args.listen, &args.connect)?,
     };
     let where_ = match &args.zenoh_config {
         Some(p) => format!("zenoh configuration {}", p.display()),
         None => format!("listening on {:?}, connecting to {:?}", args.listen, args.connect),
     };
-    eprintln!("mrldm gateway: prefix {}, {where_}", args.prefix);
+    eprintln!("mrldm-gateway: prefix {}, {where_}", args.prefix);
     let options = GatewayOptions { prefix: args.prefix, zenoh, deadline: Duration::from_millis(args.deadline_ms) };
     let stats = gateway::run(options, mrldm_ipc::signals::termination_requested, |_| {})?;
     eprintln!(
-        "mrldm gateway: stopped; {} snapshots received ({} superseded, {} malformed), {} answered, {} unanswered",
+        "mrldm-gateway: stopped; {} snapshots received ({} superseded, {} malformed), {} answered, {} unanswered",
         stats.received, stats.superseded, stats.malformed, stats.answered, stats.unanswered
     );
     Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -1,5 +1,5 @@
 """A Python host on "another machine": mrldm_ipc.remote over zenoh, through
-``mrldm gateway``. Steps a platoon and a merger (constant speeds) and writes
+``mrldm-gateway``. Steps a platoon and a merger (constant speeds) and writes
 every step's agents and commands as JSON, so that a shared-memory client
 can replay the inputs and compare.
 

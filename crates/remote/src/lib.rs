@@ -1,11 +1,18 @@
-//! The wire contract over zenoh, for hosts on another machine: the key
+//! mrldm over zenoh, for hosts on another machine. This crate has one job:
+//! carry the wire contract of `mrldm-ipc` over a network. It depends on
+//! `mrldm-ipc` and zenoh (pinned: the Python kit's `eclipse-zenoh` is the
+//! same version), and knows nothing of the model or the service's logic. It
+//! is apart from `mrldm-ipc` so that zenoh is built only by those who use it.
+//!
+//! The key
 //! expressions of a prefix, the payloads (the same bytes as in shared
 //! memory), the zenoh configuration both sides start from, and
-//! [`RemoteClient`], a host client with [`crate::HostClient`]'s contract
+//! [`RemoteClient`], a host client with [`mrldm_ipc::HostClient`]'s contract
 //! (never waits past its deadline; a stale or duplicated response is
 //! dropped by session and sequence).
 //!
-//! The gateway on the service's machine is [`crate::gateway`].
+//! The gateway on the service's machine is [`gateway`] (the `mrldm-gateway`
+//! program).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -19,10 +26,12 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Config, Session, Wait};
 
-use crate::client::StepError;
-use crate::transport::{Answer, Transport};
-use crate::wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader, PROTOCOL_VERSION};
-use crate::TransportError;
+use mrldm_ipc::{
+    AgentCommand, AgentState, Answer, ResponseHeader, SnapshotHeader, StepError, Transport, TransportError,
+    PROTOCOL_VERSION,
+};
+
+pub mod gateway;
 
 /// The endpoint a gateway listens on, and a remote host connects to, by
 /// default: loopback only, so nothing is reachable from another machine
@@ -170,8 +179,8 @@ impl RemoteClient {
     /// Opens a zenoh session with `config` (see [`config`]) and declares the
     /// keys of `prefix`. Does not wait for the gateway: see
     /// [`Transport::wait_for_service`].
-    pub fn connect(prefix: &str, config: Config) -> Result<Self, crate::IpcError> {
-        crate::channels::config_for_prefix(prefix)?;
+    pub fn connect(prefix: &str, config: Config) -> Result<Self, mrldm_ipc::IpcError> {
+        mrldm_ipc::channels::config_for_prefix(prefix)?;
         let (snapshot_key, response_key, gateway_key) = keys(prefix);
         let zenoh = zenoh::open(config).wait().map_err(zenoh_error("opening the zenoh session"))?;
         let publisher = zenoh
@@ -199,7 +208,7 @@ impl RemoteClient {
             responses,
             _liveliness: liveliness,
             gateway_alive,
-            session: crate::client::new_session(),
+            session: mrldm_ipc::client::new_session(),
             buffer: Vec::new(),
             response: RemoteResponse::default(),
             zenoh,

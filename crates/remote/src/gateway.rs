@@ -1,6 +1,6 @@
 //! The gateway: on the service's machine, carries a prefix's snapshots
 //! from zenoh into the local iceoryx2 services and the responses back, the
-//! bytes unchanged ([`crate::remote`] has the keys and payloads). To the
+//! bytes unchanged ([`crate`] has the keys and payloads). To the
 //! service it is one more host, stepping on behalf of the remote host's
 //! session ([`HostClient::forward`]).
 
@@ -9,17 +9,15 @@ use std::time::{Duration, Instant};
 use zenoh::handlers::FifoChannel;
 use zenoh::{Config, Wait};
 
-use crate::client::{ClientOptions, HostClient, StepError};
-use crate::remote::{decode, encode, keys, zenoh_error};
-use crate::wire::{AgentState, SnapshotHeader};
-use crate::{IpcError, TransportError};
+use crate::{decode, encode, keys, zenoh_error};
+use mrldm_ipc::{AgentState, ClientOptions, HostClient, IpcError, SnapshotHeader, StepError, TransportError};
 
 /// How a gateway runs.
 #[derive(Debug, Clone)]
 pub struct GatewayOptions {
     /// The prefix of the local service.
     pub prefix: String,
-    /// The zenoh configuration ([`crate::remote::config`] or a file).
+    /// The zenoh configuration ([`crate::config`] or a file).
     pub zenoh: Config,
     /// How long the gateway waits for the service's answer to one snapshot;
     /// the remote host's own deadline is what bounds its step.
@@ -51,7 +49,7 @@ pub fn run(
     let (snapshot_key, response_key, gateway_key) = keys(&options.prefix);
     // A gateway killed with -9 leaves its iceoryx2 node behind: clean up
     // first, so that its successor's ports fit.
-    crate::channels::cleanup_dead_nodes(&crate::channels::node(&options.prefix, "mrldm-gateway-cleanup")?);
+    mrldm_ipc::channels::cleanup_dead_nodes(&mrldm_ipc::channels::node(&options.prefix, "mrldm-gateway-cleanup")?);
     let mut client = HostClient::connect(&options.prefix, ClientOptions::default())?;
     let zenoh = zenoh::open(options.zenoh).wait().map_err(zenoh_error("opening the zenoh session"))?;
     let snapshots = zenoh
@@ -78,7 +76,7 @@ pub fn run(
             last_tick = Instant::now();
         }
         let Some(mut sample) = snapshots.recv_timeout(Duration::from_millis(100)).map_err(|e| {
-            IpcError::Transport(TransportError::new("receiving a snapshot", crate::remote::ZenohError(e.to_string())))
+            IpcError::Transport(TransportError::new("receiving a snapshot", crate::ZenohError(e.to_string())))
         })?
         else {
             continue;
