@@ -15,7 +15,7 @@
 //! every output read.
 
 #[allow(dead_code)]
-#[path = "../tests/common/fmu.rs"]
+#[path = "../tests/it/common/fmu.rs"]
 mod fmu;
 
 use std::process::{Command, Stdio};

@@ -1,5 +1,5 @@
 """What a Python host over the iceoryx2 package must get right, against a
-real `mrldm serve` (started by tests/python_host.rs):
+real `mrldm serve` (started by tests/it/python_host.rs):
 
 - a snapshot larger than the publisher's initial slice is still sent
   (PowerOfTwo allocation), and answered;

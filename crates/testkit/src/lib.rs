@@ -1,12 +1,31 @@
-//! A `mrldm serve` child for tests: its own prefix, stopped with SIGTERM and
-//! its shared memory released when dropped, also when a test fails.
+//! What mrldm's process tests share: a `mrldm serve` child under its own
+//! prefix (stopped with SIGTERM and its shared memory released when dropped,
+//! also when a test fails), the binaries `cargo test --workspace` built, and
+//! the tests' Python venv.
 
-// Each test binary uses a part of it.
-#![allow(dead_code)]
-
-pub mod fmu;
-
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+
+/// The workspace's root folder.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A binary of the workspace, from the target folder of the running test
+/// (`target/<profile>/`), as `cargo test --workspace` builds it before any
+/// test runs. A clear failure when it is missing.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    // target/<profile>/deps/<test> -> target/<profile>/<name>
+    let dir = exe.parent().and_then(Path::parent).expect("the test binary sits in target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: run the tests with `cargo test --workspace`, or `cargo build --bins` first",
+        path.display()
+    );
+    path
+}
 
 /// A running service under a test's own prefix.
 pub struct Served {
@@ -19,7 +38,7 @@ impl Served {
     /// Starts `mrldm serve --wait-mode event` under `mrldmtest_<tag>_<pid>`.
     pub fn start(tag: &str) -> Self {
         let prefix = format!("mrldmtest_{tag}_{}", std::process::id());
-        let child = Command::new(env!("CARGO_BIN_EXE_mrldm"))
+        let child = Command::new(bin("mrldm"))
             .args(["serve", "--prefix", &prefix, "--wait-mode", "event"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -97,13 +116,12 @@ impl Drop for Served {
 /// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
 /// once under `target/pyvenv` (needs `python3` and PyPI).
 pub fn python() -> &'static std::path::PathBuf {
-    use std::path::PathBuf;
     static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     PYTHON.get_or_init(|| {
         if let Ok(p) = std::env::var("MRLDM_PYTHON") {
             return PathBuf::from(p);
         }
-        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        let root = root();
         let venv = root.join("target").join("pyvenv");
         let py = venv.join("bin").join("python");
         let ok = |c: &mut Command| c.status().map(|s| s.success()).unwrap_or(false);
@@ -147,4 +165,57 @@ pub fn agents_from_json(v: &serde_json::Value) -> Vec<mrldm_ipc::AgentState> {
             reserved: 0,
         })
         .collect()
+}
+
+/// A library artifact that cargo built beside the running test binary
+/// (`target/<profile>/deps`): `lib<name>.so`, `lib<name>.a` or, for a
+/// dependency's, the same with cargo's hash in the name
+/// (`lib<name>-<hash>.<ext>`). The newest if several are there. A
+/// dev-dependency on the crate makes cargo build it, with every crate type
+/// it declares, before any test runs; no nested `cargo build` is needed.
+pub fn built_library(name: &str, ext: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let deps = exe.parent().expect("the test binary sits in target/<profile>/deps");
+    let plain = format!("lib{name}.{ext}");
+    let hashed = format!("lib{name}-");
+    let newest = std::fs::read_dir(deps)
+        .expect("the deps folder")
+        .filter_map(Result::ok)
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n == plain || (n.starts_with(&hashed) && n.ends_with(&format!(".{ext}")))
+        })
+        .filter_map(|e| Some((e.metadata().ok()?.modified().ok()?, e.path())))
+        .max();
+    match newest {
+        Some((_, path)) => path,
+        None => panic!("{plain} is not built in {}: the test needs a dev-dependency on its crate", deps.display()),
+    }
+}
+
+/// A folder for what tests build (executables, packed FMUs):
+/// `target/<profile>/test-scratch/<what>`, under the target folder so that
+/// `cargo clean` removes it and nothing is left elsewhere.
+pub fn scratch(what: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps").join("test-scratch").join(what);
+    std::fs::create_dir_all(&dir).expect("the scratch folder");
+    dir
+}
+
+/// A test that cannot set itself up here (no network namespaces, say):
+/// under CI (`CI=true`, as `.ci/run` runs) that is a failure, so nothing is
+/// skipped silently; elsewhere it prints `SKIPPED: <reason>` and the caller
+/// returns.
+pub fn cannot_run(reason: &str) {
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("cannot run under CI: {reason}");
+    }
+    eprintln!("SKIPPED: {reason}");
+}
+
+/// An example of the package under test, as `cargo test` builds them
+/// (`target/<profile>/examples/<name>`).
+pub fn example(name: &str) -> PathBuf {
+    bin(&format!("examples/{name}"))
 }

@@ -97,9 +97,22 @@ fn the_calibrated_profile_loads_in_the_service() {
     let (gen, data, cal, per_lag, report_dir) =
         (p("gen.toml"), p("syn.csv"), p("cal.toml"), p("per_lag.csv"), p("report"));
     std::fs::write(&gen, "phi1 = 1.3\n").unwrap();
-    mrldm(["synth", "--interactions", "15", "--seed", "2", "--noise", "0.05", "--params", &gen, "--out", &data])
-        .unwrap();
-    let out = mrldm(["calibrate", "--global", "--starts", "1", "--max-iters", "20", &data, "--out", &cal]).unwrap();
+    mrldm([
+        "data",
+        "synth",
+        "--interactions",
+        "15",
+        "--seed",
+        "2",
+        "--noise",
+        "0.05",
+        "--params",
+        &gen,
+        "--out",
+        &data,
+    ])
+    .unwrap();
+    let out = mrldm(["calibrate", "global", "--starts", "1", "--max-iters", "20", &data, "--out", &cal]).unwrap();
     let report: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert!(report["observations"].as_u64().unwrap() > 0);
     let config = ServiceConfig::from_toml(&std::fs::read_to_string(&cal).unwrap()).unwrap();
@@ -107,13 +120,13 @@ fn the_calibrated_profile_loads_in_the_service() {
     let cal_json = p("cal.json");
     assert!(std::fs::read_to_string(&cal_json).unwrap().contains("\"mae\""));
 
-    mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "20", &data, "--out", &per_lag]).unwrap();
+    mrldm(["calibrate", "per-lag", "--starts", "1", "--max-iters", "20", &data, "--out", &per_lag]).unwrap();
     let rows = std::fs::read_to_string(&per_lag).unwrap();
     assert!(
         rows.starts_with("interaction_id,phi1,phi2,phi3,phi4,phi5,phi6,phi7,phi8,tau,mae,observations,dominant_label")
     );
     assert!(rows.lines().count() > 5);
-    mrldm(["report", "--global", &cal_json, "--per-lag", &per_lag, "--out", &report_dir]).unwrap();
+    mrldm(["calibrate", "report", "--global", &cal_json, "--per-lag", &per_lag, "--out", &report_dir]).unwrap();
     let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
     assert!(md.contains("| MR-LDM |") && md.contains("| 9 |"), "{md}");
     assert_eq!(&std::fs::read(dir.path().join("report/per_lag_params.png")).unwrap()[..4], b"\x89PNG");
@@ -169,7 +182,7 @@ fn rglc_calibrates_with_the_same_tool_and_cannot_predict_do_nothing() {
 
 /// `mrldm synth` of `interactions` lags of `profiles` (in turn) into `out`.
 fn synth_mix(out: &str, profiles: &[&str], interactions: usize, seed: u64) {
-    let mut args: Vec<String> = vec!["synth".into()];
+    let mut args: Vec<String> = vec!["data".into(), "synth".into()];
     for p in profiles {
         args.extend(["--profile".into(), p.to_string()]);
     }
@@ -195,45 +208,42 @@ fn rglc_from_the_command_line_calibrate_evaluate_report() {
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let (data, labels) = (p("mix.csv"), p("labels.csv"));
     let json = |out: Vec<u8>| serde_json::from_slice::<serde_json::Value>(&out).unwrap();
-    mrldm(["synth", "--profile", "polite", "--profile", "aggressive", "--interactions", "12", "--out", &data]).unwrap();
-    mrldm(["label", &data, "--out", &labels]).unwrap();
+    mrldm(["data", "synth", "--profile", "polite", "--profile", "aggressive", "--interactions", "12", "--out", &data])
+        .unwrap();
+    mrldm(["data", "label", &data, "--out", &labels]).unwrap();
     let fast = ["--starts", "1", "--max-iters", "15"];
     let rglc = p("rglc.toml");
     let cal = json(
-        mrldm(
-            ["calibrate", "--global", "--model", "rglc", &data, "--labels", &labels, "--out", &rglc]
-                .iter()
-                .chain(&fast),
-        )
-        .unwrap(),
+        mrldm(["calibrate", "global", "--rglc", &data, "--labels", &labels, "--out", &rglc].iter().chain(&fast))
+            .unwrap(),
     );
     assert_eq!(cal["parameters"], 26);
     assert_eq!(cal["model"], "rglc");
     assert!(cal["us_per_decision"].as_f64().unwrap() > 0.0);
-    let ev = json(mrldm(["evaluate", "--model", "rglc", "--params", &rglc, &data, "--labels", &labels]).unwrap());
+    let ev = json(mrldm(["calibrate", "evaluate", "--rglc", "--params", &rglc, &data, "--labels", &labels]).unwrap());
     assert_eq!(ev["mae"], cal["mae"]);
     assert_eq!(ev["mae_without_do_nothing"], cal["mae_without_do_nothing"]);
     assert_eq!(ev["per_label"]["do_nothing"]["mae"], 1.0);
 
     let mr = p("mr.toml");
-    mrldm(["calibrate", "--global", &data, "--out", &mr].iter().chain(&fast)).unwrap();
+    mrldm(["calibrate", "global", &data, "--out", &mr].iter().chain(&fast)).unwrap();
     let (mr_json, rglc_json, report) = (p("mr.json"), p("rglc.json"), p("report"));
-    mrldm(["report", "--global", &mr_json, "--rglc", &rglc_json, "--out", &report]).unwrap();
+    mrldm(["calibrate", "report", "--global", &mr_json, "--rglc", &rglc_json, "--out", &report]).unwrap();
     let md = std::fs::read_to_string(dir.path().join("report/report.md")).unwrap();
     let row = md.lines().find(|l| l.starts_with("| RGLC")).unwrap_or_else(|| panic!("{md}"));
     assert!(row.contains("| 26 |") && row.contains(" µs |"), "{row}");
     assert!(md.lines().any(|l| l.starts_with("| MR-LDM |") && l.contains("| 9 |")), "{md}");
 
     // The wrong file for the model, and an unknown profile, are refused clearly.
-    let err = mrldm(["report", "--global", &rglc_json, "--rglc", &mr_json, "--out", &report]).unwrap_err();
+    let err = mrldm(["calibrate", "report", "--global", &rglc_json, "--rglc", &mr_json, "--out", &report]).unwrap_err();
     assert!(err.contains("a calibration of rglc, where one of mrldm was expected"), "{err}");
-    let err = mrldm(["evaluate", "--model", "rglc", "--params", &mr, &data]).unwrap_err();
+    let err = mrldm(["calibrate", "evaluate", "--rglc", "--params", &mr, &data]).unwrap_err();
     assert!(err.contains("profile"), "{err}");
-    let err = mrldm(["synth", "--profile", "reckless", "--out", &p("x.csv")]).unwrap_err();
+    let err = mrldm(["data", "synth", "--profile", "reckless", "--out", &p("x.csv")]).unwrap_err();
     assert!(err.contains("reckless"), "{err}");
-    let err = mrldm(["synth", "--profile", "polite", "--closing", "fast", "--out", &p("x.csv")]).unwrap_err();
+    let err = mrldm(["data", "synth", "--profile", "polite", "--closing", "fast", "--out", &p("x.csv")]).unwrap_err();
     assert!(err.contains("--closing fast: must be equilibrium or target"), "{err}");
-    let err = mrldm(["synth", "--profile", "polite", "--scenes", "city", "--out", &p("x.csv")]).unwrap_err();
+    let err = mrldm(["data", "synth", "--profile", "polite", "--scenes", "city", "--out", &p("x.csv")]).unwrap_err();
     assert!(err.contains("--scenes city: must be figure4, ramp or merger-ahead"), "{err}");
 }
 
@@ -243,6 +253,7 @@ fn label_compares_the_labels_with_the_generating_decisions() {
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let (data, decisions, labels) = (p("polite.csv"), p("decisions.csv"), p("labels.csv"));
     mrldm([
+        "data",
         "synth",
         "--profile",
         "polite",
@@ -259,7 +270,8 @@ fn label_compares_the_labels_with_the_generating_decisions() {
     let rows = std::fs::read_to_string(&decisions).unwrap();
     assert!(rows.starts_with("interaction_id,t,decision\n"), "{rows}");
     assert_eq!(rows.lines().count(), std::fs::read_to_string(&data).unwrap().lines().count());
-    let out = String::from_utf8(mrldm(["label", &data, "--out", &labels, "--decisions", &decisions]).unwrap()).unwrap();
+    let out = String::from_utf8(mrldm(["data", "label", &data, "--out", &labels, "--decisions", &decisions]).unwrap())
+        .unwrap();
     assert!(out.contains("labels against the generating decisions"), "{out}");
     // The polite lags mostly yield behind, and the labels see it.
     let share: f64 = out
@@ -272,11 +284,12 @@ fn label_compares_the_labels_with_the_generating_decisions() {
     // Aggressive lags in ramp scenes with the target closing: their blocks
     // are seen as gap closing, each decision's row has its share.
     let (agg, agg_decisions) = (p("aggressive.csv"), p("aggressive-decisions.csv"));
-    let mut synth = vec!["synth", "--profile", "aggressive", "--interactions", "30", "--seed", "2"];
+    let mut synth = vec!["data", "synth", "--profile", "aggressive", "--interactions", "30", "--seed", "2"];
     synth.extend(["--scenes", "ramp", "--closing", "target", "--out", &agg, "--decisions", &agg_decisions]);
     mrldm(synth).unwrap();
     let out =
-        String::from_utf8(mrldm(["label", &agg, "--out", &labels, "--decisions", &agg_decisions]).unwrap()).unwrap();
+        String::from_utf8(mrldm(["data", "label", &agg, "--out", &labels, "--decisions", &agg_decisions]).unwrap())
+            .unwrap();
     let block = out.lines().find(|l| l.trim_start().starts_with("block")).unwrap_or_else(|| panic!("{out}"));
     let cells: Vec<&str> = block.split_whitespace().collect();
     let block_share: f64 = cells[cells.len() - 2].parse().unwrap_or_else(|_| panic!("{block}"));
@@ -287,12 +300,13 @@ fn label_compares_the_labels_with_the_generating_decisions() {
     let text = "[[profile]]\nname = \"x\"\nbase = \"aggressive\"\n[profile.execution]\nclosing = \"target\"\n";
     std::fs::write(&config, text).unwrap();
     let from_file = p("from-file.csv");
-    let args = ["synth", "--params", &config, "--interactions", "30", "--seed", "2", "--scenes", "ramp"];
+    let args = ["data", "synth", "--params", &config, "--interactions", "30", "--seed", "2", "--scenes", "ramp"];
     mrldm(args.iter().copied().chain(["--out", from_file.as_str()])).unwrap();
     assert!(std::fs::read(&from_file).unwrap() == std::fs::read(&agg).unwrap(), "--params dropped part of the profile");
     // With --from-decisions every label is its sample's decision's.
     let decided = p("decided.csv");
-    let out = mrldm(["label", &agg, "--out", &decided, "--decisions", &agg_decisions, "--from-decisions"]).unwrap();
+    let out =
+        mrldm(["data", "label", &agg, "--out", &decided, "--decisions", &agg_decisions, "--from-decisions"]).unwrap();
     assert!(String::from_utf8(out).unwrap().contains("--from-decisions"));
     let rows = |path: &str| -> Vec<Vec<String>> {
         let text = std::fs::read_to_string(path).unwrap();
@@ -313,14 +327,14 @@ fn label_compares_the_labels_with_the_generating_decisions() {
         closing += usize::from(want == "gap_closing");
     }
     assert!(closing > 0);
-    let err = mrldm(["label", &agg, "--out", &decided, "--from-decisions"]).unwrap_err();
+    let err = mrldm(["data", "label", &agg, "--out", &decided, "--from-decisions"]).unwrap_err();
     assert!(err.contains("--decisions"), "{err}");
     // A decisions file that does not cover the data is an error, not a silent gap.
     std::fs::write(&decisions, "interaction_id,t,decision\nsynth-0,0,block\n").unwrap();
-    let err = mrldm(["label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();
+    let err = mrldm(["data", "label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();
     assert!(err.contains("no decision for interaction"), "{err}");
     std::fs::write(&decisions, "interaction_id,t,decision\nsynth-0,0,swerve\n").unwrap();
-    let err = mrldm(["label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();
+    let err = mrldm(["data", "label", &data, "--out", &labels, "--decisions", &decisions]).unwrap_err();
     assert!(err.contains("unknown decision \"swerve\""), "{err}");
 }
 
@@ -331,8 +345,7 @@ fn baselines_folds_and_annealing_from_the_command_line_are_seeded() {
     let data = p("mix.csv");
     synth_mix(&data, &["polite", "passive"], 24, 4);
     let run = |out: &str| -> serde_json::Value {
-        let args =
-            ["calibrate", "--global", "--starts", "2", "--max-iters", "25", "--folds", "3", "--anneal", "1,0.02"];
+        let args = ["calibrate", "global", "--starts", "2", "--max-iters", "25", "--folds", "3", "--anneal", "1,0.02"];
         let text = mrldm(args.iter().copied().chain([data.as_str(), "--out", out])).unwrap();
         serde_json::from_slice(&text).unwrap()
     };
@@ -359,7 +372,7 @@ fn baselines_folds_and_annealing_from_the_command_line_are_seeded() {
     let stages = a["anneal"].as_array().unwrap();
     assert_eq!(stages.iter().map(|s| s["beta"].as_f64().unwrap()).collect::<Vec<_>>(), [1.0, 0.02]);
     assert_eq!(stages[1]["mae"], a["mae"], "the result is the last stage's");
-    assert!(mrldm(["calibrate", "--global", "--anneal", "0", &data, "--out", &p("c.toml")]).is_err());
+    assert!(mrldm(["calibrate", "global", "--anneal", "0", &data, "--out", &p("c.toml")]).is_err());
 }
 
 #[test]
@@ -369,7 +382,7 @@ fn the_log_loss_search_is_seeded_and_lowers_the_log_loss() {
     let data = p("mix.csv");
     synth_mix(&data, &["polite", "passive"], 24, 4);
     let run = |loss: &str, out: &str| -> serde_json::Value {
-        let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "40", "--loss", loss];
+        let args = ["calibrate", "global", "--starts", "2", "--max-iters", "40", "--loss", loss];
         serde_json::from_slice(&mrldm(args.iter().copied().chain([data.as_str(), "--out", out])).unwrap()).unwrap()
     };
     let (a, b, mae) = (run("log-loss", &p("a.toml")), run("log-loss", &p("b.toml")), run("mae", &p("m.toml")));
@@ -379,7 +392,7 @@ fn the_log_loss_search_is_seeded_and_lowers_the_log_loss() {
     assert!(ll(&a) < ll(&mae), "searching the log-loss: {}, searching the MAE: {}", ll(&a), ll(&mae));
     // The JSON's log-loss is what evaluate gives the written parameters.
     let eval: serde_json::Value =
-        serde_json::from_slice(&mrldm(["evaluate", "--params", &p("a.toml"), &data]).unwrap()).unwrap();
+        serde_json::from_slice(&mrldm(["calibrate", "evaluate", "--params", &p("a.toml"), &data]).unwrap()).unwrap();
     assert!((ll(&eval) - ll(&a)).abs() < 1e-9, "{} vs {}", ll(&eval), ll(&a));
     assert!((eval["mae"].as_f64().unwrap() - a["mae"].as_f64().unwrap()).abs() < 1e-9);
 }
@@ -390,7 +403,7 @@ fn a_fixed_parameter_keeps_its_value_and_bad_fixes_are_refused() {
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
     synth_mix(&data, &["polite"], 12, 6);
-    let base = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--design", "lhs"];
+    let base = ["calibrate", "global", "--starts", "2", "--max-iters", "30", "--design", "lhs"];
     let out =
         mrldm(base.iter().copied().chain(["--fix", "tau=1.5,phi6=0.2", data.as_str(), "--out", &p("f.toml")])).unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
@@ -411,7 +424,7 @@ fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let (data, lags) = (p("syn.csv"), p("lags.csv"));
     synth_mix(&data, &["polite", "passive"], 10, 3);
-    mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "15", &data, "--out", &lags]).unwrap();
+    mrldm(["calibrate", "per-lag", "--starts", "1", "--max-iters", "15", &data, "--out", &lags]).unwrap();
     let text = std::fs::read_to_string(p("lags.population.toml")).unwrap();
     let config = ServiceConfig::from_toml(&text).unwrap();
     assert_eq!(config.profiles.len(), 1);
@@ -499,7 +512,7 @@ fn both_extensions_calibrate_and_load_in_the_service() {
     let data = p("syn.csv");
     synth_mix(&data, &["polite", "passive"], 12, 8);
     for (extension, field) in [("ramp-yield", "ramp_yield"), ("leader-rate", "leader_rate")] {
-        let args = ["calibrate", "--global", "--starts", "2", "--max-iters", "30", "--extension", extension];
+        let args = ["calibrate", "global", "--starts", "2", "--max-iters", "30", "--extension", extension];
         let out = mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("ext.toml")])).unwrap();
         let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
         assert_eq!(v["parameters"], 10);
@@ -508,9 +521,9 @@ fn both_extensions_calibrate_and_load_in_the_service() {
         let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("ext.toml")).unwrap()).unwrap();
         let params = config.profiles[0].1.mrldm;
         assert_eq!(if field == "ramp_yield" { params.ramp_yield } else { params.leader_rate }, r);
-        let rglc = ["calibrate", "--global", "--extension", extension, "--model", "rglc", &data, "--out", &p("x.toml")];
+        let rglc = ["calibrate", "global", "--extension", extension, "--rglc", &data, "--out", &p("x.toml")];
         let err = mrldm(rglc).unwrap_err();
-        assert!(err.contains("--extension is for MR-LDM"), "{err}");
+        assert!(err.contains("'--extension <EXTENSION>' cannot be used with '--rglc'"), "{err}");
     }
 }
 
@@ -605,7 +618,7 @@ fn beta_can_be_calibrated_as_a_tenth_parameter() {
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
     synth_mix(&data, &["polite"], 12, 9);
-    let args = ["calibrate", "--global", "--starts", "3", "--max-iters", "30", "--calibrate-beta"];
+    let args = ["calibrate", "global", "--starts", "3", "--max-iters", "30", "--calibrate-beta"];
     let v: serde_json::Value =
         serde_json::from_slice(&mrldm(args.iter().copied().chain([data.as_str(), "--out", &p("b.toml")])).unwrap())
             .unwrap();
@@ -629,11 +642,20 @@ fn the_report_draws_a_population() {
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("syn.csv");
     synth_mix(&data, &["polite", "passive"], 8, 5);
-    mrldm(["calibrate", "--global", "--starts", "1", "--max-iters", "10", &data, "--out", &p("g.toml")]).unwrap();
-    mrldm(["calibrate", "--per-lag", "--starts", "1", "--max-iters", "10", &data, "--out", &p("lags.csv")]).unwrap();
+    mrldm(["calibrate", "global", "--starts", "1", "--max-iters", "10", &data, "--out", &p("g.toml")]).unwrap();
+    mrldm(["calibrate", "per-lag", "--starts", "1", "--max-iters", "10", &data, "--out", &p("lags.csv")]).unwrap();
     let out = String::from_utf8(
-        mrldm(["report", "--global", &p("g.json"), "--population", &p("lags.population.toml"), "--out", &p("r")])
-            .unwrap(),
+        mrldm([
+            "calibrate",
+            "report",
+            "--global",
+            &p("g.json"),
+            "--population",
+            &p("lags.population.toml"),
+            "--out",
+            &p("r"),
+        ])
+        .unwrap(),
     )
     .unwrap();
     let members =
@@ -644,7 +666,8 @@ fn the_report_draws_a_population() {
     // A configuration without a population is refused with its name.
     std::fs::write(p("plain.toml"), "capacity = 8\n").unwrap();
     let err =
-        mrldm(["report", "--global", &p("g.json"), "--population", &p("plain.toml"), "--out", &p("r2")]).unwrap_err();
+        mrldm(["calibrate", "report", "--global", &p("g.json"), "--population", &p("plain.toml"), "--out", &p("r2")])
+            .unwrap_err();
     assert!(err.contains("no population"), "{err}");
 }
 
@@ -654,10 +677,10 @@ fn a_label_model_is_measured_from_the_decisions_and_the_log_likelihood_goes_thro
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let (data, decisions, labels, model) = (p("agg.csv"), p("agg.dec.csv"), p("agg.lab.csv"), p("m.toml"));
-    let mut synth = vec!["synth", "--profile", "aggressive", "--interactions", "30", "--seed", "2"];
+    let mut synth = vec!["data", "synth", "--profile", "aggressive", "--interactions", "30", "--seed", "2"];
     synth.extend(["--scenes", "ramp", "--closing", "target", "--out", &data, "--decisions", &decisions]);
     mrldm(synth).unwrap();
-    mrldm(["label", &data, "--out", &labels, "--decisions", &decisions, "--label-model", &model]).unwrap();
+    mrldm(["data", "label", &data, "--out", &labels, "--decisions", &decisions, "--label-model", &model]).unwrap();
     // The file holds each decision's label shares as counted in process.
     let mut target = Profile::builtin("aggressive").unwrap();
     target.execution.closing = Closing::Target;
@@ -669,7 +692,7 @@ fn a_label_model_is_measured_from_the_decisions_and_the_log_likelihood_goes_thro
     // A log-likelihood fit through it: seeded, reported with the file, and
     // its log-loss is the one the model gives the written parameters.
     let run = |extra: &[&str], out: &str| -> Result<serde_json::Value, String> {
-        let mut args = vec!["calibrate", "--global", "--starts", "2", "--max-iters", "40", "--labels", &labels];
+        let mut args = vec!["calibrate", "global", "--starts", "2", "--max-iters", "40", "--labels", &labels];
         args.extend_from_slice(extra);
         args.extend([data.as_str(), "--out", out]);
         mrldm(args).map(|o| serde_json::from_slice(&o).unwrap())
@@ -694,7 +717,7 @@ fn a_label_model_is_measured_from_the_decisions_and_the_log_likelihood_goes_thro
     // The paper's MAE scores one label per decision: no label model there.
     let err = run(&["--label-model", model.as_str()], &p("d.toml")).unwrap_err();
     assert!(err.contains("--loss log-loss"), "{err}");
-    let err = mrldm(["label", &data, "--out", &labels, "--label-model", &model]).unwrap_err();
+    let err = mrldm(["data", "label", &data, "--out", &labels, "--label-model", &model]).unwrap_err();
     assert!(err.contains("--decisions"), "{err}");
 }
 
@@ -720,7 +743,7 @@ fn shrinkage_holds_a_fit_of_few_observations_near_its_base() {
     assert!(held < 1e-3, "a huge weight holds the base: {held}");
     for bad in ["-1", "nan", "inf"] {
         let arg = format!("--shrink={bad}");
-        let err = mrldm(["calibrate", "--global", &arg, "never.csv", "--out", "never.toml"]).unwrap_err();
+        let err = mrldm(["calibrate", "global", &arg, "never.csv", "--out", "never.toml"]).unwrap_err();
         assert!(err.contains("--shrink") && err.contains("finite weight"), "{bad}: {err}");
     }
 }
@@ -730,12 +753,13 @@ fn held_window_scoring_is_chosen_on_the_command_line_and_named_in_the_json() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let (data, decisions, labels) = (p("d.csv"), p("d.dec.csv"), p("d.lab.csv"));
-    let synth = ["synth", "--profile", "default", "--interactions", "12", "--seed", "4", "--scenes", "ramp"];
+    let synth = ["data", "synth", "--profile", "default", "--interactions", "12", "--seed", "4", "--scenes", "ramp"];
     mrldm(synth.iter().copied().chain(["--out", &data, "--decisions", &decisions])).unwrap();
-    mrldm(["label", &data, "--out", &labels, "--decisions", &decisions, "--from-decisions"]).unwrap();
+    mrldm(["data", "label", &data, "--out", &labels, "--decisions", &decisions, "--from-decisions"]).unwrap();
     std::fs::write(p("default.toml"), "window_s = 2.0\n").unwrap();
     let evaluate = |scoring: &str| -> serde_json::Value {
-        let args = ["evaluate", "--params", &p("default.toml"), &data, "--labels", &labels, "--scoring", scoring];
+        let args =
+            ["calibrate", "evaluate", "--params", &p("default.toml"), &data, "--labels", &labels, "--scoring", scoring];
         serde_json::from_slice(&mrldm(args).unwrap()).unwrap()
     };
     let (held, each) = (evaluate("held-window"), evaluate("each-sample"));
@@ -751,7 +775,7 @@ fn held_window_scoring_is_chosen_on_the_command_line_and_named_in_the_json() {
     assert!(held["log_loss"].as_f64().unwrap() < each["log_loss"].as_f64().unwrap(), "{held} {each}");
     // Calibration names it in its JSON (and not otherwise); RGLC refuses it.
     let calibrate = |extra: &[&str], out: &str| {
-        let mut args = vec!["calibrate", "--global", "--starts", "1", "--max-iters", "20", "--labels", &labels];
+        let mut args = vec!["calibrate", "global", "--starts", "1", "--max-iters", "20", "--labels", &labels];
         args.extend_from_slice(extra);
         args.extend([data.as_str(), "--out", out]);
         mrldm(args).map(|o| serde_json::from_slice::<serde_json::Value>(&o).unwrap())
@@ -759,8 +783,8 @@ fn held_window_scoring_is_chosen_on_the_command_line_and_named_in_the_json() {
     let c = calibrate(&["--scoring", "held-window"], &p("c.toml")).unwrap();
     assert_eq!(c["scoring"].as_str(), Some("held-window"));
     assert!(calibrate(&[], &p("e.toml")).unwrap().get("scoring").is_none());
-    let err = calibrate(&["--scoring", "held-window", "--model", "rglc"], &p("r.toml")).unwrap_err();
-    assert!(err.contains("--scoring is for MR-LDM"), "{err}");
+    let err = calibrate(&["--scoring", "held-window", "--rglc"], &p("r.toml")).unwrap_err();
+    assert!(err.contains("'--scoring <SCORING>' cannot be used with '--rglc'"), "{err}");
 }
 
 #[test]
@@ -768,11 +792,11 @@ fn car_following_calibration_writes_a_loadable_profile_that_replays_the_lags_bet
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let data = p("passive.csv");
-    let synth = ["synth", "--profile", "passive", "--interactions", "20", "--seed", "6", "--scenes", "ramp"];
+    let synth = ["data", "synth", "--profile", "passive", "--interactions", "20", "--seed", "6", "--scenes", "ramp"];
     mrldm(synth.iter().copied().chain(["--out", data.as_str()])).unwrap();
     std::fs::write(p("start.toml"), "[[profile]]\nname = \"mine\"\nbase = \"polite\"\n").unwrap();
     let run = |out: &str| -> serde_json::Value {
-        let args = ["calibrate", "--car-following", &data, "--params", &p("start.toml"), "--starts", "2"];
+        let args = ["calibrate", "car-following", &data, "--params", &p("start.toml"), "--starts", "2"];
         serde_json::from_slice(&mrldm(args.iter().copied().chain(["--max-iters", "150", "--out", out])).unwrap())
             .unwrap()
     };
@@ -787,13 +811,13 @@ fn car_following_calibration_writes_a_loadable_profile_that_replays_the_lags_bet
     let idm = profile.mr_idm.idm;
     assert_eq!(a["params"]["time_headway_s"].as_f64().unwrap(), idm.time_headway_s);
     assert_eq!(a["params"]["a_mps2"].as_f64().unwrap(), idm.a_mps2);
-    // Not with RGLC, nor beside --global.
-    let args = ["calibrate", "--car-following", "--model", "rglc", data.as_str(), "--out", "never.toml"];
-    assert!(mrldm(args).unwrap_err().contains("no --model rglc"));
-    assert!(mrldm(["calibrate", "--car-following", "--global", &data, "--out", "never.toml"]).is_err());
+    // Not with RGLC, nor with the options of MR-LDM's calibration: the
+    // subcommand has none of them.
+    let args = ["calibrate", "car-following", "--rglc", data.as_str(), "--out", "never.toml"];
+    assert!(mrldm(args).unwrap_err().contains("unexpected argument '--rglc'"));
     for extra in [["--loss", "log-loss"], ["--scoring", "held-window"], ["--fix", "tau=1.5"], ["--method", "pso"]] {
-        let args = ["calibrate", "--car-following", extra[0], extra[1], data.as_str(), "--out", "never.toml"];
+        let args = ["calibrate", "car-following", extra[0], extra[1], data.as_str(), "--out", "never.toml"];
         let err = mrldm(args).unwrap_err();
-        assert!(err.contains(&format!("{} is for MR-LDM's calibration", extra[0])), "{err}");
+        assert!(err.contains(&format!("unexpected argument '{}'", extra[0])), "{err}");
     }
 }

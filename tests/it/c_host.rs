@@ -1,30 +1,22 @@
-//! The C host kit end to end: build the static library, compile
+//! The C host kit end to end: take the static library cargo built, compile
 //! `examples/c-host/main.c` with the system C compiler against the checked-in
 //! header, and run it against a real `mrldm serve`.
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// Builds the C host library (debug: Rust's precondition checks are on, so
-/// undefined behaviour such as a NULL slice pointer aborts) and compiles
-/// `source` against it with the checked-in header; returns the executable.
+/// Compiles `source` with the system C compiler against the C host
+/// library that cargo built for this test binary (the package's
+/// dev-dependency on `mrldm-host-c`, in debug: Rust's precondition checks
+/// are on, so undefined behaviour such as a NULL slice pointer aborts) and
+/// the checked-in header; returns the executable.
 fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBuf {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let target = root.join("target").join("kits");
-    // A target directory of its own, so that this build never waits for the
-    // lock of the `cargo test` that runs it.
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let built = Command::new(cargo)
-        .args(["build", "--quiet", "-p", "mrldm-host-c", "--target-dir"])
-        .arg(&target)
-        .current_dir(&root)
-        .status()
-        .expect("cargo runs");
-    assert!(built.success(), "building the C host library failed");
-    let lib = target.join("debug").join("libmrldm_host.a");
+    let target = common::scratch("c-kit");
+    let lib = common::built_library("mrldm_host", "a");
     let exe = target.join(name);
     let cc = Command::new("cc")
         .args(["-O1", "-Wall", "-Werror"])

@@ -370,14 +370,19 @@ fn demo_runs_a_service_and_a_host_and_writes_its_files() {
 
     // The run's trajectories become interaction data, and can be labelled.
     let data = dir.path().join("data.csv");
-    let o =
-        Command::new(BIN).args(["extract"]).arg(dir.path().join("demo.csv")).arg("--out").arg(&data).output().unwrap();
+    let o = Command::new(BIN)
+        .args(["data", "extract"])
+        .arg(dir.path().join("demo.csv"))
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(&data).unwrap();
     assert!(text.starts_with("interaction_id,t,lag_s,"));
     assert!(text.lines().count() > 100, "only {} rows of interactions", text.lines().count());
     let labels = dir.path().join("labels.csv");
-    let o = Command::new(BIN).args(["label"]).arg(&data).arg("--out").arg(&labels).output().unwrap();
+    let o = Command::new(BIN).args(["data", "label"]).arg(&data).arg("--out").arg(&labels).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let left: Vec<_> = std::fs::read_dir("/dev/shm")
         .unwrap()

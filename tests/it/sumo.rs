@@ -5,7 +5,7 @@
 //! Python and SUMO come from the test venv (`common::python`; `.ci/run`
 //! installs the pinned `eclipse-sumo` into it).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -121,9 +121,10 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
     assert_eq!(found + without, reported, "interactions + merges without a lag = SUMO's merges: {e}");
     let labels = dir.path().join("labels.csv");
     let mrldm = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_mrldm")).args(args).output().unwrap();
-    ok(&mrldm(&["label", data.to_str().unwrap(), "--out", labels.to_str().unwrap()]));
+    ok(&mrldm(&["data", "label", data.to_str().unwrap(), "--out", labels.to_str().unwrap()]));
     let params = root().join("examples/serve.toml");
     let ev = ok(&mrldm(&[
+        "calibrate",
         "evaluate",
         data.to_str().unwrap(),
         "--params",
@@ -164,6 +165,7 @@ fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
         assert!(decided * 2 > decisions.lines().count(), "{name}: the lags decided ({decided} rows)");
         let label = Command::new(env!("CARGO_BIN_EXE_mrldm"))
             .args([
+                "data",
                 "label",
                 &p("d.csv"),
                 "--out",

@@ -3,7 +3,7 @@
 //!
 //! Python comes from the test venv (`common::python`).
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 use std::process::Command;

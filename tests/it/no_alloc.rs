@@ -3,7 +3,7 @@
 //! one block iceoryx2 0.10 allocates per loaned sample: a counting global
 //! allocator proves it.
 
-mod common;
+use crate::common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

@@ -4,7 +4,7 @@
 //! table, and a co-simulation in both modes that matches the Rust host
 //! client step for step.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -334,26 +334,16 @@ fn the_docs_have_the_variables_table_of_this_build() {
 
 // --- the packed FMU, through FMPy ------------------------------------------
 
-/// Builds the FMU (debug) in a target directory of its own, so that the
-/// build never waits for the lock of the `cargo test` that runs it, and
-/// packs it: the path of `mrldm.fmu` and of the shared object.
+/// Packs the FMU from the shared object cargo built for this test binary
+/// (the package's dev-dependency on `mrldm-fmu`): the path of `mrldm.fmu`
+/// and of the shared object.
 fn packed() -> &'static (PathBuf, PathBuf) {
     static FMU: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     FMU.get_or_init(|| {
-        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-        let target = root.join("target").join("kits");
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let built = Command::new(cargo)
-            .args(["build", "--quiet", "-p", "mrldm-fmu", "--target-dir"])
-            .arg(&target)
-            .current_dir(&root)
-            .status()
-            .expect("cargo runs");
-        assert!(built.success(), "building the FMU failed");
-        let fmu = target.join("mrldm.fmu");
-        let packed = Command::new(target.join("debug/mrldm-fmu-pack")).arg(&fmu).status().expect("the packer runs");
-        assert!(packed.success());
-        (fmu, target.join("debug/libmrldm_fmu.so"))
+        let so = common::built_library("mrldm_fmu", "so");
+        let fmu = common::scratch("fmu").join("mrldm.fmu");
+        mrldm_fmu::pack::pack(&so, &fmu).expect("the FMU packs");
+        (fmu, so)
     })
 }
 

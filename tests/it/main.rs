@@ -1,0 +1,19 @@
+//! The integration tests of the `mrldm` package, in one test binary (one
+//! link instead of a dozen): processes over real shared memory, the command
+//! line, the C kit, the FMU, the Python kit, SUMO, calibration, the paper's
+//! findings, the allocation proof and the stepper's fuzzing.
+//!
+//! Filter by module as usual: `cargo test --test it service::`.
+
+mod common;
+
+mod c_host;
+mod calibrate;
+mod cli;
+mod fmu;
+mod fuzz_stepper;
+mod no_alloc;
+mod paper_findings;
+mod python_host;
+mod service;
+mod sumo;
