@@ -4,8 +4,8 @@
 
     benches/calibration/episodes.py DATA.csv DECISIONS.csv LABELS.csv
 
-DATA.csv from `mrldm synth`, DECISIONS.csv its `--decisions`, LABELS.csv
-from `mrldm label`. An episode is a run of samples whose decisions should leave
+DATA.csv from `mrldm data synth`, DECISIONS.csv its `--decisions`, LABELS.csv
+from `mrldm data label`. An episode is a run of samples whose decisions should leave
 one label: yield ahead and block together (both should leave gap_closing),
 yield behind, do nothing. For each decision, the episodes it is part of
 are binned by length (under 2 s, 2-4 s, 4-6 s, 6 s or more) with its

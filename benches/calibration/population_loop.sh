@@ -9,10 +9,10 @@
 # DATA_DIR is the output of hosts/sumo/sumo_data.sh (all.csv, the scenarios,
 # the runs). Needs the venv of docs/SUMO.md and a release build of mrldm.
 # The simulated lags' decisions are kept too: OUT_DIR/sim_label_model.toml
-# is what labels each decision left in the loop (mrldm label --label-model).
+# is what labels each decision left in the loop (mrldm data label --label-model).
 #
 # Environment, all optional:
-#   LOSS=log-loss        fit each lag by the log-likelihood (mrldm calibrate --loss)
+#   LOSS=log-loss        fit each lag by the log-likelihood (mrldm calibrate per-lag --loss)
 #   LABEL_MODEL=FILE     ... through this label model (--label-model; needs LOSS=log-loss)
 #   SHRINK=W START=FILE  shrink each lag's fit towards START's parameters (--shrink, --params)
 #   PROFILE=NAME         no calibration: drive every lag with this profile
@@ -27,7 +27,7 @@ out=$2
 py=${PYTHON:-python}
 mrldm=${MRLDM_BIN:-target/release/mrldm}
 mkdir -p "$out"
-"$mrldm" label "$data/all.csv" --out "$out/data_labels.csv" >/dev/null
+"$mrldm" data label "$data/all.csv" --out "$out/data_labels.csv" >/dev/null
 if [ -n "${PROFILE:-}" ]; then
   config=${CONFIG:-}
   profile=$PROFILE
@@ -36,7 +36,7 @@ else
   [ -n "${LABEL_MODEL:-}" ] && extra+=(--label-model "$LABEL_MODEL")
   [ -n "${SHRINK:-}" ] && extra+=(--shrink "$SHRINK")
   [ -n "${START:-}" ] && extra+=(--params "$START")
-  "$mrldm" calibrate "$data/all.csv" --labels "$out/data_labels.csv" --per-lag --starts 2 --max-iters 100 \
+  "$mrldm" calibrate per-lag "$data/all.csv" --labels "$out/data_labels.csv" --starts 2 --max-iters 100 \
     --loss "${LOSS:-mae}" "${extra[@]}" --out "$out/lags.csv" >/dev/null
   config=$out/lags.population.toml
   profile=population
@@ -72,8 +72,8 @@ if not same:
     sys.exit(f"no run-*-1.0-SEED.csv for seeds {' '.join(seeds)} in {data}")
 merge(same, os.path.join(out, "data_same.csv"), lambda n: n)
 PY
-"$mrldm" label "$out/data_same.csv" --out "$out/data_same_labels.csv" | sed "s/^/data_same: /"
-"$mrldm" label "$out/sim_all.csv" --out "$out/sim_all_labels.csv" --decisions "$out/sim_decisions.csv" \
+"$mrldm" data label "$out/data_same.csv" --out "$out/data_same_labels.csv" | sed "s/^/data_same: /"
+"$mrldm" data label "$out/sim_all.csv" --out "$out/sim_all_labels.csv" --decisions "$out/sim_decisions.csv" \
   --label-model "$out/sim_label_model.toml" | sed "s/^/sim_all: /"
 # The picture: shares side by side and the time-gap-change histograms.
 "$py" "$(dirname "$0")/loop_plot.py" "$out/data_same.csv" "$out/data_same_labels.csv" \

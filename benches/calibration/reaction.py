@@ -5,7 +5,7 @@ where the merger is (docs/DATA.md, "Populations, closed loop").
     benches/calibration/reaction.py DATA.csv [DATA2.csv ...]
 
 DATA.csv in the interaction format of docs/DATA.md (the SUMO exporter's
-runs, `mrldm synth`, `mrldm extract`). A lag's acceleration at a sample is
+runs, `mrldm data synth`, `mrldm data extract`). A lag's acceleration at a sample is
 its speed change to the next sample of the interaction over the time
 between them. The samples are binned by how far the merger's front is
 ahead of the lag's (20-m bins, 100 m and more together) and by whether the

@@ -5,8 +5,8 @@
         [--scoring each-sample|held-window]
 
 Synthesises interactions of the parameter set GEN.toml in ramp scenes with
-the target closing (`mrldm synth`), labels them twice (the paper's rule,
-and the generating decisions with `mrldm label --from-decisions`), scores
+the target closing (`mrldm data synth`), labels them twice (the paper's rule,
+and the generating decisions with `mrldm data label --from-decisions`), scores
 the generating set on both, calibrates globally on each with the paper's
 MAE and with the log-likelihood (`--loss log-loss`), and profiles the
 log-likelihood along each parameter around the generating set on the
@@ -14,7 +14,7 @@ decision labels (the others held at their generating values). A
 parameter whose profile rises by more than 0.05 above the generating
 set's log-likelihood on both sides of its value is `identified`, on one
 side `bounded below` or `bounded above`, on neither `not identified`.
-`--scoring` is passed to every `mrldm evaluate` and `mrldm calibrate`.
+`--scoring` is passed to every `mrldm calibrate evaluate` and `mrldm calibrate global`.
 GEN.toml's other MR-LDM fields (`window_s`, `beta`, ...) go with every
 evaluation; the calibrations start from the defaults with those fields.
 Prints a JSON summary. Uses `mrldm` from target/release (build it first)
@@ -47,7 +47,7 @@ def write_params(params, out):
 
 def evaluate(params, data, labels, out, scoring):
     write_params(params, out)
-    return json.loads(run("evaluate", "--params", out, data, "--labels", labels, "--scoring", scoring))
+    return json.loads(run("calibrate", "evaluate", "--params", out, data, "--labels", labels, "--scoring", scoring))
 
 
 def main():
@@ -68,11 +68,11 @@ def main():
     fixed = {k: v for k, v in table.items() if k not in NAMES}
     write_params(fixed, p("start.toml"))
     ev = lambda params, labels, out: evaluate(fixed | params, p("data.csv"), p(f"{labels}.csv"), out, a.scoring)  # noqa: E731
-    run("synth", "--params", a.gen, "--scenes", "ramp", "--closing", "target", "--noise", str(a.noise),
+    run("data", "synth", "--params", a.gen, "--scenes", "ramp", "--closing", "target", "--noise", str(a.noise),
         "--interactions", str(a.interactions), "--seed", str(a.seed), "--out", p("data.csv"),
         "--decisions", p("decisions.csv"))
-    run("label", p("data.csv"), "--out", p("rule.csv"), "--decisions", p("decisions.csv"))
-    run("label", p("data.csv"), "--out", p("decided.csv"), "--decisions", p("decisions.csv"), "--from-decisions")
+    run("data", "label", p("data.csv"), "--out", p("rule.csv"), "--decisions", p("decisions.csv"))
+    run("data", "label", p("data.csv"), "--out", p("decided.csv"), "--decisions", p("decisions.csv"), "--from-decisions")
     summary = {"generating": gen | fixed, "interactions": a.interactions, "seed": a.seed, "noise": a.noise,
                "scoring": a.scoring}
     for labels in ["rule", "decided"]:
@@ -82,7 +82,7 @@ def main():
                  "generating_set": {"mae": g["mae"], "log_loss": g["log_loss"]}}
         for loss in ["mae", "log-loss"]:
             out = p(f"fit-{labels}-{loss}.toml")
-            run("calibrate", p("data.csv"), "--labels", p(f"{labels}.csv"), "--global", "--seed", "1",
+            run("calibrate", "global", p("data.csv"), "--labels", p(f"{labels}.csv"), "--seed", "1",
                 "--loss", loss, "--params", p("start.toml"), "--scoring", a.scoring, "--out", out)
             with open(out.replace(".toml", ".json")) as f:
                 c = json.load(f)

@@ -1,11 +1,13 @@
-//! `mrldm calibrate`: one parameter set for all interactions (`--global`) or
-//! one per interaction (`--per-lag`), of MR-LDM or of the RGLC baseline.
+//! `mrldm calibrate global | per-lag | car-following | evaluate | report`:
+//! fit MR-LDM (or the RGLC baseline) to interaction data, score a parameter
+//! set, and write the comparison report. Each subcommand takes only its own
+//! flags, so clap refuses the combinations that make no sense.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use clap::Args;
+use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use mrldm::calibrate::data::Interaction;
@@ -15,119 +17,212 @@ use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
 use mrldm::model::{MergerSpacing, MrLdmParams};
 use mrldm::rglc::RglcParams;
 
-use super::{ModelKind, ScoringArg};
+use super::{evaluate, report, ModelKind, ScoringArg};
 
+#[derive(Debug, Subcommand)]
+pub enum CalibrateCommand {
+    /// Fit one parameter set to all interactions (bi-level, as in the paper); writes a profile `serve` loads.
+    Global(GlobalArgs),
+    /// Fit one parameter set per interaction; writes a CSV and a population profile.
+    PerLag(PerLagArgs),
+    /// Fit MR-IDM's car-following (IDM v0, T, s0, a, b) by replaying each lag behind its recorded leaders.
+    CarFollowing(CarFollowingArgs),
+    /// Score a parameter set on labelled data (MAE as in the paper's Table II, and the baselines).
+    Evaluate(evaluate::EvaluateArgs),
+    /// Write a calibration's comparison table and per-lag box plots.
+    Report(report::ReportArgs),
+}
+
+/// The data every fit reads.
 #[derive(Debug, Args)]
-pub struct CalibrateArgs {
-    /// Interaction data (docs/DATA.md).
+struct DataArgs {
+    /// Interaction data (docs/CALIBRATION.md).
     input: PathBuf,
-    /// Labels from `mrldm label`; computed from the data when absent.
+    /// Labels from `mrldm data label`; computed from the data when absent.
     #[arg(long)]
     labels: Option<PathBuf>,
-    /// One parameter set for all interactions.
-    #[arg(long, conflicts_with = "per_lag")]
-    global: bool,
-    /// One parameter set per interaction (a CSV row each).
+    /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
-    per_lag: bool,
-    /// The lags' car-following instead of MR-LDM: the IDM parameters
-    /// (v0, T, s0, a, b) under which each lag, replayed from its first
-    /// recorded state behind the recorded vehicles ahead, keeps its
-    /// recorded positions (docs/DATA.md, "Car-following calibration"). Writes
-    /// the --params profile (else the default) with that IDM; --starts,
-    /// --seed and --max-iters apply, the MR-LDM options are refused.
-    #[arg(long, conflicts_with_all = ["global", "per_lag", "labels", "folds"])]
-    car_following: bool,
-    /// The model to calibrate: MR-LDM (9 parameters) or the RGLC baseline (26).
-    #[arg(long, value_enum, default_value = "mrldm")]
-    model: ModelKind,
-    /// Where to write: with --global a TOML (for MR-LDM a driver profile
-    /// loadable by `mrldm serve --config`; for RGLC its parameters), with
-    /// --per-lag a CSV. The JSON summary goes next to it (.json).
-    #[arg(long)]
-    out: PathBuf,
-    /// Number of starts (the default parameters, then seeded random ones);
-    /// with --method pso, the particles.
+    skip_invalid: bool,
+}
+
+/// How the search runs.
+#[derive(Debug, Args)]
+struct SearchArgs {
+    /// Number of starts (the default parameters, then seeded random ones); with --method pso, the particles.
     #[arg(long, default_value_t = 4)]
     starts: usize,
-    /// Seed of the starts.
+    /// Seed of the starts (and of the folds).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Iterations per start (with --method pso, generations of the swarm).
     #[arg(long, default_value_t = 300)]
     max_iters: u64,
-    /// The optimiser: Nelder-Mead from each start, L-BFGS on central
-    /// differences from each start, or a particle swarm over the bounds
-    /// (docs/DATA.md, "Search methods").
+    /// The optimiser (docs/CALIBRATION.md, "Search methods").
     #[arg(long, value_enum, default_value = "nelder-mead")]
     method: SearchMethod,
-    /// What the search minimises: the paper's MAE, or the labels' negative
-    /// log-likelihood, a proper scoring rule (docs/DATA.md, "Recovering a
-    /// generating set"). The results are reported with the MAE either way.
+    /// What the search minimises; the results are reported with the MAE either way.
     #[arg(long, value_enum, default_value = "mae")]
     loss: SearchLoss,
-    /// With --loss log-loss: score the labels through this label model
-    /// (`mrldm label --decisions --label-model`), what each decision
-    /// leaves of the labels in the traffic it was measured in, instead of
-    /// the paper's one label per decision (docs/DATA.md, "Labels"). The
-    /// JSON's log_loss is then through it; the MAE stays the paper's.
-    #[arg(long)]
-    label_model: Option<PathBuf>,
-    /// MR-LDM: score each sample by the QRE of its own state (the paper's),
-    /// or by the QRE where its decision window began, as the lag holds its
-    /// decisions (docs/DATA.md, "Recovering a generating set").
-    #[arg(long, value_enum, default_value = "each-sample")]
-    scoring: ScoringArg,
-    /// Shrink the fit towards the starting parameters (--params, else the
-    /// defaults): the cost gains `W / n` times the squared distance from
-    /// them in the search's logit space, `n` the observations fitted. For
-    /// per-lag fits of few observations, with --loss log-loss a prior
-    /// around a global fit (docs/DATA.md, "Populations, closed loop"). 0:
-    /// none.
-    #[arg(long, default_value_t = 0.0)]
-    shrink: f64,
-    /// Nelder-Mead: when a start's run ends, run again from its best point,
-    /// at most this many times, while that still lowers the cost (each
-    /// restart has --max-iters of its own).
-    #[arg(long, default_value_t = 0)]
-    restarts: u32,
-    /// Drop malformed data rows (counted) instead of failing on the first.
-    #[arg(long)]
-    skip_invalid: bool,
-    /// With --global: also a K-fold cross-validation by interaction (seeded
-    /// by --seed): the held-out MAE per fold and overall, beside the
-    /// held-out label prior and label frequencies.
-    #[arg(long, conflicts_with = "per_lag", value_name = "K")]
-    folds: Option<usize>,
-    /// MR-LDM: start from these parameters (a TOML table of MR-LDM
-    /// parameters or a service configuration's first profile) instead of the
-    /// defaults; beta and the window come from it too.
-    #[arg(long, value_name = "FILE")]
-    params: Option<PathBuf>,
-    /// MR-LDM: hold beta (bounded rationality) at this value.
-    #[arg(long)]
-    beta: Option<f64>,
-    /// MR-LDM, --global: calibrate at each beta of this comma list in turn
-    /// (large to small), each stage from the previous one's best; the
-    /// result is the last beta's (docs/DATA.md, "Why the global fit
-    /// collapsed").
-    #[arg(long, value_delimiter = ',', conflicts_with = "per_lag")]
-    anneal: Vec<f64>,
     /// How the random starts cover the bounds.
     #[arg(long, value_enum, default_value = "uniform")]
     design: StartDesign,
-    /// Hold a calibrated parameter at a value, NAME=VALUE (repeatable, or a
-    /// comma list): e.g. --fix tau=1.5. The others are calibrated.
+    /// Hold a parameter at a value, NAME=VALUE (repeatable, or a comma list), e.g. --fix tau=1.5.
     #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE")]
     fix: Vec<String>,
-    /// MR-LDM, --global: calibrate an extension of the paper's model as
-    /// well (docs/MODEL.md); `none` is the paper's model.
-    #[arg(long, value_enum, default_value = "none", conflicts_with = "per_lag")]
-    extension: Extension,
-    /// MR-LDM, --global: calibrate beta as a tenth parameter (in [0.001, 1];
-    /// the paper holds it fixed, and so does the default).
-    #[arg(long, conflicts_with_all = ["per_lag", "anneal", "beta"])]
+    /// Nelder-Mead: run again from a start's best point at most this many times while the cost still falls.
+    #[arg(long, default_value_t = 0)]
+    restarts: u32,
+    /// Pull the fit towards its start: the cost gains W/n times the squared logit-space distance (0: none).
+    #[arg(long, default_value_t = 0.0, value_name = "W", value_parser = weight)]
+    shrink: f64,
+}
+
+/// MR-LDM's own options (none of them apply to RGLC).
+#[derive(Debug, Args)]
+struct MrLdmArgs {
+    /// Calibrate the RGLC baseline (26 parameters) instead of MR-LDM.
+    #[arg(long, conflicts_with_all = ["params", "beta", "scoring", "label_model"])]
+    rglc: bool,
+    /// Start from these MR-LDM parameters (a TOML table, or a service configuration's first profile).
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+    /// Hold beta (bounded rationality) at this value.
+    #[arg(long)]
+    beta: Option<f64>,
+    /// Score each sample by its own state's QRE (the paper's) or by the QRE where its decision window began.
+    #[arg(long, value_enum, default_value = "each-sample")]
+    scoring: ScoringArg,
+    /// With --loss log-loss: score the labels through this label model (`mrldm data label --label-model`).
+    #[arg(long, value_name = "FILE")]
+    label_model: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct GlobalArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    #[command(flatten)]
+    model: MrLdmArgs,
+    #[command(flatten)]
+    search: SearchArgs,
+    /// Where to write the TOML (MR-LDM: a profile `mrldm serve --config` loads); the JSON summary goes beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also a K-fold cross-validation by interaction: the held-out MAE beside the held-out baselines.
+    #[arg(long, value_name = "K")]
+    folds: Option<usize>,
+    /// MR-LDM: calibrate at each beta of this comma list in turn, each stage from the previous one's best.
+    #[arg(long, value_delimiter = ',', conflicts_with = "rglc")]
+    anneal: Vec<f64>,
+    /// MR-LDM: calibrate an extension of the paper's model as well (docs/MODEL.md).
+    #[arg(long, value_enum, conflicts_with_all = ["rglc", "anneal"])]
+    extension: Option<Extension>,
+    /// MR-LDM: calibrate beta as a tenth parameter (in [0.001, 1]; the paper holds it fixed).
+    #[arg(long, conflicts_with_all = ["rglc", "anneal", "beta", "extension"])]
     calibrate_beta: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PerLagArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    #[command(flatten)]
+    model: MrLdmArgs,
+    #[command(flatten)]
+    search: SearchArgs,
+    /// Where to write the CSV (a row per lag); the JSON summary and, for MR-LDM, FILE.population.toml beside it.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct CarFollowingArgs {
+    /// Interaction data (docs/CALIBRATION.md).
+    input: PathBuf,
+    /// Drop malformed data rows (counted) instead of failing on the first.
+    #[arg(long)]
+    skip_invalid: bool,
+    /// The profile to write the fitted IDM into (a service configuration's first profile); else the default.
+    #[arg(long, value_name = "FILE")]
+    params: Option<PathBuf>,
+    /// Number of starts (the profile's IDM, then seeded random ones).
+    #[arg(long, default_value_t = 4)]
+    starts: usize,
+    /// Seed of the starts.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Iterations per start.
+    #[arg(long, default_value_t = 300)]
+    max_iters: u64,
+    /// Where to write the profile with the fitted IDM; the JSON summary goes beside it.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// A finite weight >= 0.
+fn weight(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
+        _ => Err(format!("{text}: must be a finite weight >= 0")),
+    }
+}
+
+/// One fit, whichever subcommand asked for it: what the fitting code reads.
+struct CalibrateArgs {
+    input: PathBuf,
+    labels: Option<PathBuf>,
+    skip_invalid: bool,
+    per_lag: bool,
+    model: ModelKind,
+    out: PathBuf,
+    starts: usize,
+    seed: u64,
+    max_iters: u64,
+    method: SearchMethod,
+    loss: SearchLoss,
+    label_model: Option<PathBuf>,
+    scoring: ScoringArg,
+    shrink: f64,
+    restarts: u32,
+    folds: Option<usize>,
+    params: Option<PathBuf>,
+    beta: Option<f64>,
+    anneal: Vec<f64>,
+    design: StartDesign,
+    fix: Vec<String>,
+    extension: Extension,
+    calibrate_beta: bool,
+}
+
+impl CalibrateArgs {
+    fn of(data: DataArgs, model: MrLdmArgs, search: SearchArgs, out: PathBuf, per_lag: bool) -> Self {
+        Self {
+            input: data.input,
+            labels: data.labels,
+            skip_invalid: data.skip_invalid,
+            per_lag,
+            model: if model.rglc { ModelKind::Rglc } else { ModelKind::Mrldm },
+            out,
+            starts: search.starts,
+            seed: search.seed,
+            max_iters: search.max_iters,
+            method: search.method,
+            loss: search.loss,
+            label_model: model.label_model,
+            scoring: model.scoring,
+            shrink: search.shrink,
+            restarts: search.restarts,
+            folds: None,
+            params: model.params,
+            beta: model.beta,
+            anneal: Vec::new(),
+            design: search.design,
+            fix: search.fix,
+            extension: Extension::None,
+            calibrate_beta: false,
+        }
+    }
 }
 
 /// `--extension`.
@@ -214,16 +309,25 @@ impl From<StartDesign> for fit::Design {
     }
 }
 
-pub fn run(args: CalibrateArgs) -> Result<()> {
-    if args.car_following {
-        return car_following(&args);
+/// Runs one `mrldm calibrate` subcommand.
+pub fn run(command: CalibrateCommand) -> Result<()> {
+    match command {
+        CalibrateCommand::Global(a) => {
+            let mut args = CalibrateArgs::of(a.data, a.model, a.search, a.out, false);
+            args.folds = a.folds;
+            args.anneal = a.anneal;
+            args.extension = a.extension.unwrap_or(Extension::None);
+            args.calibrate_beta = a.calibrate_beta;
+            fit_mrldm_or_rglc(args)
+        }
+        CalibrateCommand::PerLag(a) => fit_mrldm_or_rglc(CalibrateArgs::of(a.data, a.model, a.search, a.out, true)),
+        CalibrateCommand::CarFollowing(a) => car_following(&a),
+        CalibrateCommand::Evaluate(a) => evaluate::run(a),
+        CalibrateCommand::Report(a) => report::run(a),
     }
-    if !args.global && !args.per_lag {
-        bail!("give --global, --per-lag or --car-following");
-    }
-    if !(args.shrink.is_finite() && args.shrink >= 0.0) {
-        bail!("--shrink {}: must be a finite weight >= 0", args.shrink);
-    }
+}
+
+fn fit_mrldm_or_rglc(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
     let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
@@ -246,29 +350,17 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     if args.anneal.iter().any(|b| !(1e-6..=1e6).contains(b)) {
         bail!("--anneal: every beta must be in [1e-6, 1e6]");
     }
-    if !args.anneal.is_empty() && args.model != ModelKind::Mrldm {
-        bail!("--anneal is for MR-LDM (beta is its parameter)");
-    }
     let mut mrldm = fit::MrLdmSetup::new(params, spacing);
     if let Some(path) = &args.label_model {
-        if args.loss != SearchLoss::LogLoss || args.model != ModelKind::Mrldm {
-            bail!("--label-model is for MR-LDM with --loss log-loss (the paper's MAE scores one label per decision)");
+        if args.loss != SearchLoss::LogLoss {
+            bail!("--label-model needs --loss log-loss (the paper's MAE scores one label per decision)");
         }
         mrldm.labels = mrldm::calibrate::label_model::LabelModel::read(path)?;
-    }
-    if args.scoring != ScoringArg::EachSample && args.model != ModelKind::Mrldm {
-        bail!("--scoring is for MR-LDM (RGLC's stage games accumulate along the interaction)");
     }
     mrldm.scoring = args.scoring.scoring();
     let betas = args.anneal.clone();
     if args.calibrate_beta {
-        if args.model != ModelKind::Mrldm || args.extension != Extension::None {
-            bail!("--calibrate-beta is for the paper's MR-LDM (no --model rglc, no --extension)");
-        }
         return extended::<fit::Beta>(&args, &refs, started, mrldm);
-    }
-    if args.extension != Extension::None && (args.model != ModelKind::Mrldm || !betas.is_empty()) {
-        bail!("--extension is for MR-LDM's plain global calibration (no --anneal, no --model rglc)");
     }
     match args.extension {
         Extension::None => {}
@@ -299,29 +391,9 @@ pub fn run(args: CalibrateArgs) -> Result<()> {
     }
 }
 
-/// `--car-following`: the lags' IDM, written into the starting profile.
-fn car_following(args: &CalibrateArgs) -> Result<()> {
+/// `car-following`: the lags' IDM, written into the starting profile.
+fn car_following(args: &CarFollowingArgs) -> Result<()> {
     use mrldm::calibrate::following;
-    if args.model != ModelKind::Mrldm {
-        bail!("--car-following calibrates MR-IDM's car-following (no --model rglc)");
-    }
-    let mrldm_only = [
-        (args.label_model.is_some(), "--label-model"),
-        (args.shrink != 0.0, "--shrink"),
-        (args.scoring != ScoringArg::EachSample, "--scoring"),
-        (args.loss != SearchLoss::Mae, "--loss"),
-        (!args.anneal.is_empty(), "--anneal"),
-        (!args.fix.is_empty(), "--fix"),
-        (args.extension != Extension::None, "--extension"),
-        (args.calibrate_beta, "--calibrate-beta"),
-        (args.beta.is_some(), "--beta"),
-        (args.method != SearchMethod::NelderMead, "--method"),
-        (args.restarts != 0, "--restarts"),
-        (args.design != StartDesign::Uniform, "--design"),
-    ];
-    if let Some((_, flag)) = mrldm_only.iter().find(|(given, _)| *given) {
-        bail!("{flag} is for MR-LDM's calibration; --car-following takes --params, --starts, --seed and --max-iters");
-    }
     let started = Instant::now();
     let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
     let mut profile = match &args.params {
@@ -336,7 +408,7 @@ fn car_following(args: &CalibrateArgs) -> Result<()> {
     let mut root = toml::Table::new();
     root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
     let header = format!(
-        "# Car-following calibrated by mrldm calibrate --car-following on {} ({} samples, gap RMSE {:.3} m).\n# Load with: mrldm serve --config {}\n",
+        "# Car-following calibrated by mrldm calibrate car-following on {} ({} samples, gap RMSE {:.3} m).\n# Load with: mrldm serve --config {}\n",
         args.input.display(),
         fit.score.samples,
         fit.score.rmse_gap_m,
@@ -366,7 +438,7 @@ fn profile_toml(setup: &fit::MrLdmSetup) -> Result<String> {
     Ok(toml::to_string(&root)?)
 }
 
-/// RGLC's result: its parameters, as `mrldm evaluate --model rglc` reads them.
+/// RGLC's result: its parameters, as `mrldm calibrate evaluate --rglc` reads them.
 fn rglc_toml(params: &RglcParams) -> Result<String> {
     Ok(toml::to_string(params)?)
 }
@@ -442,7 +514,7 @@ fn global<C: Calibrated>(
     let time_s = started.elapsed().as_secs_f64();
     let score = &f.score;
     let header = format!(
-        "# Calibrated by mrldm calibrate --global --model {} on {} ({} observations, MAE {:.4}).\n",
+        "# Calibrated by mrldm calibrate global ({}) on {} ({} observations, MAE {:.4}).\n",
         args.model.name(),
         args.input.display(),
         score.observations,
@@ -450,7 +522,7 @@ fn global<C: Calibrated>(
     );
     let usage = match args.model {
         ModelKind::Mrldm => format!("# Load with: mrldm serve --config {}\n", args.out.display()),
-        ModelKind::Rglc => format!("# Score with: mrldm evaluate --model rglc --params {}\n", args.out.display()),
+        ModelKind::Rglc => format!("# Score with: mrldm calibrate evaluate --rglc --params {}\n", args.out.display()),
     };
     std::fs::write(&args.out, header + &usage + &to_toml(&f.params)?)
         .with_context(|| format!("writing {}", args.out.display()))?;
@@ -520,7 +592,7 @@ fn write_population(out: &Path, fits: &[fit::LagFit<fit::MrLdmSetup>]) -> Result
     root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
     let path = out.with_extension("population.toml");
     let text = format!(
-        "# {} lags calibrated one by one by mrldm calibrate --per-lag: each agent of profile 0 drives with one of\n# them, chosen by its id. Load with: mrldm serve --config {}\n{}",
+        "# {} lags calibrated one by one by mrldm calibrate per-lag: each agent of profile 0 drives with one of\n# them, chosen by its id. Load with: mrldm serve --config {}\n{}",
         members.len(),
         path.display(),
         toml::to_string(&root)?

@@ -1,4 +1,4 @@
-//! `mrldm eval usmht | game | decide | rglc`: the models' pieces, JSON in and out.
+//! `mrldm model usmht | game | decide | rglc`: the models' pieces, JSON in and out.
 
 use std::io::Read;
 

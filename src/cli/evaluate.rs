@@ -1,4 +1,4 @@
-//! `mrldm evaluate`: the MAE of an MR-LDM or RGLC parameter set on labelled data.
+//! `mrldm calibrate evaluate`: the MAE of an MR-LDM or RGLC parameter set on labelled data.
 
 use std::path::{Path, PathBuf};
 
@@ -14,22 +14,19 @@ use super::{ModelKind, ScoringArg};
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// Interaction data (docs/DATA.md).
+    /// Interaction data (docs/CALIBRATION.md).
     input: PathBuf,
-    /// The parameters. MR-LDM: a TOML table of its parameters, or a service
-    /// configuration whose first `[[profile]]` is used. RGLC: a TOML table of
-    /// its parameters (as `mrldm calibrate --model rglc` writes).
+    /// The parameters: MR-LDM's (a TOML table, or a service configuration's first profile), or with --rglc RGLC's.
     #[arg(long)]
     params: PathBuf,
-    /// The model the parameters are for.
-    #[arg(long, value_enum, default_value = "mrldm")]
-    model: ModelKind,
-    /// Labels from `mrldm label`; computed from the data when absent.
+    /// The parameters are the RGLC baseline's (as `mrldm calibrate global --rglc` writes them).
+    #[arg(long)]
+    rglc: bool,
+    /// Labels from `mrldm data label`; computed from the data when absent.
     #[arg(long)]
     labels: Option<PathBuf>,
-    /// MR-LDM: score each sample by its own state's QRE (the paper's) or by
-    /// the QRE where its decision window began.
-    #[arg(long, value_enum, default_value = "each-sample")]
+    /// MR-LDM: score each sample by its own state's QRE (the paper's) or by the QRE where its decision window began.
+    #[arg(long, value_enum, default_value = "each-sample", conflicts_with = "rglc")]
     scoring: ScoringArg,
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
@@ -47,14 +44,11 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
     let data = data::read(&args.input, args.skip_invalid)?;
     let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
     let refs: Vec<(&data::Interaction, &[Label])> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
-    let score = match args.model {
+    let score = match if args.rglc { ModelKind::Rglc } else { ModelKind::Mrldm } {
         ModelKind::Mrldm => {
             let (params, spacing) = mrldm::calibrate::params::read(&args.params)?;
             let paper = mrldm::calibrate::label_model::LabelModel::paper();
             objective::score_through(&MrLdm::new(params)?, &spacing, &refs, &paper, args.scoring.scoring())
-        }
-        ModelKind::Rglc if args.scoring != ScoringArg::EachSample => {
-            anyhow::bail!("--scoring is for MR-LDM (RGLC's stage games accumulate along the interaction)")
         }
         ModelKind::Rglc => objective::score_rglc(&read_rglc(&args.params)?, &refs)?,
     };

@@ -1,4 +1,4 @@
-//! `mrldm extract`: lag-merger interactions from a mock-host trajectory CSV.
+//! `mrldm data extract`: lag-merger interactions from a mock-host trajectory CSV.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,4 @@
-//! `mrldm label`: ground-truth behaviour labels from interaction data.
+//! `mrldm data label`: ground-truth behaviour labels from interaction data.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -21,7 +21,7 @@ pub struct LabelArgs {
     /// Drop malformed rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
-    /// The decisions that generated the data (`mrldm synth --decisions`):
+    /// The decisions that generated the data (`mrldm data synth --decisions`):
     /// print how the labels agree with them.
     #[arg(long)]
     decisions: Option<PathBuf>,
@@ -32,10 +32,10 @@ pub struct LabelArgs {
     /// Needs `--decisions`; the same interactions are kept as by the rule.
     #[arg(long, requires = "decisions")]
     from_decisions: bool,
-    /// Also write what labels each decision left (the label model `mrldm
-    /// calibrate --loss log-loss --label-model` takes): per decision with
-    /// at least 200 samples, the share of its samples with each label.
-    /// Needs `--decisions`.
+    /// Also write what labels each decision left, the label model `mrldm calibrate global --label-model` takes.
+    ///
+    /// Per decision with at least 200 samples, the share of its samples with
+    /// each label. Needs `--decisions`.
     #[arg(long, requires = "decisions")]
     label_model: Option<PathBuf>,
 }

@@ -8,7 +8,6 @@ mod demo;
 mod eval;
 mod evaluate;
 mod extract;
-mod gateway;
 mod label;
 mod mock_host;
 mod replay;
@@ -20,10 +19,10 @@ mod synth;
 use std::path::Path;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 
-/// Which decision model a calibration command works on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+/// Which decision model a calibration command works on (`--rglc` or not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ModelKind {
     /// MR-LDM (the paper's model).
     Mrldm,
@@ -32,7 +31,7 @@ pub enum ModelKind {
 }
 
 impl ModelKind {
-    /// The name on the command line.
+    /// The model's name in the JSON summaries.
     pub fn name(self) -> &'static str {
         match self {
             ModelKind::Mrldm => "mrldm",
@@ -71,37 +70,49 @@ pub struct Cli {
     command: Command,
 }
 
+/// The commands, grouped by job: running the service and its hosts, the
+/// data, calibration, and the model on its own.
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Measure the host's round trip through the service and through a raw iceoryx2 ping-pong.
-    Bench(bench::BenchArgs),
-    /// Calibrate MR-LDM (or the RGLC baseline) on interaction data (bi-level, as in the paper).
-    Calibrate(calibrate::CalibrateArgs),
-    /// Remove what crashed processes left under a prefix (dead nodes, the last shared-memory file).
-    Clean(clean::CleanArgs),
-    /// Start a service and a mock host on the default merge scene; write the CSV and a space-time plot.
-    Demo(demo::DemoArgs),
-    /// Carry a prefix's snapshots and responses between zenoh and the local service (hosts on other machines).
-    Gateway(gateway::GatewayArgs),
-    /// Inspect the model: usmht values, a game's equilibria, one full decision (JSON on stdin).
-    #[command(subcommand)]
-    Eval(eval::EvalCommand),
-    /// Re-run the service logic on a recording (serve --record) and check it bit for bit.
-    Replay(replay::ReplayArgs),
-    /// Write a calibration's comparison table and per-lag box plots.
-    Report(report::ReportArgs),
     /// Run the traffic service: answer scene snapshots from a host over iceoryx2 shared memory.
     Serve(serve::ServeArgs),
-    /// Score an MR-LDM (or RGLC) parameter set on labelled interaction data (MAE as in the paper's Table II).
-    Evaluate(evaluate::EvaluateArgs),
-    /// Turn a mock-host trajectory CSV into lag-merger interaction data (docs/DATA.md).
-    Extract(extract::ExtractArgs),
-    /// Label interaction data with the paper's ground truth (do nothing, yield behind, gap closing).
-    Label(label::LabelArgs),
+    /// Start a service and a mock host on the default merge scene; write the CSV and a space-time plot.
+    Demo(demo::DemoArgs),
     /// Run a mock vehicle-dynamics host (an on-ramp merge) against a running service.
     MockHost(mock_host::MockHostArgs),
+    /// Measure the host's round trip through the service and through a raw iceoryx2 ping-pong.
+    Bench(bench::BenchArgs),
+    /// Re-run the service logic on a recording (serve --record) and check it bit for bit.
+    Replay(replay::ReplayArgs),
+    /// Remove what crashed processes left under a prefix (dead nodes, the last shared-memory file).
+    Clean(clean::CleanArgs),
+    /// Interaction data: label it, extract it from mock-host runs, synthesise it.
+    #[command(subcommand)]
+    Data(DataCommand),
+    /// Calibrate MR-LDM (or the RGLC baseline) on interaction data, score and report.
+    #[command(subcommand)]
+    Calibrate(calibrate::CalibrateCommand),
+    /// The model on its own: its equations and games (JSON on stdin), the paper's figures.
+    #[command(subcommand)]
+    Model(ModelCommand),
+}
+
+/// `mrldm data`.
+#[derive(Debug, Subcommand)]
+enum DataCommand {
+    /// Label interaction data with the paper's ground truth (do nothing, yield behind, gap closing).
+    Label(label::LabelArgs),
+    /// Turn a mock-host trajectory CSV into lag-merger interaction data.
+    Extract(extract::ExtractArgs),
     /// Simulate interactions with known parameters, as calibration ground truth.
     Synth(synth::SynthArgs),
+}
+
+/// `mrldm model`.
+#[derive(Debug, Subcommand)]
+enum ModelCommand {
+    #[command(flatten)]
+    Eval(eval::EvalCommand),
     /// Run the paper's Figure 4 scene (or, with --beta-sweep, Figure 5) and write CSV + PNG.
     Simulate(simulate::SimulateArgs),
 }
@@ -128,35 +139,39 @@ pub fn output_dir(path: &Path) -> Result<()> {
     }
 }
 
-/// Logs to stderr; `RUST_LOG` filters (default `info`).
+/// Logs to stderr; `RUST_LOG` filters (default `info`): a level
+/// (`debug`), or targets with levels (`info,mrldm_service=debug`).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into());
     use std::io::IsTerminal;
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_writer(std::io::stderr)
-        .try_init();
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::prelude::*;
+    let filter = match std::env::var("RUST_LOG") {
+        Ok(spec) => spec.parse::<Targets>().unwrap_or_else(|e| {
+            eprintln!("warning: RUST_LOG={spec:?} is not a log filter ({e}); logging at info");
+            Targets::new().with_default(LevelFilter::INFO)
+        }),
+        Err(_) => Targets::new().with_default(LevelFilter::INFO),
+    };
+    let layer =
+        tracing_subscriber::fmt::layer().with_ansi(std::io::stderr().is_terminal()).with_writer(std::io::stderr);
+    let _ = tracing_subscriber::registry().with(layer).with(filter).try_init();
     mrldm_ipc::channels::quiet_transport_logs();
 }
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Bench(args) => bench::run(args),
-        Command::Calibrate(args) => calibrate::run(args),
-        Command::Demo(args) => demo::run(args),
-        Command::Eval(cmd) => eval::run(cmd),
-        Command::Clean(args) => clean::run(args),
-        Command::Gateway(args) => gateway::run(args),
-        Command::Replay(args) => replay::run(args),
-        Command::Report(args) => report::run(args),
         Command::Serve(args) => serve::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::MockHost(args) => mock_host::run(args),
-        Command::Extract(args) => extract::run(args),
-        Command::Evaluate(args) => evaluate::run(args),
-        Command::Label(args) => label::run(args),
-        Command::Simulate(args) => simulate::run(args),
-        Command::Synth(args) => synth::run(args),
+        Command::Bench(args) => bench::run(args),
+        Command::Replay(args) => replay::run(args),
+        Command::Clean(args) => clean::run(args),
+        Command::Data(DataCommand::Label(args)) => label::run(args),
+        Command::Data(DataCommand::Extract(args)) => extract::run(args),
+        Command::Data(DataCommand::Synth(args)) => synth::run(args),
+        Command::Calibrate(command) => calibrate::run(command),
+        Command::Model(ModelCommand::Eval(command)) => eval::run(command),
+        Command::Model(ModelCommand::Simulate(args)) => simulate::run(args),
     }
 }

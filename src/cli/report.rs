@@ -1,4 +1,4 @@
-//! `mrldm report`: the comparison table and the per-lag box plots of a calibration.
+//! `mrldm calibrate report`: the comparison table and the per-lag box plots of a calibration.
 
 use std::path::{Path, PathBuf};
 
@@ -9,17 +9,16 @@ use mrldm::calibrate::report::{self, GlobalSummary, Row};
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// The JSON of `mrldm calibrate --global` (next to its TOML).
+    /// The JSON of `mrldm calibrate global` (next to its TOML).
     #[arg(long)]
     global: PathBuf,
-    /// The JSON of `mrldm calibrate --global --model rglc`, for the RGLC row.
+    /// The JSON of `mrldm calibrate global --rglc`, for the RGLC row.
     #[arg(long)]
     rglc: Option<PathBuf>,
-    /// The CSV of `mrldm calibrate --per-lag`, for the box plots.
+    /// The CSV of `mrldm calibrate per-lag`, for the box plots.
     #[arg(long)]
     per_lag: Option<PathBuf>,
-    /// A population profile (`calibrate --per-lag` writes FILE.population.toml),
-    /// for histograms of its members' parameters.
+    /// A population profile (`calibrate per-lag` writes FILE.population.toml), for histograms of its members' parameters.
     #[arg(long)]
     population: Option<PathBuf>,
     /// Directory for report.md and per_lag_params.png.
@@ -27,11 +26,11 @@ pub struct ReportArgs {
     out: PathBuf,
 }
 
-/// Reads a `calibrate --global` JSON summary of `model`.
+/// Reads a `calibrate global` JSON summary of `model`.
 fn summary(path: &Path, model: &str) -> Result<GlobalSummary> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let v: GlobalSummary =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a calibrate --global summary", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not a calibrate global summary", path.display()))?;
     if v.model != model {
         bail!("{}: a calibration of {}, where one of {model} was expected", path.display(), v.model);
     }

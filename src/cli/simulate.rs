@@ -1,4 +1,4 @@
-//! `mrldm simulate`: the paper's Figure 4 scene, or its Figure 5 beta sweep.
+//! `mrldm model simulate`: the paper's Figure 4 scene, or its Figure 5 beta sweep.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,4 @@
-//! `mrldm synth`: synthetic interactions from known parameters.
+//! `mrldm data synth`: synthetic interactions from known parameters.
 
 use std::path::PathBuf;
 
@@ -35,7 +35,7 @@ pub struct SynthArgs {
     out: PathBuf,
     /// Also write the lag's decision in force at every sample
     /// (`interaction_id,t,decision`; empty before its first decision), to
-    /// compare with the labels (`mrldm label --decisions`).
+    /// compare with the labels (`mrldm data label --decisions`).
     #[arg(long)]
     decisions: Option<PathBuf>,
     /// How the lags execute yield ahead and block: `equilibrium` (the

@@ -6,7 +6,7 @@
 //! ahead and block leave gap closing, do nothing leaves do nothing. In
 //! traffic the labels are noisier than that (a lag that does nothing behind
 //! a leader that speeds up is labelled yield behind). A measured model,
-//! from runs whose decisions are known (`mrldm label --decisions
+//! from runs whose decisions are known (`mrldm data label --decisions
 //! --label-model`), lets a fit explain a label by any decision that leaves
 //! it as often as it does.
 
@@ -137,9 +137,9 @@ impl LabelModel {
         }
         let body = toml::to_string(&table).unwrap_or_default();
         format!(
-            "# What labels each decision leaves (mrldm label --decisions --label-model): per decision, the share of\n\
+            "# What labels each decision leaves (mrldm data label --decisions --label-model): per decision, the share of\n\
              # its samples that carry each label. A decision with samples = 0 had fewer than {MIN_SAMPLES} and keeps\n\
-             # the paper's mapping. Use with: mrldm calibrate --loss log-loss --label-model FILE\n{body}"
+             # the paper's mapping. Use with: mrldm calibrate global --loss log-loss --label-model FILE\n{body}"
         )
     }
 

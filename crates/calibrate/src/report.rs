@@ -49,7 +49,7 @@ pub enum ReportError {
     },
 }
 
-/// Reads a `mrldm calibrate --per-lag` CSV.
+/// Reads a `mrldm calibrate per-lag` CSV.
 pub fn read_per_lag(path: &Path) -> Result<Vec<LagRow>, ReportError> {
     let err = |m: String| ReportError::Content { path: path.into(), message: m };
     let read = |source| ReportError::Read { path: path.into(), source };
@@ -85,7 +85,7 @@ pub struct Row {
     pub us_per_decision: Option<f64>,
 }
 
-/// What `mrldm calibrate --global` reports (its JSON summary, written and
+/// What `mrldm calibrate global` reports (its JSON summary, written and
 /// read with serde).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GlobalSummary {
@@ -153,7 +153,7 @@ pub struct GlobalSummary {
     pub scoring: Option<crate::objective::Scoring>,
 }
 
-/// What `mrldm calibrate --per-lag` reports beside its CSV: the pooled
+/// What `mrldm calibrate per-lag` reports beside its CSV: the pooled
 /// in-sample fit over all lags (each lag's parameters fitted on its own
 /// observations).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -191,7 +191,7 @@ pub struct PerLagSummary {
     pub scoring: Option<crate::objective::Scoring>,
 }
 
-/// What `mrldm calibrate --car-following` reports beside its TOML.
+/// What `mrldm calibrate car-following` reports beside its TOML.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct FollowingSummary {
     /// The data file.

@@ -1,5 +1,5 @@
-//! Per-sample files `interaction_id,t,<value>` (labels, as `mrldm label`
-//! writes them; decisions, as `mrldm synth --decisions` does), and labelled
+//! Per-sample files `interaction_id,t,<value>` (labels, as `mrldm data label`
+//! writes them; decisions, as `mrldm data synth --decisions` does), and labelled
 //! interactions from data and an optional label file.
 
 use std::collections::HashMap;

@@ -69,8 +69,8 @@ def write(path, found):
 
 def write_decisions(path, found):
     """Writes the lags' decisions at every sample of ``interactions`` output
-    (``interaction_id,t,decision``, the format of ``mrldm synth
-    --decisions``, which ``mrldm label --decisions`` reads); returns the
+    (``interaction_id,t,decision``, the format of ``mrldm data synth
+    --decisions``, which ``mrldm data label --decisions`` reads); returns the
     row count."""
     return _write(path, ["interaction_id", "t", "decision"], (decisions for _, _, decisions in found))
 
