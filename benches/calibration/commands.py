@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""What SUMO made of the lags' commanded accelerations (docs/DATA.md,
+"""What SUMO made of the lags' commanded accelerations (docs/results/CALIBRATION.md,
 "Populations, closed loop").
 
     benches/calibration/commands.py RUN_DIR

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """How long a lag holds each decision, and how much of it the labels see
-(docs/DATA.md, "What the labels see of the decisions").
+(docs/results/CALIBRATION.md, "What the labels see of the decisions").
 
     benches/calibration/episodes.py DATA.csv DECISIONS.csv LABELS.csv
 

@@ -1,4 +1,4 @@
-"""The population closed loop's picture (docs/DATA.md, "Populations"):
+"""The population closed loop's picture (docs/CALIBRATION.md, "Populations"):
 label shares side by side, and the histograms of the lags' time-gap change,
 for SUMO's own merging and for SUMO with the population's lags.
 

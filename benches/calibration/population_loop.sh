@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The population closed loop (docs/DATA.md, "Populations"): calibrate a
+# The population closed loop (docs/CALIBRATION.md, "Populations"): calibrate a
 # population on SUMO merges, drive the same scenarios with it through the
 # SUMO host, label the simulated lags the same way, and compare label shares
 # and the time-gap change (a picture of both: OUT_DIR/population_loop.png).

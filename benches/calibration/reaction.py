@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """How the lags react to their mergers: the lags' mean acceleration by
-where the merger is (docs/DATA.md, "Populations, closed loop").
+where the merger is (docs/results/CALIBRATION.md, "Populations, closed loop").
 
     benches/calibration/reaction.py DATA.csv [DATA2.csv ...]
 
-DATA.csv in the interaction format of docs/DATA.md (the SUMO exporter's
+DATA.csv in the interaction format of docs/CALIBRATION.md (the SUMO exporter's
 runs, `mrldm data synth`, `mrldm data extract`). A lag's acceleration at a sample is
 its speed change to the next sample of the interaction over the time
 between them. The samples are binned by how far the merger's front is

@@ -1,5 +1,5 @@
 """Does a calibration give back the parameters that generated its data?
-(docs/DATA.md, "Recovering a generating set").
+(docs/results/CALIBRATION.md, "Recovering a generating set").
 
     benches/calibration/recovery.py GEN.toml OUT_DIR [--interactions 400] [--seed 5] [--noise 0.05]
         [--scoring each-sample|held-window]

@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
-"""Where the merger starts relative to its lag (docs/DATA.md, "What the
+"""Where the merger starts relative to its lag (docs/results/CALIBRATION.md, "What the
 labels see of the decisions").
 
     benches/calibration/starts.py DATA.csv
 
-DATA.csv in the interaction format of docs/DATA.md (`mrldm data synth`, `mrldm
+DATA.csv in the interaction format of docs/CALIBRATION.md (`mrldm data synth`, `mrldm
 extract`, the SUMO exporter). At each interaction's first sample: how far
 the merger's front is ahead of the lag's (m), and how many interactions
 start with the merger's front ahead of the lag's, of which how many with

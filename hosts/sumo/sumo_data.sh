@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A few thousand SUMO merges with heterogeneous drivers as calibration data
-# (docs/DATA.md, "Data from SUMO"): two networks, three demand levels,
+# (docs/CALIBRATION.md, "Data from SUMO"): two networks, three demand levels,
 # three seeds, SUMO's own merging, 20 simulated minutes each, then one file.
 #
 #   hosts/sumo/sumo_data.sh out/sumo-data      # -> out/sumo-data/all.csv

@@ -13,7 +13,7 @@ use mrldm::host::trajectory;
 pub struct ExtractArgs {
     /// A `mrldm mock-host --csv` file.
     input: PathBuf,
-    /// Where to write the interactions (docs/DATA.md format).
+    /// Where to write the interactions (docs/CALIBRATION.md format).
     #[arg(long)]
     out: PathBuf,
     /// Where the mock road's ramp ends, m.

@@ -13,7 +13,7 @@ use mrldm::model::LagAction;
 
 #[derive(Debug, Args)]
 pub struct LabelArgs {
-    /// Interaction data (docs/DATA.md).
+    /// Interaction data (docs/CALIBRATION.md).
     input: PathBuf,
     /// Where to write `interaction_id,t,label`.
     #[arg(long)]

@@ -41,7 +41,7 @@ impl ModelKind {
 }
 
 /// `--scoring` of `calibrate` and `evaluate`: which state's probabilities
-/// score a sample (docs/DATA.md, "Recovering a generating set").
+/// score a sample (docs/results/CALIBRATION.md, "Recovering a generating set").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScoringArg {
     /// The paper's: each sample by the QRE of its own state.

@@ -30,7 +30,7 @@ pub struct SynthArgs {
     /// Standard deviation of the noise on positions (m) and speeds (m/s).
     #[arg(long, default_value_t = 0.0)]
     noise: f64,
-    /// Where to write the data (docs/DATA.md format).
+    /// Where to write the data (docs/CALIBRATION.md format).
     #[arg(long)]
     out: PathBuf,
     /// Also write the lag's decision in force at every sample
@@ -47,7 +47,7 @@ pub struct SynthArgs {
     /// How the starts are drawn: `figure4` (default); `ramp`, where the
     /// merger is slower than the lag and the leader near its speed; or
     /// `merger-ahead`, as `ramp` with the merger starting ahead of the lag
-    /// (docs/DATA.md, "Synthetic data").
+    /// (docs/CALIBRATION.md, "Synthetic data").
     #[arg(long, default_value = "figure4")]
     scenes: String,
 }

@@ -1,4 +1,4 @@
-//! Lag-merger interaction data (docs/DATA.md): reading and validating the CSV.
+//! Lag-merger interaction data (docs/CALIBRATION.md): reading and validating the CSV.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -198,7 +198,7 @@ pub fn read(path: &Path, skip_invalid: bool) -> Result<Dataset, DataError> {
     Ok(data)
 }
 
-/// Writes interactions in the data format (docs/DATA.md), one row per
+/// Writes interactions in the data format (docs/CALIBRATION.md), one row per
 /// sample, the leader's columns empty where there is none.
 pub fn write(path: &Path, interactions: &[Interaction]) -> Result<(), DataError> {
     let err = |source| DataError::Io { file: path.into(), source };

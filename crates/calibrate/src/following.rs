@@ -1,6 +1,6 @@
 //! Car-following calibration: the IDM parameters under which each lag,
 //! replayed from its first recorded state behind the recorded vehicles
-//! ahead of it, keeps the positions it kept in the data (docs/DATA.md,
+//! ahead of it, keeps the positions it kept in the data (docs/CALIBRATION.md,
 //! "Car-following calibration").
 //!
 //! The replay is closed loop: the lag's simulated position and speed carry

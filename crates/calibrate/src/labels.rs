@@ -124,7 +124,7 @@ pub fn time_gaps(interaction: &Interaction) -> Vec<Option<f64>> {
 /// Labels every sample of an interaction, or `None` when it is shorter than
 /// [`MIN_DURATION_S`] or has samples without a leader (no time gap).
 ///
-/// Epochs (docs/DATA.md): the smoothed gap's rate of change is classed at
+/// Epochs (docs/CALIBRATION.md): the smoothed gap's rate of change is classed at
 /// each sample as opening (> +0.08 s/s), closing (< -0.08 s/s) or stable;
 /// maximal runs of one class are epochs. An opening or closing epoch whose
 /// total change is at least 1.0 s is `yield_behind` or `gap_closing`; every

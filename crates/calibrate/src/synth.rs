@@ -136,7 +136,7 @@ mod tests {
     fn with_target_closing_blocking_and_yielding_ahead_show_as_gap_closing() {
         // The profiles that mostly block, yield ahead, do nothing and yield
         // behind: most of each decision's samples carry its label
-        // (docs/DATA.md's table).
+        // (docs/CALIBRATION.md's table).
         let target = |name| {
             let mut p = Profile::builtin(name).unwrap();
             p.execution.closing = mrldm_model::dynamics::Closing::Target;
@@ -160,7 +160,7 @@ mod tests {
     fn with_the_merger_ahead_every_closing_decision_shows_as_gap_closing() {
         // Every lag starts behind its merger, as in recorded merges; with the
         // hardest target closing, the closing decisions that make up most of
-        // a profile's samples carry gap closing (docs/DATA.md's table).
+        // a profile's samples carry gap closing (docs/CALIBRATION.md's table).
         let hard = |name| {
             let mut p = Profile::builtin(name).unwrap();
             p.execution.closing = mrldm_model::dynamics::Closing::Target;

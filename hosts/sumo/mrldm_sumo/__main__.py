@@ -84,7 +84,7 @@ def main(argv=None):
     _common(c)
     c.add_argument("--profiles", default=",".join(BUILTIN_PROFILES), help="comma list of profiles")
     c.add_argument("--out", required=True, help="output directory (report.md and its PNGs)")
-    e = sub.add_parser("export", help="a run's merges as calibration data (docs/DATA.md format)")
+    e = sub.add_parser("export", help="a run's merges as calibration data (docs/CALIBRATION.md format)")
     _common(e)
     e.add_argument("--profile", default="default")
     e.add_argument("--sumo-only", action="store_true", help="export SUMO's own merging")

@@ -1,4 +1,4 @@
-"""SUMO runs as calibration data: the interaction format of docs/DATA.md.
+"""SUMO runs as calibration data: the interaction format of docs/CALIBRATION.md.
 
 One interaction per merge that had a lag (docs/SUMO.md, "Export"):
 

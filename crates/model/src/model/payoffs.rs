@@ -113,12 +113,12 @@ pub struct PayoffTrace {
 
 /// The time scale of the ramp-yield extension, s: the remaining ramp below
 /// which, in SUMO merges, yield behind is the most frequent label
-/// (docs/DATA.md, "Why the global fit collapses onto the prior").
+/// (docs/results/CALIBRATION.md, "Why the global fit collapses onto the prior").
 pub const RAMP_YIELD_TIME_S: f64 = 2.0;
 
 /// The rate scale of the leader-rate extension, s/s: the opening rate of
 /// the lag's time gap to its leader at which, in SUMO merges, yield behind
-/// and gap closing take the majority from do nothing (docs/DATA.md, "What
+/// and gap closing take the majority from do nothing (docs/results/CALIBRATION.md, "What
 /// the lag's approach to its leader says").
 pub const LEADER_RATE_SCALE: f64 = 0.1;
 
