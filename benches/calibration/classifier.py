@@ -1,8 +1,8 @@
 """What the states say about the labels, without MR-LDM: a generic
 classifier, held out by interaction, and where in the state space each
-label is the majority (docs/DATA.md, "Why the global fit collapses").
+label is the majority (docs/results/CALIBRATION.md, "Why the global fit collapses").
 
-    benches/calibration/classifier.py DATA.csv LABELS.csv [--folds 5] [--seed 1]
+    benches/calibration/classifier.py DATA.csv LABELS.csv [--folds 5] [--seed 1] [--horizon H] [--bins-only]
 
 Makes its own venv (target/clfvenv, scikit-learn 1.5.2 from PyPI) on first
 use. Features per labelled observation: the lag's time headway to the
@@ -14,6 +14,10 @@ sees). Prints JSON: each classifier's held-out error rate and MAE (1 minus
 its probability of the true label), the label prior and frequencies on the
 same observations, the majority label per bin of the merger headway and
 the remaining ramp, and the label shares per bin of the leader rate.
+With `--horizon H` each label is paired with the features of its
+interaction's sample H seconds earlier, as `mrldm calibrate --horizon`
+pairs them (labels with no sample that early are left out);
+`--bins-only` skips the two classifiers (seconds instead of minutes).
 """
 
 import os
@@ -43,26 +47,34 @@ from sklearn.model_selection import GroupKFold  # noqa: E402
 LABELS = ["do_nothing", "yield_behind", "gap_closing"]
 
 
-def load(data_path, labels_path):
+def load(data_path, labels_path, horizon_s=0.0):
     labels = {}
     with open(labels_path) as f:
         for r in csv.DictReader(f):
             labels[(r["interaction_id"], f"{float(r['t']):.6f}")] = r["label"]
-    x, y, groups = [], [], []
+    # Every sample's features, per interaction in time order.
+    rows = defaultdict(list)
     with open(data_path) as f:
         for r in csv.DictReader(f):
-            lab = labels.get((r["interaction_id"], f"{float(r['t']):.6f}"))
-            if lab is None:
-                continue
             v = max(float(r["lag_v"]), 1.0)
             gap_m = float(r["merger_s"]) - float(r["merger_len"]) - float(r["lag_s"])
             gap_l = (float(r["leader_s"]) - float(r["leader_len"]) - float(r["lag_s"])) if r["leader_s"] else 200.0
             ramp = (float(r["ramp_end_s"]) - float(r["merger_s"])) / max(float(r["merger_v"]), 1.0)
             dy = abs(float(r["merger_d"]) - float(r["lag_d"]))
             rate = (float(r["leader_v"]) - float(r["lag_v"])) / max(float(r["lag_v"]), 0.5) if r["leader_s"] else 0.0
-            x.append([gap_m / v, gap_l / v, dy, ramp, float(r["lag_v"]), float(r["merger_v"]), rate])
+            features = [gap_m / v, gap_l / v, dy, ramp, float(r["lag_v"]), float(r["merger_v"]), rate]
+            rows[r["interaction_id"]].append((float(r["t"]), features))
+    x, y, groups = [], [], []
+    for iid, samples in rows.items():
+        dt = samples[1][0] - samples[0][0] if len(samples) > 1 else 0.0
+        m = int(round(horizon_s / dt)) if horizon_s > 0 and dt > 0 else 0
+        for k, (t, _) in enumerate(samples):
+            lab = labels.get((iid, f"{t:.6f}"))
+            if lab is None or k < m:
+                continue
+            x.append(samples[k - m][1])
             y.append(LABELS.index(lab))
-            groups.append(r["interaction_id"])
+            groups.append(iid)
     return np.array(x), np.array(y), np.array(groups)
 
 
@@ -72,8 +84,10 @@ def main():
     ap.add_argument("labels")
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--horizon", type=float, default=0.0)
+    ap.add_argument("--bins-only", action="store_true")
     a = ap.parse_args()
-    x, y, groups = load(a.data, a.labels)
+    x, y, groups = load(a.data, a.labels, a.horizon)
     n = len(y)
     shares = np.bincount(y, minlength=3) / n
     prior = 1.0 - shares.max()
@@ -91,7 +105,7 @@ def main():
         return {"model": "HistGradientBoostingClassifier", "folds": a.folds, "features": features.shape[1],
                 "held_out_error_rate": wrong / n, "held_out_mae": mae / n}
 
-    six, seven = held_out(x[:, :6]), held_out(x)
+    six, seven = (None, None) if a.bins_only else (held_out(x[:, :6]), held_out(x))
     # The label shares per bin of the leader rate, and the error of the
     # majority label per bin.
     eb = [-np.inf, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, np.inf]
@@ -117,6 +131,7 @@ def main():
                       "majority": label, "share": count / total})
     not_dn = sum(t["observations"] for t in table if t["majority"] != "do_nothing")
     print(json.dumps({
+        "horizon_s": a.horizon,
         "observations": n,
         "interactions": len(set(groups)),
         "shares": dict(zip(LABELS, shares.tolist())),

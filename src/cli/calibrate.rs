@@ -44,6 +44,9 @@ struct DataArgs {
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
+    /// Score each label from the lag's state this many seconds earlier (docs/CALIBRATION.md, "Horizon").
+    #[arg(long, default_value_t = 0.0, value_name = "H", value_parser = horizon)]
+    horizon: f64,
 }
 
 /// How the search runs.
@@ -168,11 +171,40 @@ fn weight(text: &str) -> Result<f64, String> {
     }
 }
 
+/// `--horizon`: a number of seconds in [0, 10].
+pub fn horizon(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(h) if (0.0..=10.0).contains(&h) => Ok(h),
+        _ => Err(format!("{text}: must be a number of seconds in [0, 10]")),
+    }
+}
+
+/// The labelled interactions of `data` (labels from `labels`, else the
+/// paper's rule), each label paired with the state `horizon_s` earlier;
+/// `owned` keeps the shifted copies the pairs point into.
+pub fn labelled<'a>(
+    data: &'a [Interaction],
+    labels: Option<&Path>,
+    horizon_s: f64,
+    owned: &'a mut Vec<(Interaction, Vec<Label>)>,
+    borrowed: &'a mut Vec<(&'a Interaction, Vec<Label>)>,
+) -> Result<Vec<(&'a Interaction, &'a [Label])>> {
+    *borrowed = mrldm::calibrate::samples::labelled(data, labels)?;
+    if horizon_s > 0.0 {
+        *owned = mrldm::calibrate::samples::ahead(borrowed, horizon_s)?;
+        let owned: &'a [(Interaction, Vec<Label>)] = owned;
+        return Ok(owned.iter().map(|(i, l)| (i, l.as_slice())).collect());
+    }
+    let borrowed: &'a [(&'a Interaction, Vec<Label>)] = borrowed;
+    Ok(borrowed.iter().map(|(i, l)| (*i, l.as_slice())).collect())
+}
+
 /// One fit, whichever subcommand asked for it: what the fitting code reads.
 struct CalibrateArgs {
     input: PathBuf,
     labels: Option<PathBuf>,
     skip_invalid: bool,
+    horizon: f64,
     per_lag: bool,
     model: ModelKind,
     out: PathBuf,
@@ -201,6 +233,7 @@ impl CalibrateArgs {
             input: data.input,
             labels: data.labels,
             skip_invalid: data.skip_invalid,
+            horizon: data.horizon,
             per_lag,
             model: if model.rglc { ModelKind::Rglc } else { ModelKind::Mrldm },
             out,
@@ -330,11 +363,14 @@ pub fn run(command: CalibrateCommand) -> Result<()> {
 fn fit_mrldm_or_rglc(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
-    let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
-    if labelled.is_empty() {
-        bail!("no interaction of {} could be labelled (each needs 3 s and a leader)", args.input.display());
+    let (mut owned, mut borrowed) = (Vec::new(), Vec::new());
+    let refs = labelled(&data.interactions, args.labels.as_deref(), args.horizon, &mut owned, &mut borrowed)?;
+    if refs.is_empty() {
+        bail!(
+            "no interaction of {} could be labelled (each needs 3 s and a leader, and more than --horizon)",
+            args.input.display()
+        );
     }
-    let refs: Vec<_> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
     super::output_dir(&args.out)?;
     let (mut params, spacing) = match &args.params {
         Some(p) => mrldm::calibrate::params::read(p)?,
@@ -548,6 +584,7 @@ fn global<C: Calibrated>(
         anneal,
         label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
         scoring: scoring_name(args),
+        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
     };
     warn_prior(score, report.held_out.as_ref());
     write_json(&args.out, &report)
@@ -649,6 +686,7 @@ fn per_lag<C: Calibrated>(
         }),
         label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
         scoring: scoring_name(args),
+        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
     };
     write_json(&args.out, &report)?;
     Ok(fits)

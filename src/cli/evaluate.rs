@@ -31,6 +31,18 @@ pub struct EvaluateArgs {
     /// Drop malformed data rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
+    /// Score each label from the lag's state this many seconds earlier (docs/CALIBRATION.md, "Horizon").
+    #[arg(long, default_value_t = 0.0, value_name = "H", value_parser = super::calibrate::horizon)]
+    horizon: f64,
+}
+
+/// The score, and the horizon it was scored at when not 0.
+#[derive(serde::Serialize)]
+struct Scored {
+    #[serde(flatten)]
+    score: objective::Score,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    horizon_s: Option<f64>,
 }
 
 /// Reads RGLC parameters (a TOML table of [`RglcParams`] fields).
@@ -42,8 +54,14 @@ fn read_rglc(path: &Path) -> Result<Rglc> {
 
 pub fn run(args: EvaluateArgs) -> Result<()> {
     let data = data::read(&args.input, args.skip_invalid)?;
-    let labelled = mrldm::calibrate::samples::labelled(&data.interactions, args.labels.as_deref())?;
-    let refs: Vec<(&data::Interaction, &[Label])> = labelled.iter().map(|(i, l)| (*i, l.as_slice())).collect();
+    let (mut owned, mut borrowed) = (Vec::new(), Vec::new());
+    let refs: Vec<(&data::Interaction, &[Label])> = super::calibrate::labelled(
+        &data.interactions,
+        args.labels.as_deref(),
+        args.horizon,
+        &mut owned,
+        &mut borrowed,
+    )?;
     let score = match if args.rglc { ModelKind::Rglc } else { ModelKind::Mrldm } {
         ModelKind::Mrldm => {
             let (params, spacing) = mrldm::calibrate::params::read(&args.params)?;
@@ -52,5 +70,6 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         }
         ModelKind::Rglc => objective::score_rglc(&read_rglc(&args.params)?, &refs)?,
     };
-    super::emit(&(serde_json::to_string_pretty(&score)? + "\n"))
+    let scored = Scored { score, horizon_s: (args.horizon > 0.0).then_some(args.horizon) };
+    super::emit(&(serde_json::to_string_pretty(&scored)? + "\n"))
 }

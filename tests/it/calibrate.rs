@@ -488,7 +488,7 @@ fn on_a_synthetic_mixed_population_the_population_reproduces_the_label_shares() 
 fn on_a_synthetic_mixed_population_the_leader_rate_fit_beats_the_prior_held_out() {
     // Polite, passive and aggressive lags in ramp scenes with the target
     // closing, labelled by the paper's rule: one global set of the paper's
-    // payoffs stays on the prior here (docs/DATA.md), the leader-rate
+    // payoffs stays on the prior here (docs/CALIBRATION.md), the leader-rate
     // extension does not (measured: 0.2037 held out over 3 folds, the
     // prior 0.3354).
     let mut truth: Vec<Profile> = ["polite", "passive", "aggressive"].map(|n| Profile::builtin(n).unwrap()).to_vec();
@@ -560,7 +560,7 @@ fn the_log_loss_gives_back_what_the_decisions_identify() {
         window_s,
         ..MrLdmParams::default()
     };
-    // The two sets of docs/DATA.md, "Recovering a generating set", 100
+    // The two sets of docs/results/CALIBRATION.md, "Recovering a generating set", 100
     // interactions each: A with the default 2-s decision window (every
     // decision but block common), B deciding every step (mostly do nothing
     // and yield ahead), and B with the 2-s window scored as the lag holds
@@ -570,7 +570,7 @@ fn the_log_loss_gives_back_what_the_decisions_identify() {
     let b = |window_s| set([2.2, 1.6, 2.0, 2.5, 1.8, 0.35, 2.4, 1.5, 1.2], window_s);
     let b_identified: &[(usize, f64)] = &[(1, 0.2), (2, 0.15), (5, 0.1), (8, 0.2)];
     // A held decision is one draw a window: with the 2-s window the
-    // parameters wander along a valley of equal likelihood (docs/DATA.md),
+    // parameters wander along a valley of equal likelihood (docs/CALIBRATION.md),
     // so that case checks the likelihood and the MAE only.
     type Case<'a> = (MrLdmParams, Scoring, &'a [(usize, f64)]);
     let cases: [Case; 3] = [
@@ -820,4 +820,46 @@ fn car_following_calibration_writes_a_loadable_profile_that_replays_the_lags_bet
         let err = mrldm(args).unwrap_err();
         assert!(err.contains(&format!("unexpected argument '{}'", extra[0])), "{err}");
     }
+}
+
+#[test]
+fn a_horizon_scores_each_label_from_an_earlier_state_and_names_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let (data, labels) = (p("d.csv"), p("l.csv"));
+    synth_mix(&data, &["polite", "aggressive"], 12, 5);
+    mrldm(["data", "label", &data, "--out", &labels]).unwrap();
+    std::fs::write(p("default.toml"), "phi1 = 1.6\n").unwrap();
+    let evaluate = |h: &str| -> Result<serde_json::Value, String> {
+        let horizon = format!("--horizon={h}");
+        let args = ["calibrate", "evaluate", "--params", &p("default.toml"), &data, "--labels", &labels, &horizon];
+        mrldm(args).map(|o| serde_json::from_slice(&o).unwrap())
+    };
+    let (now, later) = (evaluate("0").unwrap(), evaluate("1").unwrap());
+    assert!(now.get("horizon_s").is_none(), "{now}");
+    assert_eq!(later["horizon_s"].as_f64(), Some(1.0));
+    // The command scores what the library scores on the shifted pairs.
+    let read = mrldm::calibrate::data::read(std::path::Path::new(&data), false).unwrap();
+    let labelled =
+        mrldm::calibrate::samples::labelled(&read.interactions, Some(std::path::Path::new(&labels))).unwrap();
+    let shifted = mrldm::calibrate::samples::ahead(&labelled, 1.0).unwrap();
+    let refs: Vec<_> = shifted.iter().map(|(i, l)| (i, l.as_slice())).collect();
+    let model = MrLdm::new(mrldm::model::MrLdmParams { phi1: 1.6, ..Default::default() }).unwrap();
+    let want = objective::score(&model, &SPACING, &refs);
+    assert_eq!(later["mae"].as_f64().unwrap().to_bits(), want.mae.to_bits());
+    // Ten samples per interaction fewer are scored (0.1 s steps), and the
+    // baselines are counted on them.
+    let n = |v: &serde_json::Value| v["observations"].as_u64().unwrap();
+    assert_eq!(n(&now) - n(&later), 10 * labelled.len() as u64);
+    assert_eq!(later["baselines"]["prior_mae"].as_f64().unwrap(), want.baselines.prior_mae);
+    // A horizon that is no whole number of sample steps, or out of range, is refused.
+    let err = evaluate("0.15").unwrap_err();
+    assert!(err.contains("not a whole number of its 0.1"), "{err}");
+    let err = evaluate("-1").unwrap_err();
+    assert!(err.contains("must be a number of seconds in [0, 10]"), "{err}");
+    // calibrate global takes it too, and says so in its JSON.
+    let args = ["calibrate", "global", "--starts", "1", "--max-iters", "10", "--horizon", "2", &data];
+    let fit: serde_json::Value =
+        serde_json::from_slice(&mrldm(args.iter().copied().chain(["--out", &p("h.toml")])).unwrap()).unwrap();
+    assert_eq!(fit["horizon_s"].as_f64(), Some(2.0));
 }

@@ -151,6 +151,10 @@ pub struct GlobalSummary {
     /// its own state, the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scoring: Option<crate::objective::Scoring>,
+    /// With `--horizon H`: each label was scored from the state `H` s
+    /// earlier (`None`: from its own sample's state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_s: Option<f64>,
 }
 
 /// What `mrldm calibrate per-lag` reports beside its CSV: the pooled
@@ -189,6 +193,10 @@ pub struct PerLagSummary {
     /// its own state, the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scoring: Option<crate::objective::Scoring>,
+    /// With `--horizon H`: each label was scored from the state `H` s
+    /// earlier (`None`: from its own sample's state).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_s: Option<f64>,
 }
 
 /// What `mrldm calibrate car-following` reports beside its TOML.

@@ -83,9 +83,146 @@ pub fn labelled<'a>(
     Ok(out)
 }
 
+/// Why labels could not be scored from earlier states.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HorizonError {
+    /// Not a finite number of seconds >= 0.
+    #[error("horizon {0} s: must be a finite number of seconds >= 0")]
+    Invalid(f64),
+    /// The interaction's samples are not evenly spaced, so "H seconds
+    /// earlier" is not a sample.
+    #[error(
+        "interaction {id}: samples at {first} s and {second} s are not {dt_s} s apart like the first two; a horizon \
+         needs evenly spaced samples"
+    )]
+    Uneven {
+        /// The interaction.
+        id: String,
+        /// The two samples' times.
+        first: f64,
+        /// The later one.
+        second: f64,
+        /// The interaction's first interval.
+        dt_s: f64,
+    },
+    /// The horizon is not a whole number of sample intervals.
+    #[error("interaction {id}: the horizon {horizon_s} s is not a whole number of its {dt_s} s sample intervals")]
+    NotWhole {
+        /// The interaction.
+        id: String,
+        /// The horizon.
+        horizon_s: f64,
+        /// Its sample interval.
+        dt_s: f64,
+    },
+}
+
+/// Labelled interactions scored `horizon_s` seconds ahead: each label is
+/// paired with the lag's state that many seconds earlier. An interaction
+/// of `n` samples `m = horizon_s / dt` intervals long keeps its first
+/// `n - m` samples, each with the label of the sample `m` later; one of
+/// `m` samples or fewer is left out (no label has a state that early).
+/// Any model then scores it as it scores data (states in order, so that
+/// equilibrium continuity and decision windows run as they would), and
+/// the baselines count the labels that are scored. `horizon_s = 0` gives
+/// the data back unchanged.
+pub fn ahead(
+    labelled: &[(&Interaction, Vec<Label>)],
+    horizon_s: f64,
+) -> Result<Vec<(Interaction, Vec<Label>)>, HorizonError> {
+    if !(horizon_s.is_finite() && horizon_s >= 0.0) {
+        return Err(HorizonError::Invalid(horizon_s));
+    }
+    let mut out = Vec::with_capacity(labelled.len());
+    for (it, labels) in labelled {
+        let m = match horizon_steps(it, horizon_s)? {
+            Some(m) => m,
+            None => continue,
+        };
+        if it.samples.len() <= m {
+            continue;
+        }
+        let n = it.samples.len() - m;
+        let shifted = Interaction { id: it.id.clone(), samples: it.samples[..n].to_vec() };
+        out.push((shifted, labels[m..].to_vec()));
+    }
+    Ok(out)
+}
+
+/// How many sample intervals `horizon_s` is in `it` (`None`: fewer than
+/// two samples, nothing to score ahead).
+fn horizon_steps(it: &Interaction, horizon_s: f64) -> Result<Option<usize>, HorizonError> {
+    /// Times are read from text: equal to this.
+    const TOLERANCE_S: f64 = 1e-6;
+    if horizon_s == 0.0 {
+        return Ok(Some(0));
+    }
+    let [a, b, ..] = it.samples.as_slice() else { return Ok(None) };
+    let dt_s = b.t - a.t;
+    for w in it.samples.windows(2) {
+        if ((w[1].t - w[0].t) - dt_s).abs() > TOLERANCE_S {
+            return Err(HorizonError::Uneven { id: it.id.clone(), first: w[0].t, second: w[1].t, dt_s });
+        }
+    }
+    let m = (horizon_s / dt_s).round();
+    if (m * dt_s - horizon_s).abs() > TOLERANCE_S {
+        return Err(HorizonError::NotWhole { id: it.id.clone(), horizon_s, dt_s });
+    }
+    Ok(Some(m as usize))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::Sample;
+
+    fn interaction(id: &str, times: &[f64]) -> Interaction {
+        use crate::data::Vehicle;
+        use mrldm_model::model::Kinematics;
+        let car = |s: f64, d: f64| Vehicle { kin: Kinematics { s, d, v: 25.0 }, len: 4.8 };
+        let sample =
+            |t: f64| Sample { t, lag: car(t * 25.0, 0.0), merger: car(30.0, -3.5), leader: None, ramp_end_s: 300.0 };
+        Interaction { id: id.into(), samples: times.iter().map(|&t| sample(t)).collect() }
+    }
+
+    #[test]
+    fn ahead_pairs_each_label_with_the_state_h_seconds_earlier() {
+        let times: Vec<f64> = (0..6).map(|k| k as f64 * 0.1).collect();
+        let it = interaction("a", &times);
+        let labels = vec![
+            Label::DoNothing,
+            Label::DoNothing,
+            Label::YieldBehind,
+            Label::GapClosing,
+            Label::DoNothing,
+            Label::YieldBehind,
+        ];
+        let short = interaction("b", &[0.0, 0.1]);
+        let data = vec![(&it, labels.clone()), (&short, vec![Label::DoNothing; 2])];
+        let same = ahead(&data, 0.0).unwrap();
+        assert_eq!(same.len(), 2);
+        assert_eq!(same[0].0, it);
+        assert_eq!(same[0].1, labels);
+        let two = ahead(&data, 0.2).unwrap();
+        assert_eq!(two.len(), 1, "an interaction of two samples has no label 0.2 s after a state");
+        assert_eq!(two[0].0.samples.len(), 4);
+        assert_eq!(two[0].0.samples.last().unwrap().t, 0.30000000000000004);
+        assert_eq!(two[0].1, labels[2..].to_vec());
+    }
+
+    #[test]
+    fn ahead_refuses_what_is_not_a_whole_number_of_even_steps() {
+        let even = interaction("a", &[0.0, 0.1, 0.2, 0.3]);
+        let uneven = interaction("u", &[0.0, 0.1, 0.25]);
+        let l = |n| vec![Label::DoNothing; n];
+        assert!(matches!(ahead(&[(&even, l(4))], 0.15), Err(HorizonError::NotWhole { .. })));
+        assert!(matches!(ahead(&[(&uneven, l(3))], 0.1), Err(HorizonError::Uneven { .. })));
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(ahead(&[(&even, l(4))], bad), Err(HorizonError::Invalid(_))));
+        }
+        // Uneven data are fine without a horizon.
+        assert_eq!(ahead(&[(&uneven, l(3))], 0.0).unwrap().len(), 1);
+    }
 
     fn file(text: &str) -> tempfile::NamedTempFile {
         let mut f = tempfile::NamedTempFile::new().unwrap();
