@@ -70,7 +70,7 @@ struct SearchArgs {
     /// How the random starts cover the bounds.
     #[arg(long, value_enum, default_value = "uniform")]
     design: StartDesign,
-    /// Hold a parameter at a value, NAME=VALUE (repeatable, or a comma list), e.g. --fix tau=1.5.
+    /// Hold a parameter at a value, NAME=VALUE, as in --fix tau=1.5 (repeatable, or a comma list).
     #[arg(long, value_delimiter = ',', value_name = "NAME=VALUE")]
     fix: Vec<String>,
     /// Nelder-Mead: run again from a start's best point at most this many times while the cost still falls.

@@ -21,7 +21,7 @@ pub enum EvalCommand {
     Game,
     /// Read {"params": {...}, "state": {...}} on stdin; print every step of one lag decision.
     Decide,
-    /// The RGLC baseline: read {"params": {...}, "state": {...}} on stdin (docs/MODEL.md section 13); print its stage game, equilibria and probabilities.
+    /// RGLC: read {"params": {...}, "state": {...}} on stdin; print its stage game and probabilities.
     Rglc,
 }
 

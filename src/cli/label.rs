@@ -21,14 +21,14 @@ pub struct LabelArgs {
     /// Drop malformed rows (counted) instead of failing on the first.
     #[arg(long)]
     skip_invalid: bool,
-    /// The decisions that generated the data (`mrldm data synth --decisions`):
-    /// print how the labels agree with them.
+    /// The decisions that generated the data (`mrldm data synth --decisions`): print how the labels agree.
     #[arg(long)]
     decisions: Option<PathBuf>,
-    /// Write each sample's decision as its label (yield ahead and block as
-    /// gap_closing, no decision yet as do_nothing) instead of the paper's
-    /// rule: the labels a perfect observer would give synthetic data, to
-    /// tell what the rule hides from what the calibration cannot find.
+    /// Write each sample's decision as its label instead of the paper's rule.
+    ///
+    /// Yield ahead and block are written as gap_closing, no decision yet as
+    /// do_nothing: the labels a perfect observer would give synthetic data,
+    /// to tell what the rule hides from what the calibration cannot find.
     /// Needs `--decisions`; the same interactions are kept as by the rule.
     #[arg(long, requires = "decisions")]
     from_decisions: bool,

@@ -175,3 +175,42 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Model(ModelCommand::Simulate(args)) => simulate::run(args),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Every help line of every command and flag that is longer than one
+    /// short sentence (120 characters): `mrldm X -h` shows each as one line.
+    fn long_helps(command: &clap::Command, path: &str, out: &mut Vec<String>) {
+        let one_sentence =
+            |text: &str| !text.contains('\n') && !text.trim_end_matches('.').contains(". ") && text.len() <= 120;
+        if let Some(about) = command.get_about() {
+            if !one_sentence(&about.to_string()) {
+                out.push(format!("{path}: {about}"));
+            }
+        }
+        for arg in command.get_arguments() {
+            if let Some(help) = arg.get_help() {
+                if !one_sentence(&help.to_string()) {
+                    out.push(format!("{path} --{}: {help}", arg.get_id()));
+                }
+            }
+        }
+        for sub in command.get_subcommands() {
+            long_helps(sub, &format!("{path} {}", sub.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn every_help_line_is_one_sentence() {
+        let mut long = Vec::new();
+        long_helps(&super::Cli::command(), "mrldm", &mut long);
+        assert!(long.is_empty(), "help lines of more than one sentence:\n{}", long.join("\n"));
+    }
+
+    #[test]
+    fn the_command_tree_is_well_formed() {
+        super::Cli::command().debug_assert();
+    }
+}

@@ -28,19 +28,23 @@ pub struct ServeArgs {
     /// Seed of the agents' random decisions (overrides the config file).
     #[arg(long)]
     seed: Option<u64>,
-    /// Benchmark baseline: answer every snapshot with zeroed commands of the
-    /// same size, running no model (used by `mrldm bench`).
+    /// Benchmark baseline: answer every snapshot with zeroed commands, running no model.
+    ///
+    /// `mrldm bench` uses it for the raw ping-pong.
     #[arg(long, hide = true)]
     echo: bool,
     /// Record every snapshot and response to FILE (replay with `mrldm replay FILE`).
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
-    /// With --record: drop (and count) steps when the writer falls behind
-    /// instead of waiting for it. Default: lose nothing.
+    /// With --record: drop (and count) steps when the writer falls behind instead of waiting.
+    ///
+    /// Without it nothing is lost.
     #[arg(long, requires = "record")]
     record_lossy: bool,
-    /// With --record: memory for steps waiting for the disk, MiB, before the
-    /// service waits for the writer (or, lossy, drops steps).
+    /// With --record: memory for steps waiting for the disk, MiB.
+    ///
+    /// When it is full the service waits for the writer (with
+    /// --record-lossy, drops steps).
     #[arg(long, requires = "record", value_name = "MIB", default_value_t = 256)]
     record_buffer_mib: usize,
 }

@@ -11,14 +11,16 @@ use mrldm::profile::Profile;
 
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// The generating driver: a TOML table of MR-LDM parameters, or a
-    /// service configuration whose first `[[profile]]` is used whole (its
-    /// base, MR-IDM and execution too).
+    /// The generating driver: MR-LDM parameters (TOML) or a service configuration's first profile.
+    ///
+    /// A configuration's profile is used whole: its base, MR-IDM and
+    /// execution too.
     #[arg(long, required_unless_present = "profile", conflicts_with = "profile")]
     params: Option<PathBuf>,
-    /// Built-in driver profiles instead of --params, repeatable: interaction
-    /// k drives with the (k mod n)-th, a mixed population (e.g. --profile
-    /// polite --profile aggressive --profile passive).
+    /// Built-in driver profiles instead of --params (repeatable): a mixed population.
+    ///
+    /// Interaction k drives with the (k mod n)-th, as in --profile polite
+    /// --profile aggressive --profile passive.
     #[arg(long)]
     profile: Vec<String>,
     /// Number of interactions.
@@ -33,20 +35,23 @@ pub struct SynthArgs {
     /// Where to write the data (docs/CALIBRATION.md format).
     #[arg(long)]
     out: PathBuf,
-    /// Also write the lag's decision in force at every sample
-    /// (`interaction_id,t,decision`; empty before its first decision), to
-    /// compare with the labels (`mrldm data label --decisions`).
+    /// Also write the lag's decision in force at every sample, to compare with the labels.
+    ///
+    /// `interaction_id,t,decision`, empty before the lag's first decision;
+    /// `mrldm data label --decisions` reads it.
     #[arg(long)]
     decisions: Option<PathBuf>,
-    /// How the lags execute yield ahead and block: `equilibrium` (the
-    /// paper's, and every profile's default) or `target`, which closes the
-    /// gap visibly (docs/MODEL.md, "Executing the four decisions"); overrides
-    /// the profiles' own setting.
+    /// How the lags execute yield ahead and block: `equilibrium` or `target`.
+    ///
+    /// `equilibrium` is the paper's and every profile's default; `target`
+    /// closes the gap visibly (docs/MODEL.md, "Executing the four
+    /// decisions"). Overrides the profiles' own setting.
     #[arg(long)]
     closing: Option<String>,
-    /// How the starts are drawn: `figure4` (default); `ramp`, where the
-    /// merger is slower than the lag and the leader near its speed; or
-    /// `merger-ahead`, as `ramp` with the merger starting ahead of the lag
+    /// How the starts are drawn: `figure4`, `ramp` or `merger-ahead`.
+    ///
+    /// `ramp`: the merger slower than the lag and the leader near its
+    /// speed; `merger-ahead`: as `ramp`, the merger starting ahead of the lag
     /// (docs/CALIBRATION.md, "Synthetic data").
     #[arg(long, default_value = "figure4")]
     scenes: String,
