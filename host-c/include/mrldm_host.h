@@ -77,6 +77,11 @@
 #define MRLDM_SNAPSHOT_AGENT_FAULTS (1 << 5)
 
 /**
+ * Snapshot status bit: the sample claims more agents than its shared memory holds; nothing read.
+ */
+#define MRLDM_SNAPSHOT_INVALID_LENGTH (1 << 6)
+
+/**
  * Wait modes for [`mrldm_connect`].
  */
 #define MRLDM_WAIT_SPIN 0

@@ -49,6 +49,8 @@ pub const MRLDM_SNAPSHOT_INVALID_HEADER: u32 = 1 << 3;
 pub const MRLDM_SNAPSHOT_PROTOCOL_MISMATCH: u32 = 1 << 4;
 /// Snapshot status bit: at least one agent has a non-OK status.
 pub const MRLDM_SNAPSHOT_AGENT_FAULTS: u32 = 1 << 5;
+/// Snapshot status bit: the sample claims more agents than its shared memory holds; nothing read.
+pub const MRLDM_SNAPSHOT_INVALID_LENGTH: u32 = 1 << 6;
 
 // The bits above are the wire contract's (cbindgen cannot evaluate the
 // bitflags): a change there fails to compile here.
@@ -62,7 +64,8 @@ const _: () = {
     assert!(MRLDM_SNAPSHOT_INVALID_HEADER == S::INVALID_HEADER.bits());
     assert!(MRLDM_SNAPSHOT_PROTOCOL_MISMATCH == S::PROTOCOL_MISMATCH.bits());
     assert!(MRLDM_SNAPSHOT_AGENT_FAULTS == S::AGENT_FAULTS.bits());
-    assert!(S::all().bits() == (1 << 6) - 1);
+    assert!(MRLDM_SNAPSHOT_INVALID_LENGTH == S::INVALID_LENGTH.bits());
+    assert!(S::all().bits() == (1 << 7) - 1);
 };
 
 /// Wait modes for [`mrldm_connect`].

@@ -43,14 +43,14 @@ fn pubsub(prefix: &str, n: usize, steps: usize) -> Vec<u64> {
             let mut commands = vec![AgentCommand::default(); n];
             while !stop.load(Ordering::Relaxed) {
                 if let Some(snapshot) = endpoint.receive_latest().snapshot {
-                    let h = snapshot.header();
+                    let (h, n) = (snapshot.header(), snapshot.agents().map_or(0, <[_]>::len));
                     let header = ResponseHeader {
                         sequence: h.sequence,
                         session: h.session,
-                        agent_count: snapshot.agents().len() as u32,
+                        agent_count: n as u32,
                         ..Default::default()
                     };
-                    commands.resize(snapshot.agents().len(), AgentCommand::default());
+                    commands.resize(n, AgentCommand::default());
                     endpoint.respond(&header, &commands).expect("respond");
                 }
             }

@@ -10,8 +10,10 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use iceoryx2::service::header::payload_header::PayloadHeader;
 
 use crate::channels::{self, Channels, WaitMode, Waiter};
+use crate::mapped::MappedRanges;
 use crate::wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
 use crate::{IpcError, TransportError};
 
@@ -32,7 +34,25 @@ pub struct EndpointOptions {
 /// dropped.
 pub struct Snapshot {
     sample: Sample<ipc::Service, [AgentState], SnapshotHeader>,
+    agents: Result<usize, LengthBeyondMapping>,
 }
+
+/// A snapshot whose element count runs past the shared memory its host
+/// mapped for it: a host that overwrote iceoryx2's count in the sample
+/// header. Its agents are not read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LengthBeyondMapping {
+    /// The number of agents the sample header claims.
+    pub claimed: u64,
+}
+
+impl core::fmt::Display for LengthBeyondMapping {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "the snapshot claims {} agents, more than its shared memory holds", self.claimed)
+    }
+}
+
+impl std::error::Error for LengthBeyondMapping {}
 
 impl Snapshot {
     /// The header.
@@ -40,10 +60,22 @@ impl Snapshot {
         self.sample.user_header()
     }
 
-    /// The agents.
-    pub fn agents(&self) -> &[AgentState] {
-        self.sample.payload()
+    /// The agents, or why they cannot be read.
+    pub fn agents(&self) -> Result<&[AgentState], LengthBeyondMapping> {
+        let n = self.agents?;
+        // SAFETY: `receive_latest` checked that the `n` agents from
+        // `payload_start` lie in the mapping that holds the sample, which
+        // stays mapped while the sample is held; the publisher wrote them as
+        // `AgentState`s (any bit pattern of which is valid).
+        Ok(unsafe { core::slice::from_raw_parts(payload_start(&self.sample).cast(), n) })
     }
+}
+
+/// Where a snapshot sample's agents start: after iceoryx2's header and the
+/// user header, at the agents' alignment (iceoryx2's chunk layout).
+fn payload_start(sample: &Sample<ipc::Service, [AgentState], SnapshotHeader>) -> *const u8 {
+    let user_header_end = sample.user_header() as *const SnapshotHeader as usize + size_of::<SnapshotHeader>();
+    user_header_end.next_multiple_of(align_of::<AgentState>()) as *const u8
 }
 
 /// What [`ServiceEndpoint::receive_latest`] found.
@@ -54,6 +86,9 @@ pub struct Received {
     pub skipped: u64,
     /// A transport error that ended the receiving early.
     pub error: Option<TransportError>,
+    /// Samples dropped unread because even their headers lie outside the
+    /// memory mapped for them (a host that tampered with iceoryx2's queue).
+    pub unreadable: u64,
 }
 
 /// The service's ports under one prefix. Dropping it drops the ports, the
@@ -65,6 +100,7 @@ pub struct ServiceEndpoint {
     responses: Publisher<ipc::Service, [AgentCommand], ResponseHeader>,
     notifier: Notifier<ipc::Service>,
     waiter: Waiter,
+    mapped: MappedRanges,
     _channels: Channels,
     node: Node<ipc::Service>,
 }
@@ -94,16 +130,20 @@ impl ServiceEndpoint {
             .map_err(TransportError::while_("creating the response publisher"))?;
         let notifier = channels::notifier(&channels.response_event)?;
         let waiter = Waiter::new(options.wait, &channels.snapshot_event, options.hybrid_spin, HYBRID_SLEEP)?;
-        Ok((Self { snapshots, responses, notifier, waiter, _channels: channels, node }, cleaned))
+        let mapped = MappedRanges::default();
+        Ok((Self { snapshots, responses, notifier, waiter, mapped, _channels: channels, node }, cleaned))
     }
 
-    /// The newest snapshot waiting, passing over older ones.
+    /// The newest snapshot waiting, passing over older ones. Its element
+    /// count is checked against the memory mapped for it before anything
+    /// past its header is read ([`Snapshot::agents`]).
     pub fn receive_latest(&mut self) -> Received {
-        let mut received = Received { snapshot: None, skipped: 0, error: None };
+        let mut received = Received { snapshot: None, skipped: 0, error: None, unreadable: 0 };
+        let mut newest = None;
         loop {
             match self.snapshots.receive() {
                 Ok(Some(sample)) => {
-                    if received.snapshot.replace(Snapshot { sample }).is_some() {
+                    if newest.replace(sample).is_some() {
                         received.skipped += 1;
                     }
                 }
@@ -114,10 +154,37 @@ impl ServiceEndpoint {
                 }
             }
         }
-        if received.snapshot.is_some() {
+        if let Some(sample) = newest {
             self.waiter.active();
+            match self.check(&sample) {
+                Some(agents) => received.snapshot = Some(Snapshot { sample, agents }),
+                None => received.unreadable += 1,
+            }
         }
         received
+    }
+
+    /// The number of agents a sample holds, checked against the mapping
+    /// its header lies in; `None` when the headers themselves lie outside it.
+    fn check(
+        &mut self,
+        sample: &Sample<ipc::Service, [AgentState], SnapshotHeader>,
+    ) -> Option<Result<usize, LengthBeyondMapping>> {
+        let origin = sample.origin().value();
+        let start = sample.header() as *const _ as usize;
+        let payload = payload_start(sample) as usize;
+        let claimed = sample.header().number_of_elements();
+        if !self.mapped.contains(origin, start, payload) {
+            return None;
+        }
+        let end = usize::try_from(claimed)
+            .ok()
+            .and_then(|n| n.checked_mul(size_of::<AgentState>()))
+            .and_then(|bytes| payload.checked_add(bytes));
+        Some(match end {
+            Some(end) if self.mapped.contains(origin, start, end) => Ok(claimed as usize),
+            _ => Err(LengthBeyondMapping { claimed }),
+        })
     }
 
     /// Sends a response (`header` and `commands`) and notifies the host.
@@ -140,5 +207,85 @@ impl ServiceEndpoint {
     /// dead nodes that was.
     pub fn cleanup_dead_nodes(&self) -> u64 {
         channels::cleanup_dead_nodes(&self.node)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::PROTOCOL_VERSION;
+    use iceoryx2::identifiers::{UniqueNodeId, UniquePublisherId};
+    use iceoryx2::service::header::publish_subscribe::Header;
+
+    /// A host's publisher under `prefix` for samples of at most `max` agents.
+    fn publisher(channels: &Channels, max: usize) -> Publisher<ipc::Service, [AgentState], SnapshotHeader> {
+        channels.snapshot.publisher_builder().initial_max_slice_len(max).create().unwrap()
+    }
+
+    /// Sends one agent, with iceoryx2's element count overwritten by `claim`
+    /// (what a hostile host can do to its own sample before sending it).
+    fn send_claiming(publisher: &Publisher<ipc::Service, [AgentState], SnapshotHeader>, claim: Option<u64>) {
+        let mut sample = publisher.loan_slice_uninit(1).unwrap();
+        *sample.user_header_mut() = SnapshotHeader { protocol_version: PROTOCOL_VERSION, ..Default::default() };
+        let sample = sample.write_from_fn(|_| AgentState::default());
+        if let Some(claim) = claim {
+            // iceoryx2 0.10's header (repr(C)): node id, publisher id, count.
+            let at = size_of::<UniqueNodeId>() + size_of::<UniquePublisherId>();
+            let count = (sample.header() as *const Header as *mut u8).wrapping_add(at).cast::<u64>();
+            // SAFETY: the count lies in the sample's header, in memory this
+            // test's publisher owns; the read checks the layout first.
+            unsafe {
+                assert_eq!(count.read_volatile(), 1, "iceoryx2's sample header changed its layout");
+                count.write_volatile(claim);
+            }
+        }
+        sample.send().unwrap();
+    }
+
+    /// Releases the prefix when dropped, on every path out of a test.
+    struct Released(String);
+
+    impl Drop for Released {
+        fn drop(&mut self) {
+            let _ = channels::release_prefix(&self.0);
+        }
+    }
+
+    #[test]
+    fn a_count_past_the_hosts_memory_is_refused_unread() {
+        for capacity in [1024usize, 4096, 65536] {
+            let guard = Released(format!("mrldmtest_len{capacity}_{}", std::process::id()));
+            let prefix = guard.0.clone();
+            let options = EndpointOptions { capacity, wait: WaitMode::Spin, hybrid_spin: Duration::ZERO };
+            let (mut endpoint, _) = ServiceEndpoint::open(&prefix, options).unwrap();
+            let node = channels::node(&prefix, "lying-host").unwrap();
+            let channels = Channels::open(&node).unwrap();
+            let host = publisher(&channels, 1);
+
+            send_claiming(&host, None);
+            let honest = endpoint.receive_latest().snapshot.expect("a snapshot");
+            assert_eq!(honest.agents().map(<[_]>::len), Ok(1));
+            let expected = honest.sample.payload().as_ptr();
+            assert_eq!(honest.agents().unwrap().as_ptr(), expected, "the chunk layout is iceoryx2's");
+            drop(honest);
+
+            for claim in [capacity as u64, 1 << 40, u64::MAX] {
+                send_claiming(&host, Some(claim));
+                let received = endpoint.receive_latest();
+                let snapshot = received.snapshot.expect("answered, not dropped");
+                assert_eq!(
+                    snapshot.agents().err(),
+                    Some(LengthBeyondMapping { claimed: claim }),
+                    "capacity {capacity}"
+                );
+                assert_eq!(snapshot.header().protocol_version, PROTOCOL_VERSION, "the header is still read");
+            }
+            // The host keeps working afterwards.
+            send_claiming(&host, None);
+            assert_eq!(endpoint.receive_latest().snapshot.unwrap().agents().map(<[_]>::len), Ok(1));
+            drop((host, channels, node, endpoint));
+            assert_eq!(channels::release_prefix(&prefix).map_err(|e| e.to_string()), Ok(true));
+            drop(guard);
+        }
     }
 }

@@ -29,13 +29,14 @@
 pub mod channels;
 pub mod client;
 pub mod endpoint;
+pub mod mapped;
 pub mod signals;
 pub mod transport;
 pub mod wire;
 
 pub use channels::WaitMode;
 pub use client::{ClientOptions, HostClient, Response, StepError};
-pub use endpoint::{EndpointOptions, Received, ServiceEndpoint, Snapshot};
+pub use endpoint::{EndpointOptions, LengthBeyondMapping, Received, ServiceEndpoint, Snapshot};
 pub use transport::{Answer, Transport};
 pub use wire::*;
 

@@ -145,6 +145,10 @@ bitflags::bitflags! {
         const PROTOCOL_MISMATCH = 1 << 4;
         /// At least one agent had a non-OK status (`invalid_agents` counts them).
         const AGENT_FAULTS = 1 << 5;
+        /// The sample claims more agents than the shared memory it lies in
+        /// holds (iceoryx2's element count was overwritten): nothing was
+        /// read, no commands; held.
+        const INVALID_LENGTH = 1 << 6;
     }
 }
 
@@ -441,7 +445,7 @@ mod tests {
         assert_eq!(Decision::YieldBehind.name(), "yield_behind");
         let bits = SnapshotStatus::OVER_CAPACITY | SnapshotStatus::AGENT_FAULTS;
         assert_eq!(bits.names().collect::<Vec<_>>(), ["OVER_CAPACITY", "AGENT_FAULTS"]);
-        assert_eq!(SnapshotStatus::all().names().count(), 6);
+        assert_eq!(SnapshotStatus::all().names().count(), 7);
     }
 
     #[test]

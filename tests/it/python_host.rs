@@ -89,3 +89,22 @@ fn a_python_host_sends_more_agents_than_it_announced_and_cleans_up_after_the_ser
     assert!(status.success(), "mrldm serve exited with {status}");
     assert!(text.contains("no file left under the prefix"), "{text}");
 }
+
+#[test]
+fn a_python_host_lying_about_its_slice_length_is_refused_and_the_service_stays_up() {
+    for capacity in ["1024", "4096", "65536"] {
+        let mut service = common::Served::start_with(&format!("pylen{capacity}"), &["--capacity", capacity]);
+        let claims = [capacity, "1000000", "18446744073709551615"];
+        let out = Command::new(python())
+            .arg(root().join("tests/python/lying_length.py"))
+            .arg(&service.prefix)
+            .args(claims)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(out.status.success(), "capacity {capacity}: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(text.matches("INVALID_LENGTH, then the honest snapshot served").count(), claims.len(), "{text}");
+        let status = service.stop();
+        assert!(status.success(), "capacity {capacity}: mrldm serve exited with {status} (alive until stopped)");
+    }
+}

@@ -37,9 +37,15 @@ pub struct Served {
 impl Served {
     /// Starts `mrldm serve --wait-mode event` under `mrldmtest_<tag>_<pid>`.
     pub fn start(tag: &str) -> Self {
+        Self::start_with(tag, &[])
+    }
+
+    /// Like [`Served::start`], with more `mrldm serve` arguments.
+    pub fn start_with(tag: &str, args: &[&str]) -> Self {
         let prefix = format!("mrldmtest_{tag}_{}", std::process::id());
         let child = Command::new(bin("mrldm"))
             .args(["serve", "--prefix", &prefix, "--wait-mode", "event"])
+            .args(args)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()

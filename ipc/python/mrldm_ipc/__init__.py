@@ -66,6 +66,7 @@ SNAPSHOT_STATUS_BITS = {
     1 << 3: "INVALID_HEADER",
     1 << 4: "PROTOCOL_MISMATCH",
     1 << 5: "AGENT_FAULTS",
+    1 << 6: "INVALID_LENGTH",
 }
 # Agent flag bits (AgentState.flags) and lane kinds, by name.
 AGENT_FLAG_BITS = {CONTROLLED: "CONTROLLED", MERGING: "MERGING"}

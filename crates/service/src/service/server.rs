@@ -243,6 +243,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
 
         let mut last_signal_check = Instant::now();
         let mut transport_warning = RateLimit::default();
+        let mut length_warning = RateLimit::default();
         let mut hosts = SessionWatch::default();
         while !stop.load(Ordering::Relaxed) {
             if last_signal_check.elapsed() >= SIGNAL_CHECK_INTERVAL {
@@ -260,9 +261,12 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     warn!(error = %e, "receiving a snapshot failed");
                 }
             }
+            if received.unreadable > 0 && length_warning.ready() {
+                warn!("a snapshot sample lies outside its host's shared memory: dropped unanswered");
+            }
             if let Some(snapshot) = received.snapshot {
                 let started = Instant::now();
-                let (input, agents) = (snapshot.header(), snapshot.agents());
+                let input = snapshot.header();
                 if hosts.several(input.session) {
                     warn!(
                         prefix = %config.prefix,
@@ -270,10 +274,24 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                          other's agents; give each host its own prefix"
                     );
                 }
-                let (mut header, commands, step_faults) =
-                    if config.echo { stepper.echo(input, agents) } else { stepper.step(input, agents) };
+                // A count past the host's shared memory is refused unread
+                // (and not recorded: there are no agents to record).
+                let (mut header, commands, step_faults) = match snapshot.agents() {
+                    Ok(agents) if config.echo => stepper.echo(input, agents),
+                    Ok(agents) => stepper.step(input, agents),
+                    Err(lie) => {
+                        if length_warning.ready() {
+                            warn!(
+                                session = input.session,
+                                sequence = input.sequence,
+                                "{lie}: refused (INVALID_LENGTH)"
+                            );
+                        }
+                        stepper.refuse(input, SnapshotStatus::INVALID_LENGTH)
+                    }
+                };
                 header.compute_ns = started.elapsed().as_nanos() as u64;
-                if let Some(r) = recorder.as_mut() {
+                if let (Some(r), Ok(agents)) = (recorder.as_mut(), snapshot.agents()) {
                     r.record(input, agents, &header, commands);
                 }
                 if let Err(e) = endpoint.respond(&header, commands) {

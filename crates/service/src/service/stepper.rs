@@ -281,6 +281,20 @@ impl Stepper {
         }
     }
 
+    /// Answers a snapshot whose agents cannot be read with `status` and no
+    /// commands; like a held snapshot, it leaves no trace.
+    pub fn refuse(
+        &mut self,
+        header: &SnapshotHeader,
+        status: SnapshotStatus,
+    ) -> (ResponseHeader, &[AgentCommand], StepFaults) {
+        self.commands.clear();
+        let mut response = self.answer_to(header);
+        response.status = status.bits();
+        let faults = StepFaults { snapshot: response.status, ..StepFaults::default() };
+        (response, &self.commands, faults)
+    }
+
     /// The benchmark baseline: answers a snapshot with one zeroed command
     /// per controlled agent (the same payload as [`Stepper::step`]) and no
     /// model work, validation or state.
