@@ -280,6 +280,24 @@ mod tests {
                 );
                 assert_eq!(snapshot.header().protocol_version, PROTOCOL_VERSION, "the header is still read");
             }
+            // Claims of every size, small ones included: either refused, or
+            // read as claimed from the host's own segment; never past it.
+            let mut x = 0x9e37_79b9_7f4a_7c15u64 ^ capacity as u64;
+            for _ in 0..200 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let claim = x >> (x % 64);
+                send_claiming(&host, Some(claim));
+                match endpoint.receive_latest().snapshot.expect("answered").agents() {
+                    Ok(agents) => {
+                        assert_eq!(agents.len() as u64, claim);
+                        // Every byte of it is readable.
+                        std::hint::black_box(agents.iter().fold(0u64, |s, a| s.wrapping_add(a.id)));
+                    }
+                    Err(e) => assert_eq!(e.claimed, claim),
+                }
+            }
             // The host keeps working afterwards.
             send_claiming(&host, None);
             assert_eq!(endpoint.receive_latest().snapshot.unwrap().agents().map(<[_]>::len), Ok(1));
