@@ -424,3 +424,81 @@ fn a_frozen_gateway_is_noticed_after_the_lease_and_resumes_when_thawed() {
     drop(gateway);
     assert!(service.stop().success());
 }
+
+/// The gateway's resident memory, kB.
+fn rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let line = status.lines().find(|l| l.starts_with("VmRSS:")).expect("VmRSS");
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_flooding_peer_neither_starves_a_host_nor_swells_the_gateway() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use zenoh::Wait;
+    let mut service = common::Served::start("remoteflood");
+    let endpoint = format!("tcp/127.0.0.1:{}", port(6));
+    let gateway = Gateway::start(&service.prefix, &endpoint);
+    let mut client =
+        RemoteClient::connect(&service.prefix, remote::config(&[], std::slice::from_ref(&endpoint)).unwrap()).unwrap();
+    client.wait_for_service(Duration::from_secs(20)).unwrap();
+    let (mut header, agents) = scene();
+    let deadline = Duration::from_millis(20);
+    // A peer on the same zenoh network, publishing on the snapshot key.
+    let peer = zenoh::open(remote::config(&[], std::slice::from_ref(&endpoint)).unwrap()).wait().unwrap();
+    let (snapshot_key, _, _) = remote::keys(&service.prefix);
+    let foreign = {
+        let mut h = header;
+        h.protocol_version = mrldm_ipc::PROTOCOL_VERSION;
+        h.session = client.session() ^ 0x5555;
+        let mut bytes = Vec::new();
+        remote::encode(&mut bytes, &[h]);
+        remote::encode(&mut bytes, &agents);
+        bytes
+    };
+    for (flood, payload) in [("1-byte garbage", vec![0u8]), ("another session's snapshots", foreign)] {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flooder = {
+            let (stop, publisher) = (Arc::clone(&stop), peer.declare_publisher(snapshot_key.clone()).wait().unwrap());
+            std::thread::spawn(move || {
+                let mut sent = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    publisher.put(payload.clone()).wait().unwrap();
+                    sent += 1;
+                }
+                sent
+            })
+        };
+        let (mut timeouts, session) = (0, client.session());
+        for _ in 0..300 {
+            header.sequence += 1;
+            header.time_s += 0.05;
+            match client.step(&header, &agents, Instant::now() + deadline) {
+                Ok(r) => assert_eq!(r.header().session, session),
+                Err(StepError::Timeout) => timeouts += 1,
+                Err(e) => panic!("{flood}: {e:?}"),
+            }
+        }
+        stop.store(true, Ordering::Relaxed);
+        let sent = flooder.join().unwrap();
+        eprintln!("{flood}: {sent} sent by the peer, {timeouts} of 300 steps timed out");
+        assert!(sent > 1000, "{flood}: the flood was {sent} payloads");
+        assert!(timeouts <= 15, "{flood}: {timeouts} of 300 steps timed out at {deadline:?}");
+    }
+    // A payload far larger than a snapshot of the service's capacity: zenoh
+    // drops it before assembling it, and the gateway's memory stays.
+    let before = rss_kb(gateway.0.id());
+    let publisher = peer.declare_publisher(snapshot_key).wait().unwrap();
+    for _ in 0..3 {
+        publisher.put(vec![0u8; 64 << 20]).wait().unwrap();
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    header.sequence += 1;
+    assert!(client.step(&header, &agents, Instant::now() + Duration::from_secs(2)).is_ok(), "served after it");
+    let after = rss_kb(gateway.0.id());
+    eprintln!("the gateway's RSS: {before} kB before three 64 MiB payloads, {after} kB after");
+    assert!(after < before + 32 * 1024, "RSS {before} -> {after} kB");
+    drop((publisher, peer, client, gateway));
+    assert!(service.stop().success());
+}

@@ -29,6 +29,9 @@ struct Args {
     /// How long to wait for the service's answer to one snapshot, ms.
     #[arg(long, default_value_t = 1000)]
     deadline_ms: u64,
+    /// The most agents a snapshot may carry (the service's --capacity); larger payloads are refused.
+    #[arg(long, default_value_t = gateway::DEFAULT_MAX_AGENTS as u32, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    max_agents: u32,
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
@@ -43,13 +46,38 @@ fn run(args: Args) -> anyhow::Result<()> {
         None => format!("listening on {:?}, connecting to {:?}", args.listen, args.connect),
     };
     eprintln!("mrldm-gateway: prefix {}, {where_}", args.prefix);
-    let options = GatewayOptions { prefix: args.prefix, zenoh, deadline: Duration::from_millis(args.deadline_ms) };
-    let stats = gateway::run(options, mrldm_ipc::signals::termination_requested, |_| {})?;
+    let options = GatewayOptions {
+        prefix: args.prefix,
+        zenoh,
+        deadline: Duration::from_millis(args.deadline_ms),
+        max_agents: args.max_agents as usize,
+    };
+    // Refusals as they happen, at most one line a second.
+    let mut refused_before = 0;
+    let stats = gateway::run(options, mrldm_ipc::signals::termination_requested, |s| {
+        let refused = s.malformed + s.oversized + s.wrong_protocol + s.evicted;
+        if refused > refused_before {
+            eprintln!("mrldm-gateway: {}", refusals(s));
+            refused_before = refused;
+        }
+    })?;
     eprintln!(
-        "mrldm-gateway: stopped; {} snapshots received ({} superseded, {} malformed), {} answered, {} unanswered",
-        stats.received, stats.superseded, stats.malformed, stats.answered, stats.unanswered
+        "mrldm-gateway: stopped; {} snapshots received ({} superseded), {} answered, {} unanswered; {}",
+        stats.received,
+        stats.superseded,
+        stats.answered,
+        stats.unanswered,
+        refusals(&stats)
     );
     Ok(())
+}
+
+/// What the gateway refused so far.
+fn refusals(s: &gateway::GatewayStats) -> String {
+    format!(
+        "refused {} malformed, {} oversized, {} of another protocol, {} displaced by other sessions",
+        s.malformed, s.oversized, s.wrong_protocol, s.evicted
+    )
 }
 
 fn main() -> ExitCode {
