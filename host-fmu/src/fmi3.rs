@@ -329,7 +329,7 @@ pub unsafe extern "C" fn fmi3DoStep(
                     h.log(OK, c"logEvents", &format!("answered again after {n} fallback steps"));
                     OK
                 }
-                Ok(StepNote::Fallback(message)) => {
+                Ok(StepNote::Fallback(message) | StepNote::Held(message)) => {
                     if let Some(m) = message {
                         h.log(WARNING, c"logStatusWarning", &m);
                     }

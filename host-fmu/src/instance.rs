@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use mrldm_ipc::{
     AgentCommand, AgentFlags, AgentState, AgentStatus, ClientOptions, Decision, HostClient, Lane, SnapshotHeader,
-    StepError, WaitMode, MAX_LANES, NO_MERGER, PROTOCOL_VERSION,
+    SnapshotStatus, StepError, WaitMode, MAX_LANES, NO_MERGER, PROTOCOL_VERSION,
 };
 use mrldm_model::dynamics::IdmParams;
 use mrldm_service::service::{ServiceConfig, Stepper};
@@ -155,6 +155,13 @@ pub struct Instance {
     fallback: Fallback,
 }
 
+/// The snapshot statuses of a held snapshot (nothing advanced).
+const HELD: SnapshotStatus = SnapshotStatus::TIME_BACKWARDS
+    .union(SnapshotStatus::REPEATED_SEQUENCE)
+    .union(SnapshotStatus::INVALID_HEADER)
+    .union(SnapshotStatus::PROTOCOL_MISMATCH)
+    .union(SnapshotStatus::INVALID_LENGTH);
+
 /// What [`Instance::do_step`] reports beside the outputs: a message when
 /// the step fell back (the first of a run of fallback steps) or recovered.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,6 +172,9 @@ pub enum StepNote {
     Recovered(u64),
     /// Fell back to IDM; the message is set on the first step of a run.
     Fallback(Option<String>),
+    /// Answered, but the service held the snapshot (the decisions in force,
+    /// nothing advanced); the message is set on the first step of a run.
+    Held(Option<String>),
 }
 
 impl Instance {
@@ -386,13 +396,22 @@ impl Instance {
         let note =
             match answered {
                 Ok(()) => {
-                    self.step_status = StepStatus::Ok;
+                    let held = SnapshotStatus::from_bits_truncate(self.snapshot_status).intersects(HELD);
+                    self.step_status = if held { StepStatus::Held } else { StepStatus::Ok };
                     self.agents_answered = self.out.status[..n]
                         .iter()
                         .filter(|&&s| s != STATUS_NOT_SERVED && s != i64::from(AgentStatus::Fallback.code()))
                         .count() as u32;
                     self.apply_fallbacks(|s| s == i64::from(AgentStatus::Fallback.code()));
-                    if before == StepStatus::Ok {
+                    if held {
+                        let status = SnapshotStatus::from_bits_truncate(self.snapshot_status);
+                        StepNote::Held((before != StepStatus::Held).then(|| {
+                            format!(
+                            "step at t = {t} s: the snapshot was held ({}): the decisions in force, nothing advanced",
+                            status.iter_names().map(|(name, _)| name).collect::<Vec<_>>().join(", ")
+                        )
+                        }))
+                    } else if matches!(before, StepStatus::Ok | StepStatus::Held) {
                         StepNote::Ok
                     } else {
                         StepNote::Recovered(self.fallback_steps)

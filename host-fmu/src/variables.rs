@@ -52,6 +52,10 @@ pub enum StepStatus {
     ServiceGone = 2,
     /// The shared-memory transport failed: IDM fallback accelerations.
     TransportError = 3,
+    /// Answered, but the snapshot was held (`snapshot_status` says why: a
+    /// bad header, time going backwards): the decisions in force, nothing
+    /// advanced; `fmi3DoStep` returns `fmi3Warning`.
+    Held = 4,
 }
 
 /// Value references, by name.
@@ -333,7 +337,7 @@ pub const VARIABLES: &[Variable] = &[
     var(vr::MERGER_ID, "merger_id", UInt64, Output, Discrete, Slots, None, "18446744073709551615",
         "Id of the merger the agent lags, or 18446744073709551615."),
     var(vr::STEP_STATUS, "step_status", Kind::Enum(EnumType::StepStatus), Output, Discrete, Scalar, None, "0",
-        "What the last step did: ok, or why it fell back to IDM."),
+        "What the last step did: ok, held (the service held the snapshot: see snapshot_status), or why it fell back to IDM."),
     var(vr::SNAPSHOT_STATUS, "snapshot_status", UInt32, Output, Discrete, Scalar, None, "0",
         "The response's snapshot status bits (ipc/README.md; 0 when all is well)."),
     var(vr::AGENTS_ANSWERED, "agents_answered", UInt32, Output, Discrete, Scalar, None, "0",

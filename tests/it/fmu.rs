@@ -63,10 +63,11 @@ fn calls_out_of_order_are_refused_with_a_message() {
     assert!(fmu.last().contains("fmi3EnterEventMode: not supported"), "{}", fmu.last());
     let mut state = std::ptr::null_mut();
     assert_eq!(unsafe { fmi3::fmi3GetFMUState(fmu.instance, &mut state) }, fmi3::ERROR);
-    // Reset: back to instantiated, stepping again after initialisation.
+    // Reset: back to instantiated, stepping again after initialisation (with
+    // no road set the snapshot is held: a warning, not an error).
     assert_eq!(unsafe { fmi3::fmi3Reset(fmu.instance) }, fmi3::OK);
     assert_eq!(fmu.init(), fmi3::OK);
-    assert_eq!(fmu.step(0.0, 0.1), fmi3::OK);
+    assert_eq!(fmu.step(0.0, 0.1), fmi3::WARNING);
     // A NULL instance is refused, not dereferenced.
     assert_eq!(
         unsafe {
@@ -132,14 +133,15 @@ fn do_step_checks_time_and_step_size() {
     let fmu = Fmu::new(4);
     assert_eq!(fmu.set_f64(&[vr::STEP_SIZE], &[0.05]), fmi3::OK);
     assert_eq!(fmu.init(), fmi3::OK);
+    // No road is set: each accepted step is held by the stepper, a warning.
     assert_eq!(fmu.step(0.0, 0.1), fmi3::ERROR);
     assert!(fmu.last().contains("communicationStepSize 0.1 is not the step_size parameter 0.05"), "{}", fmu.last());
     assert_eq!(fmu.step(0.0, f64::NAN), fmi3::ERROR);
     assert_eq!(fmu.step(0.0, -0.05), fmi3::ERROR);
-    assert_eq!(fmu.step(0.0, 0.05), fmi3::OK);
+    assert_eq!(fmu.step(0.0, 0.05), fmi3::WARNING);
     assert_eq!(fmu.step(0.0, 0.05), fmi3::ERROR, "the same communication point twice");
     assert!(fmu.last().contains("currentCommunicationPoint 0 is not the FMU's time 0.05"), "{}", fmu.last());
-    assert_eq!(fmu.step(0.05, 0.05), fmi3::OK);
+    assert_eq!(fmu.step(0.05, 0.05), fmi3::WARNING);
     let mut t = [0.0];
     assert_eq!(fmu.get_f64(&[vr::TIME], &mut t), fmi3::OK);
     assert!((t[0] - 0.1).abs() < 1e-12);
@@ -225,6 +227,44 @@ fn embedded_steps_match_the_stepper_on_mock_traffic() {
         assert!(out.status[agents.len()..].iter().all(|&s| s == STATUS_NOT_SERVED));
     }
     assert!(lags > 20, "the traffic should hold lags ({lags})");
+}
+
+#[test]
+fn a_step_whose_snapshot_was_held_says_so_and_a_long_step_is_followed() {
+    let mut fmu = Fmu::initialised(8, EMBEDDED, "unused", 0.001);
+    let mut lanes = [Lane::default(); MAX_LANES];
+    lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
+    let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
+    let car = |id, s_m| AgentState {
+        id,
+        lane: 0,
+        flags: 1,
+        s_m,
+        v_mps: 20.0,
+        length_m: 5.0,
+        width_m: 1.8,
+        ..Default::default()
+    };
+    assert_eq!(fmu.set_snapshot(&header, &[car(1, 100.0), car(2, 140.0)]), fmi3::OK);
+    let held = StepStatus::Held as i64;
+    let mut snapshot_status = [0u32];
+    let mut t = 0.0;
+    let mut statuses = Vec::new();
+    // Five ordinary steps, one of 4000 s, then ordinary ones again.
+    for h in [0.05, 0.05, 0.05, 0.05, 0.05, 4000.0, 0.05, 0.05, 0.05, 0.05] {
+        let returned = fmu.step(t, h);
+        assert_eq!(fmu.get_u32(&[vr::SNAPSHOT_STATUS], &mut snapshot_status), fmi3::OK);
+        statuses.push((returned, fmu.step_status(), snapshot_status[0]));
+        t += h;
+    }
+    let ok = (fmi3::OK, StepStatus::Ok as i64, 0);
+    assert!(statuses[..6].iter().all(|&s| s == ok), "{statuses:?}");
+    // The step after the long one starts 4000 s later: held once, then followed.
+    assert_eq!(statuses[6], (fmi3::WARNING, held, mrldm_ipc::SnapshotStatus::INVALID_HEADER.bits()), "{statuses:?}");
+    assert!(statuses[7..].iter().all(|&s| s == ok), "{statuses:?}");
+    let warnings: Vec<_> = fmu.log().into_iter().filter(|(s, _)| *s == fmi3::WARNING).collect();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].1.contains("held (INVALID_HEADER)"), "{warnings:?}");
 }
 
 #[test]

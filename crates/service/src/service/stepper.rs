@@ -37,8 +37,10 @@ use mrldm_model::profile::{member_of, Profile, ProfileError};
 pub const MAX_TIME_S: f64 = 1e9;
 
 /// Largest accepted forward jump of `time_s` from the previous advancing
-/// snapshot, s. A larger jump is refused as a bad header (and not taken as
-/// the session's time), so one bad value cannot hold the rest of a session.
+/// snapshot, s. A larger jump is refused once as a bad header (and not taken
+/// as the session's time), so one bad value cannot hold the rest of a
+/// session; the next snapshot that confirms it (no earlier, and at most this
+/// much later) is served, and the session's time moves on.
 pub const MAX_TIME_JUMP_S: f64 = 3600.0;
 
 /// What one step saw go wrong, for logging and statistics.
@@ -106,6 +108,8 @@ struct HeaderCheck {
     bits: SnapshotStatus,
     /// Whether this snapshot advances decisions and is committed.
     advance: bool,
+    /// Held only for jumping more than [`MAX_TIME_JUMP_S`] forward.
+    jumped: bool,
     /// The valid lanes.
     lanes: [Lane; MAX_LANES],
     lane_count: usize,
@@ -145,6 +149,9 @@ pub struct Stepper {
     session: Option<u64>,
     last_sequence: Option<u64>,
     last_time_s: Option<f64>,
+    /// The time of the last snapshot held only for a forward jump: the
+    /// next one that confirms it is served.
+    jumped_to: Option<f64>,
 }
 
 /// The comfortable "safe stop" fallback: brake at `b` unless standing.
@@ -247,6 +254,7 @@ impl Stepper {
             session: None,
             last_sequence: None,
             last_time_s: None,
+            jumped_to: None,
         })
     }
 
@@ -355,6 +363,8 @@ impl Stepper {
         // 4. Commit, only when the snapshot advances.
         if check.advance {
             self.commit(header, agents);
+        } else if check.jumped {
+            self.jumped_to = Some(header.time_s);
         }
 
         response.invalid_agents = faults.agents[1..].iter().sum();
@@ -368,8 +378,8 @@ impl Stepper {
     }
 
     /// Phase 1a: the header. Compares with the committed references of the
-    /// same session (a new session has none), reads nothing else, writes
-    /// nothing.
+    /// same session (a new session has none) and a forward jump it refused,
+    /// reads nothing else, writes nothing.
     fn check_header(&self, header: &SnapshotHeader) -> HeaderCheck {
         let mut bits = SnapshotStatus::empty();
         let same_session = self.session == Some(header.session);
@@ -406,11 +416,16 @@ impl Stepper {
             kept += 1;
         }
         let lane_count = kept;
+        let road_ok = !bits.contains(SnapshotStatus::INVALID_HEADER);
 
         let dt_ok = header.dt_s.is_finite() && header.dt_s > 0.0;
-        let time_ok = header.time_s.is_finite()
-            && header.time_s.abs() <= MAX_TIME_S
-            && last_time_s.is_none_or(|t| header.time_s - t <= MAX_TIME_JUMP_S);
+        let time_sound = header.time_s.is_finite() && header.time_s.abs() <= MAX_TIME_S;
+        // A jump is refused once; a snapshot that confirms the jumped-to time
+        // (no earlier, at most MAX_TIME_JUMP_S later) is served.
+        let within = |t: f64| header.time_s - t <= MAX_TIME_JUMP_S;
+        let confirms = same_session && self.jumped_to.is_some_and(|j| header.time_s >= j && within(j));
+        let jump = time_sound && !last_time_s.is_none_or(within) && !confirms;
+        let time_ok = time_sound && !jump;
         if !dt_ok || !time_ok {
             bits |= SnapshotStatus::INVALID_HEADER;
         }
@@ -420,7 +435,9 @@ impl Stepper {
             bits |= SnapshotStatus::TIME_BACKWARDS;
         }
         let held = SnapshotStatus::REPEATED_SEQUENCE | SnapshotStatus::TIME_BACKWARDS | SnapshotStatus::INVALID_HEADER;
-        HeaderCheck { bits, advance: !bits.intersects(held), lanes, lane_count }
+        let advance = !bits.intersects(held);
+        let jumped = jump && road_ok && dt_ok && !bits.intersects(held - SnapshotStatus::INVALID_HEADER);
+        HeaderCheck { bits, advance, jumped, lanes, lane_count }
     }
 
     /// Phase 1b: each agent's status, which agent claims each id, and the
@@ -585,6 +602,7 @@ impl Stepper {
         }
         self.last_sequence = Some(header.sequence);
         self.last_time_s = Some(header.time_s);
+        self.jumped_to = None;
         // The remembered ids present in this snapshot carry this validation's
         // stamp (phase 1); every other remembered id is forgotten.
         let stamp = self.validations;
@@ -1012,6 +1030,41 @@ mod tests {
         // A plausible jump forward is accepted.
         let answers = run_from(1, 5, |k, h, _| h.time_s += if k >= 2 { 1000.0 } else { 0.0 });
         assert!(answers.iter().all(|a| a.0 == SnapshotStatus::empty().bits()));
+    }
+
+    #[test]
+    fn a_large_jump_forward_is_refused_once_then_followed() {
+        let ok = SnapshotStatus::empty().bits();
+        for jump in [3600.5, 4000.0, 1e6] {
+            // The host's clock really moved on: only the first snapshot past
+            // the jump is held.
+            let answers = run_from(1, 200, |k, h, _| h.time_s += if k >= 5 { jump } else { 0.0 });
+            assert_eq!(answers[5].0, SnapshotStatus::INVALID_HEADER.bits(), "jump {jump}");
+            assert!(answers[6..].iter().all(|a| a.0 == ok), "jump {jump}: {:?}", &answers[6..12]);
+        }
+        // Two glitches in a row that disagree with each other: both held,
+        // and the session's own time goes on being served.
+        let answers = run_from(1, 20, |k, h, _| {
+            h.time_s += match k {
+                5 => 5000.0,
+                6 => 20000.0,
+                _ => 0.0,
+            }
+        });
+        assert_eq!(answers[5].0, SnapshotStatus::INVALID_HEADER.bits());
+        assert_eq!(answers[6].0, SnapshotStatus::INVALID_HEADER.bits());
+        assert!(answers[7..].iter().all(|a| a.0 == ok), "{answers:?}");
+        // A jump held for another reason too (a bad dt) is not remembered.
+        let answers = run_from(1, 10, |k, h, _| {
+            if k >= 5 {
+                h.time_s += 5000.0;
+            }
+            if k == 5 {
+                h.dt_s = f64::NAN;
+            }
+        });
+        assert_eq!(answers[6].0, SnapshotStatus::INVALID_HEADER.bits(), "the jump is first refused at 6");
+        assert!(answers[7..].iter().all(|a| a.0 == ok), "{answers:?}");
     }
 
     #[test]
