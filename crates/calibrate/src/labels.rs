@@ -4,7 +4,6 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 use crate::data::Interaction;
@@ -73,13 +72,38 @@ pub fn savgol_coefficients(window: usize, order: usize) -> Vec<f64> {
 
 /// The row of the pseudo-inverse that evaluates the least-squares
 /// polynomial through `window` points at position `at` (0-based).
+///
+/// With the window's Vandermonde matrix `A` (`a_ij = (i - at)^j`), the row
+/// is `e0^T (A^T A)^-1 A^T`; `A^T A` is symmetric, so it is `x^T A^T` with
+/// `x` solving `(A^T A) x = e0`. `A^T A` is at most (order+1) square.
 fn fit_row(window: usize, order: usize, at: f64) -> Vec<f64> {
-    let a = DMatrix::from_fn(window, order + 1, |i, j| (i as f64 - at).powi(j as i32));
-    // (A^T A)^-1 A^T, row 0: the polynomial's value at `at`.
-    let ata = a.transpose() * &a;
-    let inv = ata.try_inverse().expect("a Vandermonde matrix with window > order has full rank");
-    let pinv = inv * a.transpose();
-    pinv.row(0).iter().copied().collect()
+    let n = order + 1;
+    let a = |i: usize, j: usize| (i as f64 - at).powi(j as i32);
+    // The normal equations, augmented with e0.
+    let mut m: Vec<Vec<f64>> = (0..n)
+        .map(|r| {
+            let mut row: Vec<f64> = (0..n).map(|c| (0..window).map(|i| a(i, r) * a(i, c)).sum()).collect();
+            row.push(if r == 0 { 1.0 } else { 0.0 });
+            row
+        })
+        .collect();
+    // Gauss-Jordan elimination with partial pivoting; a Vandermonde matrix
+    // with window > order has full rank, so every pivot is non-zero.
+    for col in 0..n {
+        let pivot = (col..n).max_by(|&p, &q| m[p][col].abs().total_cmp(&m[q][col].abs())).unwrap_or(col);
+        m.swap(col, pivot);
+        let d = m[col][col];
+        m[col].iter_mut().for_each(|v| *v /= d);
+        let pivot_row = m[col].clone();
+        for (r, row) in m.iter_mut().enumerate() {
+            if r != col {
+                let f = row[col];
+                row.iter_mut().zip(&pivot_row).for_each(|(v, p)| *v -= f * p);
+            }
+        }
+    }
+    let x: Vec<f64> = m.iter().map(|row| row[n]).collect();
+    (0..window).map(|i| (0..n).map(|j| x[j] * a(i, j)).sum()).collect()
 }
 
 /// `scipy.signal.savgol_filter(y, window, order)` with its default
@@ -103,10 +127,9 @@ pub fn savgol(y: &[f64], window: usize, order: usize) -> Vec<f64> {
     }
     let n = y.len();
     for k in 0..half {
-        let head = DVector::from_row_slice(&fit_row(w, order, k as f64));
-        out[k] = head.dot(&DVector::from_row_slice(&y[..w]));
-        let tail = DVector::from_row_slice(&fit_row(w, order, (w - 1 - k) as f64));
-        out[n - 1 - k] = tail.dot(&DVector::from_row_slice(&y[n - w..]));
+        let dot = |row: Vec<f64>, ys: &[f64]| row.iter().zip(ys).map(|(c, v)| c * v).sum::<f64>();
+        out[k] = dot(fit_row(w, order, k as f64), &y[..w]);
+        out[n - 1 - k] = dot(fit_row(w, order, (w - 1 - k) as f64), &y[n - w..]);
     }
     out
 }
