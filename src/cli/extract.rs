@@ -8,6 +8,7 @@ use clap::Args;
 use mrldm::calibrate::data;
 use mrldm::host::traffic::RoadLayout;
 use mrldm::host::trajectory;
+use mrldm::model::Kinematics;
 
 #[derive(Debug, Args)]
 pub struct ExtractArgs {
@@ -22,7 +23,16 @@ pub struct ExtractArgs {
 }
 
 pub fn run(args: ExtractArgs) -> Result<()> {
-    let interactions = trajectory::interactions(&args.input, args.ramp_end_s)?;
+    let rows = trajectory::read(&args.input)?;
+    let points = rows.iter().map(|r| data::TrackPoint {
+        step: r.step,
+        t: r.t,
+        id: r.id,
+        lane: r.lane,
+        vehicle: data::Vehicle { kin: Kinematics { s: r.s, d: r.d, v: r.v }, len: r.length },
+        merger_id: r.merger_id,
+    });
+    let interactions = data::from_tracks(points, args.ramp_end_s);
     super::output_dir(&args.out)?;
     data::write(&args.out, &interactions)?;
     let rows: usize = interactions.iter().map(|i| i.samples.len()).sum();

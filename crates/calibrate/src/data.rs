@@ -1,6 +1,6 @@
 //! Lag-merger interaction data (docs/CALIBRATION.md): reading and validating the CSV.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use mrldm_model::model::{GameState, Kinematics};
@@ -252,6 +252,52 @@ fn parse_row(
     Ok((id, Sample { t: number(1)?, lag: vehicle(2)?, merger: vehicle(6)?, leader, ramp_end_s: number(14)? }))
 }
 
+/// One vehicle at one step of a run, simulated or recorded: what turning
+/// a trajectory into interactions needs ([`from_tracks`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    /// Step index: points of one step share it.
+    pub step: u64,
+    /// Time of the step, s.
+    pub t: f64,
+    /// Vehicle id.
+    pub id: u64,
+    /// Lane id.
+    pub lane: i32,
+    /// Position, speed and length.
+    pub vehicle: Vehicle,
+    /// The merger this vehicle is the lag of at this step; `None` when none.
+    pub merger_id: Option<u64>,
+}
+
+/// The lag-merger interactions of a trajectory: one interaction per (lag,
+/// merger) pair, with the steps in which the lag was that merger's lag.
+/// The leader is the nearest vehicle ahead of the lag in its lane other than
+/// the merger (docs/MODEL.md section 4); `ramp_end_s` is the road's.
+/// Interactions come out ordered by (lag id, merger id).
+pub fn from_tracks(points: impl IntoIterator<Item = TrackPoint>, ramp_end_s: f64) -> Vec<Interaction> {
+    let mut steps: BTreeMap<u64, Vec<TrackPoint>> = BTreeMap::new();
+    for point in points {
+        steps.entry(point.step).or_default().push(point);
+    }
+    let mut out: BTreeMap<(u64, u64), Interaction> = BTreeMap::new();
+    for points in steps.values() {
+        for (lag, m_id) in points.iter().filter_map(|p| Some((p, p.merger_id?))) {
+            let Some(merger) = points.iter().find(|p| p.id == m_id) else { continue };
+            let leader = points
+                .iter()
+                .filter(|p| p.lane == lag.lane && p.id != lag.id && p.id != m_id && p.vehicle.kin.s > lag.vehicle.kin.s)
+                .min_by(|a, b| a.vehicle.kin.s.total_cmp(&b.vehicle.kin.s))
+                .map(|p| p.vehicle);
+            let it = out
+                .entry((lag.id, m_id))
+                .or_insert_with(|| Interaction { id: format!("{}-{}", lag.id, m_id), samples: Vec::new() });
+            it.samples.push(Sample { t: lag.t, lag: lag.vehicle, merger: merger.vehicle, leader, ramp_end_s });
+        }
+    }
+    out.into_values().collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -276,6 +322,46 @@ mod tests {
         assert!(d.interactions[0].samples[0].leader.is_some());
         assert!(d.interactions[1].samples[0].leader.is_none());
         assert!((d.interactions[0].duration_s() - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tracks_become_one_interaction_per_lag_and_merger_with_the_nearest_leader() {
+        let point = |step: u64, id: u64, lane: i32, s: f64, merger_id: Option<u64>| TrackPoint {
+            step,
+            t: step as f64 * 0.1,
+            id,
+            lane,
+            vehicle: Vehicle { kin: Kinematics { s, d: lane as f64 * 3.5, v: 20.0 }, len: 4.8 },
+            merger_id,
+        };
+        let mut points = Vec::new();
+        for step in 0..3 {
+            let ds = step as f64 * 2.0;
+            // Lag 1 behind merger 9 (on the ramp); 3 and 4 ahead in its lane,
+            // 5 behind it, 6 ahead but in another lane.
+            points.push(point(step, 1, 0, 10.0 + ds, Some(9)));
+            points.push(point(step, 9, -1, 20.0 + ds, None));
+            points.push(point(step, 4, 0, 80.0 + ds, None));
+            points.push(point(step, 3, 0, 50.0 + ds, None));
+            points.push(point(step, 5, 0, 0.0 + ds, None));
+            points.push(point(step, 6, 1, 30.0 + ds, None));
+        }
+        // At step 2 vehicle 5 becomes the lag of merger 9 too, and a lag
+        // whose merger is not in the step is skipped.
+        points.iter_mut().filter(|p| p.step == 2 && p.id == 5).for_each(|p| p.merger_id = Some(9));
+        points.push(point(1, 7, 0, 5.0, Some(42)));
+        let out = from_tracks(points, 300.0);
+        let ids: Vec<&str> = out.iter().map(|i| i.id.as_str()).collect();
+        assert_eq!(ids, ["1-9", "5-9"]);
+        assert_eq!(out[0].samples.len(), 3);
+        assert_eq!(out[1].samples.len(), 1);
+        for sample in &out[0].samples {
+            assert_eq!(sample.leader.map(|l| l.kin.s - sample.lag.kin.s), Some(40.0), "the nearest ahead in the lane");
+            assert_eq!(sample.merger.kin.s - sample.lag.kin.s, 10.0);
+            assert_eq!(sample.ramp_end_s, 300.0);
+        }
+        assert_eq!(out[1].samples[0].t, 0.2);
+        assert_eq!(out[1].samples[0].leader.map(|l| l.kin.s), Some(14.0), "the lag 1 is 5's leader");
     }
 
     #[test]

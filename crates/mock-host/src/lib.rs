@@ -8,8 +8,9 @@
 //! ([`in_process`]).
 //!
 //! What it may depend on: the model (its drivers), ipc (its client), the
-//! service (the in-process loop), calibration (its trajectories become
-//! calibration data), CSV, serde, histograms and plotting. It is a tool,
+//! service (the in-process loop), CSV, serde, histograms and plotting; not
+//! on calibration (`mrldm data extract` turns its trajectories into
+//! calibration data). It is a tool,
 //! not part of the service: nothing in the model or the service depends on
 //! it.
 

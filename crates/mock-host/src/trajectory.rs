@@ -1,14 +1,11 @@
 //! The mock host's trajectory file: one row per vehicle and step, written by
 //! [`crate::run`] and read back by the space-time plot ([`crate::plot`]) and
-//! by the extraction of lag-merger interactions ([`interactions`]) through
-//! one typed row, so writer and readers cannot disagree on a column.
+//! by `mrldm data extract` through one typed row, so writer and readers
+//! cannot disagree on a column.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mrldm_calibrate::data::{Interaction, Sample, Vehicle as DataVehicle};
 use mrldm_ipc::Decision;
-use mrldm_model::model::Kinematics;
 use serde::{Deserialize, Serialize};
 
 use crate::traffic::{Kind, Vehicle};
@@ -105,34 +102,4 @@ pub fn read(path: &Path) -> Result<Vec<TrajectoryRow>, TrajectoryError> {
     let err = |source| TrajectoryError { path: path.into(), source };
     let mut reader = csv::Reader::from_path(path).map_err(err)?;
     reader.deserialize().collect::<Result<_, _>>().map_err(err)
-}
-
-/// The lag-merger interactions of a trajectory file, in the calibration
-/// data format, so that synthetic runs and real datasets go through one
-/// path: one interaction per (lag, merger) pair, with the steps in which the
-/// service reported that lag reacting to that merger. The leader is the
-/// nearest vehicle ahead of the lag in its lane other than the merger
-/// (docs/MODEL.md section 4); `ramp_end_s` is the mock road's.
-pub fn interactions(path: &Path, ramp_end_s: f64) -> Result<Vec<Interaction>, TrajectoryError> {
-    let mut steps: BTreeMap<u64, Vec<TrajectoryRow>> = BTreeMap::new();
-    for row in read(path)? {
-        steps.entry(row.step).or_default().push(row);
-    }
-    let vehicle = |r: &TrajectoryRow| DataVehicle { kin: Kinematics { s: r.s, d: r.d, v: r.v }, len: r.length };
-    let mut out: BTreeMap<(u64, u64), Interaction> = BTreeMap::new();
-    for rows in steps.values() {
-        for (lag, m_id) in rows.iter().filter_map(|r| Some((r, r.merger_id?))) {
-            let Some(merger) = rows.iter().find(|r| r.id == m_id) else { continue };
-            let leader = rows
-                .iter()
-                .filter(|r| r.lane == lag.lane && r.id != lag.id && r.id != m_id && r.s > lag.s)
-                .min_by(|a, b| a.s.total_cmp(&b.s))
-                .map(vehicle);
-            let it = out
-                .entry((lag.id, m_id))
-                .or_insert_with(|| Interaction { id: format!("{}-{}", lag.id, m_id), samples: Vec::new() });
-            it.samples.push(Sample { t: lag.t, lag: vehicle(lag), merger: vehicle(merger), leader, ramp_end_s });
-        }
-    }
-    Ok(out.into_values().collect())
 }
