@@ -172,29 +172,29 @@ fn main() {
     );
 }
 
-fn plot(path: &std::path::Path, samples: &[Sample]) -> Result<(), Box<dyn std::error::Error>> {
-    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let (top, bottom) = root.split_vertically(300);
-    let t_max = samples.last().map_or(1.0, |s| s.t_s / 60.0);
-    let rss_max = samples.iter().map(|s| s.rss_kb).max().unwrap_or(1) as f64 / 1024.0;
-    let mut chart = ChartBuilder::on(&top)
-        .caption("mrldm serve under a full-speed host: resident memory", ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_max, 0.0..(rss_max * 1.2).max(1.0))?;
-    chart.configure_mesh().x_desc("minutes").y_desc("RSS, MiB").draw()?;
-    chart.draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s / 60.0, s.rss_kb as f64 / 1024.0)), &BLUE))?;
-    let miss_max = samples.iter().map(|s| s.misses).max().unwrap_or(0).max(1) as f64;
-    let mut chart = ChartBuilder::on(&bottom)
-        .caption("deadline misses per second", ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_max, 0.0..miss_max * 1.2)?;
-    chart.configure_mesh().x_desc("minutes").y_desc("misses / s").draw()?;
-    chart.draw_series(samples.iter().map(|s| Circle::new((s.t_s / 60.0, s.misses as f64), 2, RED.filled())))?;
-    root.present()?;
-    Ok(())
+fn plot(path: &std::path::Path, samples: &[Sample]) -> Result<(), mrldm_plot::PlotError> {
+    mrldm_plot::png(path, (1000, 600), |root| {
+        root.fill(&WHITE)?;
+        let (top, bottom) = root.split_vertically(300);
+        let t_max = samples.last().map_or(1.0, |s| s.t_s / 60.0);
+        let rss_max = samples.iter().map(|s| s.rss_kb).max().unwrap_or(1) as f64 / 1024.0;
+        let mut chart = ChartBuilder::on(&top)
+            .caption("mrldm serve under a full-speed host: resident memory", ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_max, 0.0..(rss_max * 1.2).max(1.0))?;
+        chart.configure_mesh().x_desc("minutes").y_desc("RSS, MiB").draw()?;
+        chart.draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s / 60.0, s.rss_kb as f64 / 1024.0)), &BLUE))?;
+        let miss_max = samples.iter().map(|s| s.misses).max().unwrap_or(0).max(1) as f64;
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption("deadline misses per second", ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_max, 0.0..miss_max * 1.2)?;
+        chart.configure_mesh().x_desc("minutes").y_desc("misses / s").draw()?;
+        chart.draw_series(samples.iter().map(|s| Circle::new((s.t_s / 60.0, s.misses as f64), 2, RED.filled())))?;
+        Ok(())
+    })
 }

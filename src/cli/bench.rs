@@ -157,7 +157,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.plot {
-        mrldm::host::plot::bench_percentiles(path, &report.runs)?;
+        mrldm_plot::host::bench_percentiles(path, &report.runs)?;
     }
     Ok(())
 }

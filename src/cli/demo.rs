@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use mrldm::host::{self, plot, MockHostOptions};
+use mrldm::host::{self, MockHostOptions};
 use mrldm_ipc::WaitMode;
 
 #[derive(Debug, Args)]
@@ -62,7 +62,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         bail!("mrldm serve exited with {status} (see {})", log_path.display());
     }
     let png = args.out.join("demo.png");
-    plot::space_time(&csv, &png, 500.0)?;
+    mrldm_plot::host::space_time(&csv, &png, 500.0)?;
     println!("{}", super::mock_host::line(&summary));
     println!(
         "{} mergers merged; {} of the {} that met a lag got a lag decision; {} collisions; the longest a merger stood \

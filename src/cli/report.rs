@@ -83,7 +83,7 @@ pub fn run(args: ReportArgs) -> Result<()> {
     if let Some(p) = &args.per_lag {
         let rows = report::read_per_lag(p)?;
         let png = args.out.join("per_lag_params.png");
-        report::box_plots(&png, &rows)?;
+        mrldm_plot::calibration::box_plots(&png, &rows)?;
         md += &format!(
             "\n![per-lag parameters by dominant behaviour](per_lag_params.png)\n\n{} lags calibrated one by one (in sample: each lag is scored on the observations it was fitted to).\n",
             rows.len()
@@ -99,7 +99,7 @@ pub fn run(args: ReportArgs) -> Result<()> {
             .find(|(_, m)| !m.is_empty())
             .with_context(|| format!("{}: no population profile", p.display()))?;
         let png = args.out.join("population_params.png");
-        report::population_histograms(&png, members)?;
+        mrldm_plot::calibration::population_histograms(&png, members)?;
         md += &format!(
             "\n![the population's parameters](population_params.png)\n\nPopulation `{}`: {} members, each agent drives with one (docs/SERVICE.md, \"Population profiles\").\n",
             config.profiles[k].0,

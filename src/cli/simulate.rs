@@ -43,7 +43,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         let rows = report::beta_sweep(&scene, &profile, args.seed)?;
         let (csv, png) = (args.out.join("beta_sweep.csv"), args.out.join("beta_sweep.png"));
         report::write_sweep_csv(&csv, &rows)?;
-        report::plot_sweep(&png, &rows)?;
+        mrldm_plot::scenario::sweep(&png, &rows)?;
         let mut text = format!("{:>8}  {:<13} {:>6} {:>6} {:>6} {:>6}\n", "beta", "mode", "YB", "YA", "Bk", "DN");
         for r in &rows {
             let [a, b, c, d] = r.mode_counts;
@@ -55,7 +55,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         let runs = report::figure4(&scene, args.seed)?;
         let (csv, png) = (args.out.join("figure4.csv"), args.out.join("figure4.png"));
         report::write_runs_csv(&csv, &runs)?;
-        report::plot_figure4(&png, &runs)?;
+        mrldm_plot::scenario::figure4(&png, &runs)?;
         let mut text = format!("{:<12} {:<13} {:>10} {:>10}\n", "run", "mode", "merged_s", "collisions");
         for (name, run) in &runs {
             let mode = run.mode_decision().map_or("-", |m| m.name());

@@ -7,7 +7,7 @@
 //! scripted scene ([`synth`]) and the report ([`report`]).
 //!
 //! What it may depend on: the model, the scripted scenes (for synthetic
-//! data), an optimiser, linear algebra, CSV, serde and plotting. It knows
+//! data), an optimiser, CSV and serde. It knows
 //! nothing of the transport or the service; progress goes through the
 //! [`fit::Progress`] trait, so it needs no terminal crate.
 

@@ -1,11 +1,9 @@
 //! The calibration report: the paper's Table II (model, MAE, parameters,
-//! time per iteration) as Markdown, and box plots of the per-lag parameters
-//! grouped by each lag's dominant ground-truth behaviour (the paper's
-//! Figure 6).
+//! time per iteration) as Markdown, and the per-lag parameters grouped by
+//! each lag's dominant ground-truth behaviour, which `mrldm-plot` draws as
+//! the paper's Figure 6.
 
 use std::path::{Path, PathBuf};
-
-use plotters::prelude::*;
 
 use crate::fit::NAMES;
 
@@ -18,7 +16,7 @@ pub struct LagRow {
     pub dominant_label: String,
 }
 
-/// Why a per-lag file could not be read or a plot drawn.
+/// Why a per-lag file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// Reading the CSV failed.
@@ -37,15 +35,6 @@ pub enum ReportError {
         path: PathBuf,
         /// Which column or line, and what is wrong.
         message: String,
-    },
-    /// Drawing failed.
-    #[error("drawing {}: {source}", path.display())]
-    Draw {
-        /// The image.
-        path: PathBuf,
-        /// The plotting backend's error.
-        #[source]
-        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
@@ -321,81 +310,4 @@ pub fn table(rows: &[Row]) -> String {
         );
     }
     s
-}
-
-const GROUPS: [&str; 3] = ["do_nothing", "yield_behind", "gap_closing"];
-
-/// Box plots of each parameter by dominant label (3 x 3 panels).
-pub fn box_plots(path: &Path, rows: &[LagRow]) -> Result<(), ReportError> {
-    let err = |e| ReportError::Draw { path: path.into(), source: Box::new(e) };
-    let root = BitMapBackend::new(path, (1200, 1000)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let panels = root.split_evenly((3, 3));
-    for (k, panel) in panels.iter().enumerate() {
-        let groups: Vec<Vec<f32>> = GROUPS
-            .iter()
-            .map(|g| rows.iter().filter(|r| r.dominant_label == *g).map(|r| r.values[k] as f32).collect())
-            .collect();
-        let all: Vec<f32> = groups.iter().flatten().copied().collect();
-        let (lo, hi) = all.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-        let (lo, hi) = if lo.is_finite() { (lo - 0.1, hi + 0.1) } else { (0.0, 1.0) };
-        let mut chart = ChartBuilder::on(panel)
-            .caption(NAMES[k], ("sans-serif", 18))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(40)
-            .build_cartesian_2d(GROUPS[..].into_segmented(), lo..hi)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_label_formatter(&|v| match v {
-                SegmentValue::CenterOf(s) | SegmentValue::Exact(s) => s.to_string(),
-                SegmentValue::Last => String::new(),
-            })
-            .draw()
-            .map_err(err)?;
-        let boxes =
-            GROUPS.iter().zip(&groups).filter(|(_, v)| !v.is_empty()).map(|(g, v)| {
-                Boxplot::new_vertical(SegmentValue::CenterOf(g), &Quartiles::new(v)).width(40).style(BLUE)
-            });
-        chart.draw_series(boxes).map_err(err)?;
-    }
-    root.present().map_err(err)
-}
-
-/// Histograms of each MR-LDM parameter over a population's members (3 x 3
-/// panels, 20 bins over the calibration bounds).
-pub fn population_histograms(path: &Path, members: &[mrldm_model::model::MrLdmParams]) -> Result<(), ReportError> {
-    let err = |e| ReportError::Draw { path: path.into(), source: Box::new(e) };
-    let root = BitMapBackend::new(path, (1200, 1000)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let value = |m: &mrldm_model::model::MrLdmParams, k: usize| {
-        [m.phi1, m.phi2, m.phi3, m.phi4, m.phi5, m.phi6, m.phi7, m.phi8, m.tau][k]
-    };
-    const BINS: usize = 20;
-    for (k, panel) in root.split_evenly((3, 3)).iter().enumerate() {
-        let (lo, hi) = (crate::fit::LOWER[k], crate::fit::UPPER[k]);
-        let mut counts = [0u32; BINS];
-        for m in members {
-            let u = ((value(m, k) - lo) / (hi - lo)).clamp(0.0, 1.0);
-            counts[((u * BINS as f64) as usize).min(BINS - 1)] += 1;
-        }
-        let top = counts.iter().copied().max().unwrap_or(0).max(1);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{} ({} members)", NAMES[k], members.len()), ("sans-serif", 18))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(40)
-            .build_cartesian_2d(lo..hi, 0u32..top + top / 10 + 1)
-            .map_err(err)?;
-        chart.configure_mesh().disable_x_mesh().draw().map_err(err)?;
-        let width = (hi - lo) / BINS as f64;
-        let bars = counts.iter().enumerate().map(|(b, &c)| {
-            let x0 = lo + b as f64 * width;
-            Rectangle::new([(x0, 0), (x0 + width, c)], BLUE.mix(0.6).filled())
-        });
-        chart.draw_series(bars).map_err(err)?;
-    }
-    root.present().map_err(err)
 }

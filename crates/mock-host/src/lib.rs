@@ -3,12 +3,12 @@
 //! snapshot per step through the host client, integrates the controlled
 //! vehicles with the accelerations it gets back, injects faults on request
 //! ([`faults`]), writes its trajectory ([`trajectory`]) and counts what
-//! happened. Also here: the raw round-trip benchmark ([`mod@bench`]) and the
-//! plots of both ([`plot`]), and a closed loop without a transport
-//! ([`in_process`]).
+//! happened. Also here: the raw round-trip benchmark ([`mod@bench`]) and a
+//! closed loop without a transport ([`in_process`]). Their figures are
+//! drawn by `mrldm-plot`.
 //!
 //! What it may depend on: the model (its drivers), ipc (its client), the
-//! service (the in-process loop), CSV, serde, histograms and plotting; not
+//! service (the in-process loop), CSV, serde and histograms; not
 //! on calibration (`mrldm data extract` turns its trajectories into
 //! calibration data). It is a tool,
 //! not part of the service: nothing in the model or the service depends on
@@ -19,7 +19,6 @@
 pub mod bench;
 pub mod faults;
 pub mod in_process;
-pub mod plot;
 pub mod synthetic;
 pub mod traffic;
 pub mod trajectory;

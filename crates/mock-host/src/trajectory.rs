@@ -1,5 +1,5 @@
 //! The mock host's trajectory file: one row per vehicle and step, written by
-//! [`crate::run`] and read back by the space-time plot ([`crate::plot`]) and
+//! [`crate::run`] and read back by the space-time plot (`mrldm-plot`) and
 //! by `mrldm data extract` through one typed row, so writer and readers
 //! cannot disagree on a column.
 

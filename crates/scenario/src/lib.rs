@@ -1,8 +1,8 @@
 //! Scripted scenes that run MR-LDM and the dynamics together, without a host:
 //! the paper's Figure 4 merge ([`merge`]), its bounded-rationality sweep
-//! (Figure 5, [`grid`]) and their CSV files and plots ([`report`]).
+//! (Figure 5, [`grid`]) and their CSV files ([`report`]); `mrldm-plot` draws them.
 //!
-//! What it may depend on: the model, CSV, serde and plotting. It knows
+//! What it may depend on: the model, CSV and serde. It knows
 //! nothing of the transport, the service or calibration (calibration uses
 //! it for synthetic data, not the other way round).
 
