@@ -136,16 +136,20 @@ pub extern "C" fn fmi3GetVersion() -> *const c_char {
     c"3.0".as_ptr()
 }
 
-/// `fmi3SetDebugLogging`: logging on or off (all categories alike).
+/// `fmi3SetDebugLogging`: logging on or off (all categories alike); a NULL
+/// category array of non-zero length is refused and changes nothing.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3SetDebugLogging(
     instance: *mut c_void,
     logging_on: bool,
-    _n_categories: usize,
-    _categories: *const *const c_char,
+    n_categories: usize,
+    categories: *const *const c_char,
 ) -> Status {
     unsafe {
         with(instance, |h| {
+            if n_categories > 0 && categories.is_null() {
+                return h.refuse(format!("fmi3SetDebugLogging: a NULL category array of length {n_categories}").into());
+            }
             h.logging_on = logging_on;
             OK
         })

@@ -129,6 +129,36 @@ fn bad_values_are_refused_and_change_nothing() {
 }
 
 #[test]
+fn a_config_that_is_not_a_regular_file_is_refused_without_blocking() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("config.fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success(), "mkfifo");
+    for (path, why) in [(fifo.as_path(), "not a regular file"), (dir.path(), "not a regular file")] {
+        let fmu = Fmu::new(4);
+        assert_eq!(fmu.set_i64(&[vr::MODE], &[EMBEDDED]), fmi3::OK);
+        assert_eq!(fmu.set_string(vr::CONFIG, path.to_str().unwrap()), fmi3::OK);
+        let started = Instant::now();
+        assert_eq!(fmu.init(), fmi3::ERROR, "{:?}", fmu.log());
+        assert!(started.elapsed() < Duration::from_secs(2), "initialisation blocked on {}", path.display());
+        assert!(
+            fmu.last().contains("fmi3ExitInitializationMode: config") && fmu.last().contains(why),
+            "{}",
+            fmu.last()
+        );
+    }
+}
+
+#[test]
+fn set_debug_logging_refuses_a_null_category_array_of_non_zero_length() {
+    let fmu = Fmu::new(4);
+    assert_eq!(unsafe { fmi3::fmi3SetDebugLogging(fmu.instance, true, 5, std::ptr::null()) }, fmi3::ERROR);
+    assert!(fmu.last().contains("a NULL category array of length 5"), "{}", fmu.last());
+    assert_eq!(unsafe { fmi3::fmi3SetDebugLogging(fmu.instance, true, 0, std::ptr::null()) }, fmi3::OK);
+    let category = c"logStatusError".as_ptr();
+    assert_eq!(unsafe { fmi3::fmi3SetDebugLogging(fmu.instance, false, 1, &category) }, fmi3::OK);
+}
+
+#[test]
 fn do_step_checks_time_and_step_size() {
     let fmu = Fmu::new(4);
     assert_eq!(fmu.set_f64(&[vr::STEP_SIZE], &[0.05]), fmi3::OK);
