@@ -38,7 +38,8 @@ fn pubsub(prefix: &str, n: usize, steps: usize) -> Vec<u64> {
     let server = {
         let (stop, prefix) = (Arc::clone(&stop), prefix.to_string());
         std::thread::spawn(move || {
-            let options = EndpointOptions { capacity: n, wait: WaitMode::Spin, hybrid_spin: Duration::ZERO };
+            let options =
+                EndpointOptions { capacity: n, wait: WaitMode::Spin, hybrid_spin: Duration::ZERO, force: false };
             let (mut endpoint, _) = ServiceEndpoint::open(&prefix, options).expect("endpoint");
             let mut commands = vec![AgentCommand::default(); n];
             while !stop.load(Ordering::Relaxed) {

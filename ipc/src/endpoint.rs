@@ -28,6 +28,10 @@ pub struct EndpointOptions {
     /// In hybrid mode, how long it polls after the last snapshot before
     /// sleeping.
     pub hybrid_spin: Duration,
+    /// Open even when another service answers under the prefix (both then
+    /// answer every snapshot); without it, that is
+    /// [`IpcError::ServiceRunning`].
+    pub force: bool,
 }
 
 /// A snapshot as received: header and agents, in shared memory until
@@ -117,6 +121,11 @@ impl ServiceEndpoint {
         let node = channels::node(prefix, "mrldm-serve")?;
         let cleaned = channels::cleanup_dead_nodes(&node) + dead as u64;
         let channels = Channels::open(&node)?;
+        // Only services publish responses; crashed ones were removed above.
+        let running = channels.response.dynamic_config().number_of_publishers();
+        if running > 0 && !options.force {
+            return Err(IpcError::ServiceRunning { prefix: prefix.to_string(), running });
+        }
         let snapshots = channels
             .snapshot
             .subscriber_builder()
@@ -256,7 +265,7 @@ mod tests {
         for capacity in [1024usize, 4096, 65536] {
             let guard = Released(format!("mrldmtest_len{capacity}_{}", std::process::id()));
             let prefix = guard.0.clone();
-            let options = EndpointOptions { capacity, wait: WaitMode::Spin, hybrid_spin: Duration::ZERO };
+            let options = EndpointOptions { capacity, wait: WaitMode::Spin, hybrid_spin: Duration::ZERO, force: false };
             let (mut endpoint, _) = ServiceEndpoint::open(&prefix, options).unwrap();
             let node = channels::node(&prefix, "lying-host").unwrap();
             let channels = Channels::open(&node).unwrap();

@@ -71,6 +71,19 @@ pub enum IpcError {
         /// How many a service admits.
         max: usize,
     },
+    /// A service already answers under the prefix: a second one would answer
+    /// every snapshot too, with its own seed and capacity.
+    #[error(
+        "prefix {prefix:?} already has a service answering ({running} live): stop it or serve under another \
+         prefix; a crashed one is removed on start, or by `mrldm clean --prefix {prefix}`; `mrldm serve --force` \
+         starts a second one anyway"
+    )]
+    ServiceRunning {
+        /// The prefix.
+        prefix: String,
+        /// How many live services answer under it.
+        running: usize,
+    },
     /// iceoryx2 (or the operating system under it) refused.
     #[error(transparent)]
     Transport(#[from] TransportError),

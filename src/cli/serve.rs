@@ -33,6 +33,9 @@ pub struct ServeArgs {
     /// `mrldm bench` uses it for the raw ping-pong.
     #[arg(long, hide = true)]
     echo: bool,
+    /// Start even when another service answers under the prefix; both then answer every snapshot.
+    #[arg(long)]
+    force: bool,
     /// Record every snapshot and response to FILE (replay with `mrldm replay FILE`).
     #[arg(long, value_name = "FILE")]
     record: Option<PathBuf>,
@@ -63,6 +66,7 @@ pub fn load_config(args: &ServeArgs) -> Result<ServiceConfig> {
         Overrides { prefix: args.prefix.clone(), wait_mode: args.wait_mode, capacity: args.capacity, seed: args.seed };
     config.apply(&overrides).context("on the command line")?;
     config.echo = args.echo;
+    config.force = args.force;
     config.record = args.record.clone();
     let budget_bytes = args.record_buffer_mib.saturating_mul(1 << 20);
     config.record_mode =

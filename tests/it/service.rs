@@ -330,6 +330,30 @@ fn services_under_different_prefixes_run_side_by_side() {
 }
 
 #[test]
+fn a_second_service_on_a_prefix_is_refused_unless_forced() {
+    let mut rig = Rig::new("second");
+    let first = rig.serve(&[]);
+    rig.wait_for_log(first, "mrldm serve ready", Duration::from_secs(20));
+    let second = rig.serve(&["--seed", "7"]);
+    assert!(!rig.wait(second, Duration::from_secs(20)).success(), "a second service started");
+    let log = rig.log(second);
+    assert!(log.contains("already has a service answering (1 live)") && log.contains("--force"), "{log}");
+    // The first one still serves, alone: one answer per snapshot.
+    let out = rig.path("alone.json");
+    let host = rig.host(&out, &["--steps", "100"]);
+    assert!(rig.wait(host, Duration::from_secs(60)).success());
+    assert_eq!(n(&summary(&out), "responses"), 100);
+    // --force starts it anyway.
+    let forced = rig.serve(&["--force"]);
+    rig.wait_for_log(forced, "mrldm serve ready", Duration::from_secs(20));
+    for i in [forced, first] {
+        rig.signal(i, "-TERM");
+        assert!(rig.wait(i, Duration::from_secs(10)).success());
+    }
+    assert_eq!(rig.shm_files(), Vec::<String>::new());
+}
+
+#[test]
 fn a_new_service_cleans_up_after_a_crashed_one() {
     let mut rig = Rig::new("stale");
     let first = rig.serve(&[]);

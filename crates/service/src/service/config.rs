@@ -88,6 +88,9 @@ pub struct ServiceConfig {
     /// Benchmark baseline: answer with zeroed commands, run no model
     /// (`mrldm serve --echo`; not a configuration-file field).
     pub echo: bool,
+    /// Start even when another service answers under the prefix
+    /// (`mrldm serve --force`; not a configuration-file field).
+    pub force: bool,
     /// Record every answered step to this file (`mrldm serve --record`).
     pub record: Option<std::path::PathBuf>,
     /// What the recorder does when its writer falls behind.
@@ -160,6 +163,7 @@ impl ServiceConfig {
             profiles,
             populations,
             echo: false,
+            force: false,
             record: None,
             record_mode: Default::default(),
         }

@@ -197,8 +197,12 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
     {
         // Opening the endpoint removes what crashed processes (an earlier
         // service, a host) left under the prefix.
-        let options =
-            EndpointOptions { capacity: config.capacity, wait: config.wait_mode, hybrid_spin: config.hybrid_spin };
+        let options = EndpointOptions {
+            capacity: config.capacity,
+            wait: config.wait_mode,
+            hybrid_spin: config.hybrid_spin,
+            force: config.force,
+        };
         let (mut endpoint, cleaned) = ServiceEndpoint::open(&config.prefix, options)?;
         if cleaned > 0 {
             info!(cleaned, "removed stale resources of crashed processes under this prefix");
