@@ -91,6 +91,18 @@ fn a_python_host_sends_more_agents_than_it_announced_and_cleans_up_after_the_ser
 }
 
 #[test]
+fn the_python_kit_releases_only_its_prefix_on_close_drop_and_exit_and_names_the_fifth_host() {
+    let prefix = format!("mrldmtest_pykit_{}", std::process::id());
+    let out = Command::new(python()).arg(root().join("tests/python/kit_lifecycle.py")).arg(&prefix).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("kit lifecycle: all checks passed"), "{text}");
+    for p in [prefix.clone(), format!("{prefix}_b")] {
+        let _ = mrldm_ipc::channels::release_prefix(&p);
+    }
+}
+
+#[test]
 fn a_python_host_lying_about_its_slice_length_is_refused_and_the_service_stays_up() {
     for capacity in ["1024", "4096", "65536"] {
         let mut service = common::Served::start_with(&format!("pylen{capacity}"), &["--capacity", capacity]);

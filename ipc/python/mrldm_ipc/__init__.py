@@ -20,15 +20,22 @@ What a Python host over the ``iceoryx2`` package needs, and ``Host`` does:
   four hosts, live or dead-but-not-cleaned-up);
 - ``close()`` (or leaving a ``with`` block) drops the ports and the node and,
   when no other process uses the prefix any more, removes the prefix's last
-  shared-memory file (``/dev/shm/<prefix>_*.global_mgmt``), which iceoryx2
-  keeps for as long as any process might come back.
+  shared-memory file (``/dev/shm/<prefix>_<hex>_node.<version>.global_mgmt``),
+  which iceoryx2 keeps for as long as any process might come back. A
+  ``Host`` that is garbage collected, or still open when the interpreter
+  exits, is closed then (a finalizer); ``close()`` says when;
+- a prefix admits four hosts: the fifth gets ``TooManyPeers``, with what to
+  do, rather than iceoryx2's raw error.
 """
 
+import atexit
 import ctypes
 import gc
-import glob
+import importlib.metadata
 import os
+import re
 import time
+import weakref
 
 import iceoryx2 as iox2
 
@@ -203,18 +210,46 @@ def _config(prefix: str):
     return cfg
 
 
+def _global_mgmt_files(prefix: str) -> list:
+    """The prefix's last file (one, or none): iceoryx2 names it
+    ``<prefix>_<40 hex digits>_node.<major>_<minor>_<patch>.global_mgmt``,
+    so that no other prefix's file matches (``a_b_<hex>...`` is not ``a``'s)."""
+    version = re.escape(importlib.metadata.version("iceoryx2").replace(".", "_"))
+    name = re.compile(re.escape(prefix) + r"_[0-9a-f]{40}_node\." + version + r"\.global_mgmt")
+    try:
+        return [os.path.join("/dev/shm", f) for f in os.listdir("/dev/shm") if name.fullmatch(f)]
+    except FileNotFoundError:
+        return []
+
+
 def release_prefix(prefix: str) -> bool:
     """Removes the prefix's last iceoryx2 file if no node (alive or dead) uses
     the prefix; returns whether the prefix is now free of files. Call it after
-    every port and node of this process is gone (``Host.close`` does)."""
+    every port and node of this process is gone (``Host.close`` does). Only
+    this prefix's file is touched: ``release_prefix("a")`` leaves ``a_b``'s."""
     if iox2.Node.list(iox2.ServiceType.Ipc, _config(prefix)):
         return False
-    for path in glob.glob(f"/dev/shm/{glob.escape(prefix)}_*.global_mgmt"):
+    for path in _global_mgmt_files(prefix):
         try:
             os.remove(path)
         except FileNotFoundError:
             pass
     return True
+
+
+class TooManyPeers(RuntimeError):
+    """The prefix already has as many hosts as a service admits (four): live
+    ones, or crashed ones not cleaned up yet."""
+
+
+# Hosts not closed yet, closed at interpreter exit.
+_OPEN_HOSTS = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_hosts():
+    for host in list(_OPEN_HOSTS):
+        host.close()
 
 
 class Timeout(Exception):
@@ -262,15 +297,25 @@ class Host:
 
         self.snapshot = pubsub("mrldm/snapshot", AgentState, SnapshotHeader)
         self.response = pubsub("mrldm/response", AgentCommand, ResponseHeader)
-        self.publisher = (
-            self.snapshot.publisher_builder()
-            .initial_max_slice_len(max(1, max_agents))
-            .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
-            .create()
-        )
+        try:
+            self.publisher = (
+                self.snapshot.publisher_builder()
+                .initial_max_slice_len(max(1, max_agents))
+                .allocation_strategy(iox2.AllocationStrategy.PowerOfTwo)
+                .create()
+            )
+        except Exception as e:
+            self.close()
+            if "ExceedsMaxSupportedPublishers" not in str(e):
+                raise
+            raise TooManyPeers(
+                f"prefix {prefix!r} already has 4 hosts connected (live, or crashed and not cleaned up yet): "
+                f"run one host per prefix, and clean up after crashed ones with `mrldm clean --prefix {prefix}`"
+            ) from e
         self.subscriber = self.response.subscriber_builder().create()
         self.notifier = event("mrldm/snapshot/ready").notifier_builder().create()
         self.session = int.from_bytes(os.urandom(8), "little")
+        _OPEN_HOSTS.add(self)
 
     def __enter__(self):
         return self
@@ -278,11 +323,21 @@ class Host:
     def __exit__(self, *exc):
         self.close()
 
+    def __del__(self):
+        # The finalizer of a Host dropped without close().
+        try:
+            self.close()
+        except Exception:
+            pass  # at interpreter exit, modules may already be gone
+
     def close(self) -> None:
         """Closes the connection; removes the prefix's last file when no other
-        process uses the prefix."""
+        process uses the prefix. Called by leaving a ``with`` block, and else
+        when the Host is garbage collected or the interpreter exits; call it
+        yourself to release the prefix at a known time. Closing twice is fine."""
         if getattr(self, "node", None) is None:
             return
+        _OPEN_HOSTS.discard(self)
         for name in ("notifier", "subscriber", "publisher", "response", "snapshot"):
             setattr(self, name, None)
         self.node = None

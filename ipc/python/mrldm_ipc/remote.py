@@ -16,6 +16,7 @@ the ``AgentCommand`` array, on the keys ``mrldm/<prefix>/snapshot`` and
 import ctypes
 import os
 import time
+import warnings
 
 import zenoh
 
@@ -82,9 +83,25 @@ class RemoteHost:
         self.close()
 
     def close(self) -> None:
-        if getattr(self, "zenoh", None) is not None:
-            self.zenoh.close()
-            self.zenoh = None
+        """Undeclares the publisher and subscribers and closes the zenoh
+        session. It does not raise: a session that cannot close in zenoh's
+        time (after a flood, say) is left to the process's exit, with a
+        ``RuntimeWarning`` saying so. Closing twice is fine."""
+        session, self.zenoh = getattr(self, "zenoh", None), None
+        if session is None:
+            return
+        while self.subscriber.try_recv() is not None:
+            pass  # what a flood left queued
+        for entity in (self.liveliness, self.subscriber, self.publisher):
+            try:
+                entity.undeclare()
+            except zenoh.ZError as e:
+                warnings.warn(f"RemoteHost.close: undeclaring {type(entity).__name__}: {e}", RuntimeWarning)
+        try:
+            session.close()
+        except zenoh.ZError as e:
+            warnings.warn(f"RemoteHost.close: the zenoh session did not close ({e}); "
+                          "it is released when the process exits", RuntimeWarning)
 
     def gateway_connected(self) -> bool:
         """True while the gateway's liveliness token is seen (a dead gateway
