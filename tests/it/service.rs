@@ -330,6 +330,50 @@ fn services_under_different_prefixes_run_side_by_side() {
 }
 
 #[test]
+fn a_slow_recording_sink_is_reported_and_sigterm_stops_the_service_in_bounded_time() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let mut rig = Rig::new("slowrec");
+    let fifo = rig.path("rec.fifo");
+    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success(), "mkfifo");
+    // A sink that reads about 200 kB/s while `reading`, then stalls with the
+    // pipe still open, as a stuck disk or consumer would.
+    let reading = Arc::new(AtomicBool::new(true));
+    let reader = {
+        let (fifo, reading) = (fifo.clone(), Arc::clone(&reading));
+        std::thread::spawn(move || {
+            let mut file = std::fs::File::open(&fifo).unwrap();
+            let mut buf = [0u8; 2048];
+            while reading.load(Ordering::Relaxed) {
+                if matches!(file.read(&mut buf), Ok(0) | Err(_)) {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            std::thread::sleep(Duration::from_secs(30));
+        })
+    };
+    let serve = rig.serve(&["--record", fifo.to_str().unwrap(), "--record-buffer-mib", "1"]);
+    rig.wait_for_log(serve, "mrldm serve ready", Duration::from_secs(20));
+    let out = rig.path("host.json");
+    let host = rig.host(&out, &["--steps", "600"]);
+    rig.wait_for_log(serve, "recording: the writer is behind", Duration::from_secs(60));
+    assert!(rig.wait(host, Duration::from_secs(120)).success());
+    assert_eq!(n(&summary(&out), "steps"), 600);
+    // The sink stalls for good; SIGTERM still stops the service, saying
+    // what the recording lacks.
+    reading.store(false, Ordering::Relaxed);
+    let asked = Instant::now();
+    rig.signal(serve, "-TERM");
+    assert!(rig.wait(serve, Duration::from_secs(20)).success());
+    let took = asked.elapsed();
+    assert!(took < Duration::from_secs(9), "SIGTERM took {took:?} with a stalled recording");
+    let log = rig.log(serve);
+    assert!(log.contains("recording stopped: the writer did not finish within 5 s"), "{log}");
+    drop(reader);
+}
+
+#[test]
 fn a_second_service_on_a_prefix_is_refused_unless_forced() {
     let mut rig = Rig::new("second");
     let first = rig.serve(&[]);

@@ -3,10 +3,14 @@
 //! for bit.
 //!
 //! By default a recording loses nothing: when the writer falls behind, the
-//! pool of buffers grows up to a memory budget, and past it the service
-//! waits for the writer (backpressure: the step's latency grows, and the
-//! waits are counted and reported). A lossy mode drops steps instead of
-//! waiting, and counts them. Each step carries its index, so a replay names
+//! pool of buffers grows up to a memory budget (counted in the bytes the
+//! buffers hold, each sized to its step), and past it the service waits for
+//! the writer after answering a step (backpressure: the next step starts
+//! late; the waits are logged as they happen, every 5 s at most, counted in
+//! the statistics and reported). A stop request ends a wait at once, and
+//! stopping waits at most [`FINISH_TIMEOUT`] for the writer, then says what
+//! it could not write. A lossy mode drops steps instead of waiting, and
+//! counts them. Each step carries its index, so a replay names
 //! exactly which steps a lossy recording is missing.
 //!
 //! File: a bincode [`RecordHeader`], then [`Entry`]s: one [`Entry::Step`]
@@ -16,10 +20,13 @@
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{unbounded, Receiver, Sender};
+use crossbeam_channel::{unbounded, Receiver, RecvTimeoutError, Sender};
 use serde::{Deserialize, Serialize};
+use tracing::warn;
 
 use mrldm_ipc::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
 
@@ -32,8 +39,16 @@ pub const FORMAT_VERSION: u32 = 2;
 /// Memory the buffers of steps waiting for the disk may take before the
 /// service waits for the writer (or, lossy, drops steps), bytes.
 pub const DEFAULT_BUDGET_BYTES: usize = 256 << 20;
-/// Buffers allocated up front (more are added as needed, within the budget).
+/// Buffers allocated up front, for `capacity` agents each, within a quarter
+/// of the budget (more are added as needed, each sized to its step).
 const INITIAL_BUFFERS: usize = 64;
+/// How long one wait for the writer lasts before the recorder looks at the
+/// stop request again.
+const WAIT_SLICE: Duration = Duration::from_millis(50);
+/// How long stopping waits for the writer to write what is queued.
+pub const FINISH_TIMEOUT: Duration = Duration::from_secs(5);
+/// How often the recorder says that the writer holds the service back.
+const BEHIND_LOG_INTERVAL: Duration = Duration::from_secs(5);
 
 /// Largest header or record read back, bytes: a damaged length field fails
 /// cleanly instead of allocating without bound.
@@ -180,6 +195,13 @@ pub struct RecordStats {
     pub longest_wait: Duration,
     /// Buffers allocated at the peak.
     pub buffers: usize,
+    /// The bytes those buffers hold room for, at the peak (the budget's
+    /// measure).
+    pub buffer_bytes: usize,
+    /// Steps handed to the writer that it had not written when stopping
+    /// gave up on it after [`FINISH_TIMEOUT`]; the file then also lacks its
+    /// end marker. 0 when the writer finished.
+    pub unwritten: u64,
 }
 
 /// The service side: hands records to the writer thread.
@@ -187,11 +209,14 @@ pub struct Recorder {
     filled: Option<Sender<Entry>>,
     free: Receiver<Box<Record>>,
     mode: RecordMode,
-    /// Buffers that may exist at once (from the budget and the capacity).
-    max_buffers: usize,
-    capacity: usize,
+    budget_bytes: usize,
     stats: RecordStats,
     next_step: u64,
+    /// Steps the writer has written, as it goes.
+    written: Arc<AtomicU64>,
+    /// Waits since the last back-pressure message: when it was, how many,
+    /// how long in all.
+    behind: (Option<Instant>, u64, Duration),
     thread: Option<std::thread::JoinHandle<Result<u64, RecordError>>>,
 }
 
@@ -203,12 +228,13 @@ fn encode_error(path: &Path) -> impl Fn(bincode::Error) -> RecordError + '_ {
     move |source| RecordError::Encode { path: path.to_path_buf(), source }
 }
 
-fn buffer(capacity: usize) -> Box<Record> {
-    Box::new(Record {
-        agents: Vec::with_capacity(capacity),
-        commands: Vec::with_capacity(capacity),
-        ..Record::default()
-    })
+fn buffer(agents: usize, commands: usize) -> Box<Record> {
+    Box::new(Record { agents: Vec::with_capacity(agents), commands: Vec::with_capacity(commands), ..Record::default() })
+}
+
+/// The bytes a buffer holds room for.
+fn room(r: &Record) -> usize {
+    r.agents.capacity() * size_of::<AgentState>() + r.commands.capacity() * size_of::<AgentCommand>()
 }
 
 impl Recorder {
@@ -228,74 +254,81 @@ impl Recorder {
         let (free_tx, free_rx) = unbounded::<Box<Record>>();
         let (RecordMode::Lossless { budget_bytes } | RecordMode::Lossy { budget_bytes }) = mode;
         let per_buffer = capacity.max(1) * (size_of::<AgentState>() + size_of::<AgentCommand>());
-        let max_buffers = (budget_bytes / per_buffer).max(2);
-        let initial = INITIAL_BUFFERS.min(max_buffers);
+        // Full-capacity buffers up front when a few fit in a quarter of the
+        // budget; else two empty ones, which grow to their steps' size.
+        let initial = INITIAL_BUFFERS.min(budget_bytes / 4 / per_buffer).max(2);
+        let size = if initial * per_buffer <= budget_bytes / 4 { capacity } else { 0 };
+        let mut buffer_bytes = 0;
         for _ in 0..initial {
-            let _ = free_tx.send(buffer(capacity));
+            let b = buffer(size, size);
+            buffer_bytes += room(&b);
+            let _ = free_tx.send(b);
         }
         let name = path.to_path_buf();
+        let written = Arc::new(AtomicU64::new(0));
+        let written_by_thread = Arc::clone(&written);
         let thread = std::thread::Builder::new()
             .name("mrldm-recorder".into())
             .spawn(move || {
-                let mut written = 0u64;
                 for entry in filled_rx {
                     bincode::Options::serialize_into(codec(), &mut out, &entry).map_err(encode_error(&name))?;
                     if let Entry::Step(r) = entry {
-                        written += 1;
+                        written_by_thread.fetch_add(1, Ordering::Relaxed);
                         let _ = free_tx.send(r);
                     }
                 }
                 out.flush().map_err(io_error(&name))?;
-                Ok(written)
+                Ok(written_by_thread.load(Ordering::Relaxed))
             })
             .map_err(io_error(path))?;
         Ok(Self {
             filled: Some(filled_tx),
             free: free_rx,
             mode,
-            max_buffers,
-            capacity,
-            stats: RecordStats { buffers: initial, ..RecordStats::default() },
+            budget_bytes,
+            stats: RecordStats { buffers: initial, buffer_bytes, ..RecordStats::default() },
             next_step: 0,
+            written,
+            behind: (None, 0, Duration::ZERO),
             thread: Some(thread),
         })
     }
 
     /// Queues one answered step. Allocation-free while buffers recycle; when
-    /// none is free it allocates one within the budget, and past the budget
-    /// it waits for the writer (lossless) or drops the step (lossy).
+    /// none is free it allocates one for this step's size within the budget,
+    /// and past the budget it waits for the writer (lossless) or drops the
+    /// step (lossy). A wait ends when a buffer comes back, or with the step
+    /// dropped when `stop` is set or termination is requested (SIGINT,
+    /// SIGTERM).
     pub fn record(
         &mut self,
         snapshot: &SnapshotHeader,
         agents: &[AgentState],
         response: &ResponseHeader,
         commands: &[AgentCommand],
+        stop: &AtomicBool,
     ) {
         let step = self.next_step;
         self.next_step += 1;
+        let need = size_of_val(agents) + size_of_val(commands);
         let r = match self.free.try_recv() {
             Ok(r) => Some(r),
-            Err(_) if self.stats.buffers < self.max_buffers => {
+            Err(_) if self.stats.buffer_bytes + need <= self.budget_bytes || self.stats.buffers < 2 => {
+                let b = buffer(agents.len(), commands.len());
                 self.stats.buffers += 1;
-                Some(buffer(self.capacity))
+                self.stats.buffer_bytes += room(&b);
+                Some(b)
             }
             Err(_) => match self.mode {
                 RecordMode::Lossy { .. } => None,
-                RecordMode::Lossless { .. } => {
-                    let started = Instant::now();
-                    let r = self.free.recv().ok();
-                    let waited = started.elapsed();
-                    self.stats.waits += 1;
-                    self.stats.waited += waited;
-                    self.stats.longest_wait = self.stats.longest_wait.max(waited);
-                    r
-                }
+                RecordMode::Lossless { .. } => self.wait_for_writer(stop),
             },
         };
         let (Some(mut r), Some(filled)) = (r, self.filled.as_ref()) else {
             self.stats.dropped += 1;
             return;
         };
+        let before = room(&r);
         r.step = step;
         r.snapshot = *snapshot;
         r.agents.clear();
@@ -303,20 +336,75 @@ impl Recorder {
         r.response = *response;
         r.commands.clear();
         r.commands.extend_from_slice(commands);
+        // A recycled buffer grows to a larger step once.
+        self.stats.buffer_bytes += room(&r) - before;
         if filled.send(Entry::Step(r)).is_err() {
             self.stats.dropped += 1;
         }
     }
 
+    /// Waits for the writer to hand a buffer back (lossless, budget used
+    /// up), saying so every [`BEHIND_LOG_INTERVAL`] at most; `None` when a
+    /// stop came first or the writer is gone.
+    fn wait_for_writer(&mut self, stop: &AtomicBool) -> Option<Box<Record>> {
+        let started = Instant::now();
+        let r = loop {
+            match self.free.recv_timeout(WAIT_SLICE) {
+                Ok(r) => break Some(r),
+                Err(RecvTimeoutError::Disconnected) => break None,
+                Err(RecvTimeoutError::Timeout) => {
+                    if stop.load(Ordering::Relaxed) || mrldm_ipc::signals::termination_requested() {
+                        break None;
+                    }
+                }
+            }
+        };
+        let waited = started.elapsed();
+        self.stats.waits += 1;
+        self.stats.waited += waited;
+        self.stats.longest_wait = self.stats.longest_wait.max(waited);
+        let (last, waits, total) = &mut self.behind;
+        *waits += 1;
+        *total += waited;
+        if last.is_none_or(|t| t.elapsed() >= BEHIND_LOG_INTERVAL) {
+            warn!(
+                waits = *waits,
+                waited_ms = total.as_secs_f64() * 1e3,
+                buffer_mib = self.stats.buffer_bytes as f64 / (1 << 20) as f64,
+                "recording: the writer is behind (a slow disk or pipe) and the buffer is full, so the service \
+                 waits for it between steps; record to a faster disk, raise --record-buffer-mib, or use \
+                 --record-lossy"
+            );
+            *last = Some(Instant::now());
+            (*waits, *total) = (0, Duration::ZERO);
+        }
+        r
+    }
+
+    /// What the recorder has done so far.
+    pub fn stats(&self) -> RecordStats {
+        RecordStats { written: self.written.load(Ordering::Relaxed), ..self.stats }
+    }
+
     /// Writes the end marker and finishes the file; returns what happened.
+    /// Waits at most [`FINISH_TIMEOUT`] for the writer: a writer stuck on a
+    /// stalled disk or pipe is left behind (the process's exit ends it), and
+    /// [`RecordStats::unwritten`] counts the steps it had not written.
     pub fn finish(mut self) -> Result<RecordStats, RecordError> {
         if let Some(filled) = self.filled.take() {
             let _ = filled.send(Entry::End { steps: self.next_step, dropped: self.stats.dropped });
         }
-        let written = match self.thread.take() {
-            Some(t) => t.join().unwrap_or(Ok(0))?,
-            None => 0,
-        };
+        let handed = self.next_step - self.stats.dropped;
+        let Some(thread) = self.thread.take() else { return Ok(self.stats()) };
+        let deadline = Instant::now() + FINISH_TIMEOUT;
+        while !thread.is_finished() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if !thread.is_finished() {
+            let written = self.written.load(Ordering::Relaxed);
+            return Ok(RecordStats { written, unwritten: handed.saturating_sub(written), ..self.stats });
+        }
+        let written = thread.join().unwrap_or(Ok(0))?;
         Ok(RecordStats { written, ..self.stats })
     }
 }
@@ -555,7 +643,7 @@ mod tests {
             h.time_s = k as f64 * 0.1;
             agents.iter_mut().for_each(|a| a.s_m += 2.0);
             let (response, commands, _) = stepper.step(&h, &agents);
-            recorder.record(&h, &agents, &response, commands);
+            recorder.record(&h, &agents, &response, commands, &AtomicBool::new(false));
         }
         (recorder.finish().unwrap(), path)
     }
@@ -570,6 +658,67 @@ mod tests {
         assert_eq!(recording.end, Some((3000, 0)));
         let outcome = replay(&recording, &path, |_| {}).unwrap();
         assert_eq!((outcome.identical, outcome.mismatch), (3000, None));
+    }
+
+    #[test]
+    fn the_budget_counts_the_bytes_of_the_steps_not_the_capacity() {
+        // At capacity 65536 a buffer for a full scene is 65536 x 120 bytes,
+        // more than the whole budget; the steps have 64 agents.
+        let path = tempfile::NamedTempFile::new().unwrap().into_temp_path();
+        let budget = 1 << 20;
+        let mut recorder =
+            Recorder::start(&path, header(), 65536, RecordMode::Lossless { budget_bytes: budget }).unwrap();
+        let agents = vec![AgentState::default(); 64];
+        let commands = vec![AgentCommand::default(); 64];
+        let stop = AtomicBool::new(false);
+        for k in 0..500 {
+            let h = SnapshotHeader { sequence: k, ..Default::default() };
+            recorder.record(&h, &agents, &ResponseHeader::default(), &commands, &stop);
+            let st = recorder.stats();
+            assert!(st.buffer_bytes <= budget, "step {k}: {} bytes of buffers", st.buffer_bytes);
+        }
+        let st = recorder.finish().unwrap();
+        assert_eq!((st.written, st.dropped, st.unwritten), (500, 0, 0));
+        let step_bytes = 64 * (size_of::<AgentState>() + size_of::<AgentCommand>());
+        assert_eq!(st.buffer_bytes, st.buffers * step_bytes, "each buffer holds one 64-agent step");
+    }
+
+    #[test]
+    fn a_stop_ends_a_wait_for_a_stalled_writer_and_finish_gives_up_in_bounded_time() {
+        // A FIFO nobody reads after the header: the writer stalls for good.
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("sink");
+        assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || {
+                let file = File::open(&fifo).unwrap();
+                std::thread::sleep(Duration::from_secs(20));
+                drop(file);
+            })
+        };
+        let mut recorder = Recorder::start(&fifo, header(), 64, RecordMode::Lossless { budget_bytes: 0 }).unwrap();
+        let agents = vec![AgentState::default(); 64];
+        // A stop already requested: once the pipe (64 KiB) is full and both
+        // buffers wait for the writer, the next step is dropped within one
+        // wait slice instead of waiting for good.
+        let stop = AtomicBool::new(true);
+        let mut k = 0;
+        while recorder.stats().dropped == 0 {
+            let h = SnapshotHeader { sequence: k, ..Default::default() };
+            let started = Instant::now();
+            recorder.record(&h, &agents, &ResponseHeader::default(), &[], &stop);
+            assert!(started.elapsed() < Duration::from_millis(500), "step {k} waited {:?}", started.elapsed());
+            k += 1;
+            assert!(k < 1000, "the writer never stalled");
+        }
+        let started = Instant::now();
+        let st = recorder.finish().unwrap();
+        let took = started.elapsed();
+        assert!(took >= FINISH_TIMEOUT && took < FINISH_TIMEOUT + Duration::from_secs(2), "{took:?}");
+        assert!(st.unwritten > 0 && st.dropped == 1, "{st:?}");
+        assert_eq!(st.written + st.unwritten + st.dropped, k, "{st:?}");
+        drop(reader);
     }
 
     #[test]

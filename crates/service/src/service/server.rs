@@ -295,13 +295,15 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     }
                 };
                 header.compute_ns = started.elapsed().as_nanos() as u64;
-                if let (Some(r), Ok(agents)) = (recorder.as_mut(), snapshot.agents()) {
-                    r.record(input, agents, &header, commands);
-                }
                 if let Err(e) = endpoint.respond(&header, commands) {
                     if transport_warning.ready() {
                         warn!(error = %e, "sending a response failed");
                     }
+                }
+                // After the answer: a writer that is behind delays the next
+                // step, not this one.
+                if let (Some(r), Ok(agents)) = (recorder.as_mut(), snapshot.agents()) {
+                    r.record(input, agents, &header, commands, stop);
                 }
                 let _ = compute.record(header.compute_ns.max(1));
                 drop(snapshot);
@@ -318,6 +320,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                 faults.flush(false);
             }
             if now - last_stats >= config.log_interval {
+                let recorded = recorder.as_ref().map(|r| r.stats()).unwrap_or_default();
                 info!(
                     steps = summary.steps,
                     steps_in_interval = steps_since_stats,
@@ -327,6 +330,9 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     tracked_agents = stepper.tracked_agents(),
                     faults = faults.total.agents[1..].iter().sum::<u32>(),
                     snapshot_faults = faults.total.snapshot,
+                    record_waits = recorded.waits,
+                    record_waited_ms = recorded.waited.as_secs_f64() * 1e3,
+                    record_dropped = recorded.dropped,
                     "statistics"
                 );
                 last_stats = now;
@@ -354,6 +360,14 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
         summary.dead_nodes_cleaned += housekeeping.stop();
         if let Some(r) = recorder.take() {
             match r.finish() {
+                Ok(st) if st.unwritten > 0 => warn!(
+                    written = st.written,
+                    unwritten = st.unwritten,
+                    dropped = st.dropped,
+                    "recording stopped: the writer did not finish within {} s (a stalled disk or pipe); the \
+                     unwritten steps and the end marker are not in the file, replay reads what is there",
+                    crate::service::record::FINISH_TIMEOUT.as_secs()
+                ),
                 Ok(st) => info!(
                     written = st.written,
                     dropped = st.dropped,
@@ -361,6 +375,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     waited_ms = st.waited.as_secs_f64() * 1e3,
                     longest_wait_us = st.longest_wait.as_secs_f64() * 1e6,
                     buffers = st.buffers,
+                    buffer_mib = st.buffer_bytes as f64 / (1 << 20) as f64,
                     "recording finished"
                 ),
                 Err(e) => warn!(error = %e, "recording failed"),
