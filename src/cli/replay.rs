@@ -33,7 +33,6 @@ const CSV_COLUMNS: [&str; 12] = [
 ];
 
 pub fn run(args: ReplayArgs) -> Result<()> {
-    let recording = record::read(&args.file)?;
     let mut csv = match &args.csv {
         Some(p) => {
             let mut w = csv::Writer::from_path(p).with_context(|| format!("creating {}", p.display()))?;
@@ -43,7 +42,7 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         None => None,
     };
     let mut csv_error = None;
-    let outcome = record::replay(&recording, &args.file, |r| {
+    let outcome = record::replay(&args.file, |r| {
         let Some(w) = csv.as_mut() else { return };
         for c in &r.commands {
             let mut row = vec![
@@ -73,9 +72,14 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     if let Some(m) = &outcome.mismatch {
         bail!("{m} ({} steps before it replayed identically; {origin})", outcome.identical);
     }
-    let ending = match outcome.end {
-        Some(_) => String::new(),
-        None => {
+    let ending = match (outcome.end, outcome.torn) {
+        (Some(_), _) => String::new(),
+        (None, Some(torn)) => format!(
+            "; the recording ends in a torn entry {} (byte {}, {} bytes of it): the service stopped mid-write, so \
+             steps after these may be missing",
+            torn.entry, torn.byte, torn.bytes
+        ),
+        (None, None) => {
             "; the recording has no end marker: the service did not stop cleanly, so steps after these may be missing"
                 .to_string()
         }

@@ -539,12 +539,23 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
     assert!(!o.status.success(), "{err}");
     assert!(err.contains("steps 100 to 102 (3 steps) are missing") && err.contains("100 steps before it"), "{err}");
 
-    // Truncated and foreign files get a clear error, not a panic.
+    // A file cut mid-write (a killed service) replays what is whole and
+    // names the torn tail; a flipped bit is named as damage; a foreign file
+    // gets a clear error, never a panic.
     let bytes = std::fs::read(&file).unwrap();
     let truncated = rig.path("truncated.bin");
     std::fs::write(&truncated, &bytes[..bytes.len() - 100]).unwrap();
     let o = replay(&truncated);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("truncated or damaged"));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("299 steps replayed, all responses identical") && out.contains("torn entry 299"), "{out}");
+    let flipped = rig.path("flipped.bin");
+    let mut damaged = bytes.clone();
+    damaged[bytes.len() / 2] ^= 0x10;
+    std::fs::write(&flipped, &damaged).unwrap();
+    let o = replay(&flipped);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("of the file is damaged: its checksum does not match"), "{err}");
     let foreign = rig.path("foreign.bin");
     std::fs::write(&foreign, b"this is not a recording at all, just some text").unwrap();
     let o = replay(&foreign);

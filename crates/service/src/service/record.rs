@@ -13,9 +13,14 @@
 //! counts them. Each step carries its index, so a replay names
 //! exactly which steps a lossy recording is missing.
 //!
-//! File: a bincode [`RecordHeader`], then [`Entry`]s: one [`Entry::Step`]
-//! per answered snapshot, and an [`Entry::End`] when the service stopped
-//! cleanly.
+//! File: [`MAGIC`] and [`FORMAT_VERSION`] (a little-endian u32), then
+//! frames: the [`RecordHeader`], one [`Entry::Step`] per answered snapshot,
+//! and an [`Entry::End`] when the service stopped cleanly. A frame is its
+//! payload's length (u32), the length's complement (u32), the payload's
+//! CRC-32 (u32), all little-endian, and the bincode payload: damage
+//! anywhere in a frame is named as damage, and a last frame cut short (a
+//! service killed mid-write) is told apart as a torn tail. [`Reader`] reads
+//! a recording one step at a time, so replay runs in constant memory.
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
@@ -34,8 +39,11 @@ use crate::service::{ServiceConfig, Stepper};
 
 /// Identifies a recording.
 pub const MAGIC: [u8; 8] = *b"MRLDMREC";
-/// Version of the recording format (2: step indices and an end marker).
-pub const FORMAT_VERSION: u32 = 2;
+/// Version of the recording format (2: step indices and an end marker; 3:
+/// framed entries with checksums).
+pub const FORMAT_VERSION: u32 = 3;
+/// A frame's length, complement and checksum, bytes.
+const FRAME_HEADER: usize = 12;
 /// Memory the buffers of steps waiting for the disk may take before the
 /// service waits for the writer (or, lossy, drops steps), bytes.
 pub const DEFAULT_BUDGET_BYTES: usize = 256 << 20;
@@ -60,7 +68,7 @@ fn codec() -> impl bincode::Options {
 }
 
 /// What a recording starts with.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RecordHeader {
     /// [`MAGIC`].
     pub magic: [u8; 8],
@@ -160,6 +168,19 @@ pub enum RecordError {
         /// What is wrong.
         message: String,
     },
+    /// A frame is damaged: its length and complement disagree, its checksum
+    /// does not match, or a payload whose checksum matches does not decode.
+    #[error("{}: entry {entry} (byte {byte}) is damaged: {why}", path.display())]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Its index among the frames after the header (0: the first step).
+        entry: u64,
+        /// Where the frame starts.
+        byte: u64,
+        /// What is wrong.
+        why: Damage,
+    },
     /// The recorded configuration cannot be loaded again.
     #[error("{}: the recorded configuration: {source}", path.display())]
     Config {
@@ -178,6 +199,56 @@ pub enum RecordError {
         #[source]
         source: mrldm_model::profile::ProfileError,
     },
+}
+
+/// What is wrong with a damaged frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Damage {
+    /// The length and its complement disagree.
+    Length,
+    /// The payload's CRC-32 does not match.
+    Checksum,
+    /// The checksum matches but the payload is not an entry (or the header).
+    Decode,
+    /// A frame follows the end marker.
+    AfterEnd,
+}
+
+impl std::fmt::Display for Damage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Damage::Length => "its length field is corrupt",
+            Damage::Checksum => "its checksum does not match",
+            Damage::Decode => "its payload does not decode, though its checksum matches",
+            Damage::AfterEnd => "it follows the end marker",
+        })
+    }
+}
+
+/// Appends one frame: length, complement, CRC-32, then `entry` encoded.
+/// `scratch` is reused: no allocation once it has grown to the largest entry.
+fn write_frame(
+    out: &mut impl Write,
+    entry: &impl Serialize,
+    scratch: &mut Vec<u8>,
+    path: &Path,
+) -> Result<(), RecordError> {
+    scratch.clear();
+    bincode::Options::serialize_into(codec(), &mut *scratch, entry).map_err(encode_error(path))?;
+    let len = u32::try_from(scratch.len()).unwrap_or(u32::MAX);
+    let mut frame = [0u8; FRAME_HEADER];
+    frame[..4].copy_from_slice(&len.to_le_bytes());
+    frame[4..8].copy_from_slice(&(!len).to_le_bytes());
+    frame[8..].copy_from_slice(&crc32fast::hash(scratch).to_le_bytes());
+    out.write_all(&frame).and_then(|()| out.write_all(scratch)).map_err(io_error(path))
+}
+
+/// Starts a recording file: magic, version, the framed header.
+fn write_start(path: &Path, header: &RecordHeader, scratch: &mut Vec<u8>) -> Result<BufWriter<File>, RecordError> {
+    let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
+    out.write_all(&MAGIC).and_then(|()| out.write_all(&FORMAT_VERSION.to_le_bytes())).map_err(io_error(path))?;
+    write_frame(&mut out, header, scratch, path)?;
+    Ok(out)
 }
 
 /// What a recorder did, reported when it finishes.
@@ -248,8 +319,8 @@ impl Recorder {
         mode: RecordMode,
     ) -> Result<Self, RecordError> {
         header.lossy = matches!(mode, RecordMode::Lossy { .. });
-        let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
-        bincode::Options::serialize_into(codec(), &mut out, &header).map_err(encode_error(path))?;
+        let mut scratch = Vec::new();
+        let mut out = write_start(path, &header, &mut scratch)?;
         let (filled_tx, filled_rx) = unbounded::<Entry>();
         let (free_tx, free_rx) = unbounded::<Box<Record>>();
         let (RecordMode::Lossless { budget_bytes } | RecordMode::Lossy { budget_bytes }) = mode;
@@ -271,7 +342,7 @@ impl Recorder {
             .name("mrldm-recorder".into())
             .spawn(move || {
                 for entry in filled_rx {
-                    bincode::Options::serialize_into(codec(), &mut out, &entry).map_err(encode_error(&name))?;
+                    write_frame(&mut out, &entry, &mut scratch, &name)?;
                     if let Entry::Step(r) = entry {
                         written_by_thread.fetch_add(1, Ordering::Relaxed);
                         let _ = free_tx.send(r);
@@ -412,18 +483,174 @@ impl Recorder {
 /// Writes a whole recording at once, with its end marker (for tools and
 /// tests; the service streams through [`Recorder`]).
 pub fn write(path: &Path, header: &RecordHeader, records: &[Record]) -> Result<(), RecordError> {
-    let mut out = BufWriter::new(File::create(path).map_err(io_error(path))?);
-    bincode::Options::serialize_into(codec(), &mut out, header).map_err(encode_error(path))?;
+    let mut scratch = Vec::new();
+    let mut out = write_start(path, header, &mut scratch)?;
     for r in records {
-        bincode::Options::serialize_into(codec(), &mut out, &Entry::Step(Box::new(r.clone())))
-            .map_err(encode_error(path))?;
+        write_frame(&mut out, &Entry::Step(Box::new(r.clone())), &mut scratch, path)?;
     }
     let end = Entry::End { steps: records.last().map_or(0, |r| r.step + 1), dropped: 0 };
-    bincode::Options::serialize_into(codec(), &mut out, &end).map_err(encode_error(path))?;
+    write_frame(&mut out, &end, &mut scratch, path)?;
     out.flush().map_err(io_error(path))
 }
 
-/// A recording read back.
+/// A recording's last frame, cut short: the service stopped mid-write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TornTail {
+    /// The frame's index among those after the header (0: the first step).
+    pub entry: u64,
+    /// Where it starts.
+    pub byte: u64,
+    /// The bytes of it that are there.
+    pub bytes: u64,
+}
+
+/// Reads a recording one step at a time: memory for one step, whatever
+/// the file's length.
+pub struct Reader {
+    input: BufReader<File>,
+    path: PathBuf,
+    header: RecordHeader,
+    /// Where the next frame starts, and its index.
+    at: u64,
+    entry: u64,
+    end: Option<(u64, u64)>,
+    torn: Option<TornTail>,
+    done: bool,
+    payload: Vec<u8>,
+}
+
+/// Reads into `buf` until it is full or the input ends; how many bytes came.
+fn read_up_to(input: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match input.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
+}
+
+/// One frame: its payload, or where the file ends (cleanly or torn).
+enum Frame {
+    Payload,
+    End,
+    Torn(u64),
+}
+
+impl Reader {
+    /// Opens a recording and reads its header.
+    pub fn open(path: &Path) -> Result<Self, RecordError> {
+        let file = File::open(path).map_err(io_error(path))?;
+        let mut input = BufReader::new(file);
+        let bad = |m: String| RecordError::Format { path: path.to_path_buf(), message: m };
+        let mut start = [0u8; 12];
+        let got = read_up_to(&mut input, &mut start).map_err(io_error(path))?;
+        if got < 12 || start[..8] != MAGIC {
+            return Err(bad("not an mrldm recording (no magic)".into()));
+        }
+        let version = u32::from_le_bytes(start[8..12].try_into().unwrap_or_default());
+        if version != FORMAT_VERSION {
+            return Err(bad(format!("format version {version} (this mrldm reads {FORMAT_VERSION})")));
+        }
+        let mut reader = Reader {
+            input,
+            path: path.to_path_buf(),
+            header: RecordHeader::default(),
+            at: 12,
+            entry: 0,
+            end: None,
+            torn: None,
+            done: false,
+            payload: Vec::new(),
+        };
+        let damaged = |why| RecordError::Damaged { path: path.to_path_buf(), entry: 0, byte: 12, why };
+        match reader.frame()? {
+            Frame::Payload => {}
+            Frame::End | Frame::Torn(_) => return Err(bad("the header is cut short".into())),
+        }
+        reader.header = bincode::Options::deserialize(codec(), &reader.payload).map_err(|_| damaged(Damage::Decode))?;
+        reader.at += (FRAME_HEADER + reader.payload.len()) as u64;
+        Ok(reader)
+    }
+
+    /// The recording's header.
+    pub fn header(&self) -> &RecordHeader {
+        &self.header
+    }
+
+    /// Reads the next frame's payload into `self.payload`, checked.
+    fn frame(&mut self) -> Result<Frame, RecordError> {
+        let damaged = |why| RecordError::Damaged { path: self.path.clone(), entry: self.entry, byte: self.at, why };
+        let mut head = [0u8; FRAME_HEADER];
+        let got = read_up_to(&mut self.input, &mut head).map_err(io_error(&self.path))?;
+        if got == 0 {
+            return Ok(Frame::End);
+        }
+        if got < FRAME_HEADER {
+            return Ok(Frame::Torn(got as u64));
+        }
+        let word = |k: usize| u32::from_le_bytes(head[k..k + 4].try_into().unwrap_or_default());
+        let (len, complement, crc) = (word(0), word(4), word(8));
+        if complement != !len || u64::from(len) > LIMIT {
+            return Err(damaged(Damage::Length));
+        }
+        self.payload.resize(len as usize, 0);
+        let got = read_up_to(&mut self.input, &mut self.payload).map_err(io_error(&self.path))?;
+        if got < len as usize {
+            return Ok(Frame::Torn((FRAME_HEADER + got) as u64));
+        }
+        if crc32fast::hash(&self.payload) != crc {
+            return Err(damaged(Damage::Checksum));
+        }
+        Ok(Frame::Payload)
+    }
+
+    /// The next step; `None` at the end of the file. After `None`,
+    /// [`Reader::end`] has the end marker, if there was one, and
+    /// [`Reader::torn_tail`] a last frame cut short. Damage is an error
+    /// ([`RecordError::Damaged`]) naming the entry and byte.
+    pub fn next_step(&mut self) -> Result<Option<Record>, RecordError> {
+        while !self.done {
+            let start = self.at;
+            let frame = self.frame()?;
+            let damaged = |why| RecordError::Damaged { path: self.path.clone(), entry: self.entry, byte: start, why };
+            match frame {
+                Frame::End => self.done = true,
+                Frame::Torn(bytes) => {
+                    self.torn = Some(TornTail { entry: self.entry, byte: start, bytes });
+                    self.done = true;
+                }
+                Frame::Payload if self.end.is_some() => return Err(damaged(Damage::AfterEnd)),
+                Frame::Payload => {
+                    let entry: Entry =
+                        bincode::Options::deserialize(codec(), &self.payload).map_err(|_| damaged(Damage::Decode))?;
+                    self.at += (FRAME_HEADER + self.payload.len()) as u64;
+                    self.entry += 1;
+                    match entry {
+                        Entry::Step(r) => return Ok(Some(*r)),
+                        Entry::End { steps, dropped } => self.end = Some((steps, dropped)),
+                    }
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// The end marker's (steps answered, steps dropped), once read.
+    pub fn end(&self) -> Option<(u64, u64)> {
+        self.end
+    }
+
+    /// The last frame, if it was cut short.
+    pub fn torn_tail(&self) -> Option<TornTail> {
+        self.torn
+    }
+}
+
+/// A recording read back whole (for tools and tests: [`replay`] streams).
 #[derive(Debug, Clone)]
 pub struct Recording {
     /// Its header.
@@ -433,41 +660,19 @@ pub struct Recording {
     /// The end marker's (steps answered, steps dropped), if the service
     /// stopped cleanly.
     pub end: Option<(u64, u64)>,
+    /// Its last frame, if cut short.
+    pub torn: Option<TornTail>,
 }
 
-/// Reads a recording: its header, its steps and its end marker.
+/// Reads a whole recording into memory: its header, its steps and its end
+/// marker.
 pub fn read(path: &Path) -> Result<Recording, RecordError> {
-    let file = File::open(path).map_err(io_error(path))?;
-    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
-    let mut input = BufReader::new(file);
-    let bad = |m: String| RecordError::Format { path: path.to_path_buf(), message: m };
-    let header: RecordHeader = bincode::Options::deserialize_from(codec(), &mut input)
-        .map_err(|e| bad(format!("not an mrldm recording of format {FORMAT_VERSION} ({e})")))?;
-    if header.magic != MAGIC {
-        return Err(bad("not an mrldm recording (bad magic)".into()));
-    }
-    if header.format_version != FORMAT_VERSION {
-        return Err(bad(format!("format version {} (this mrldm reads {FORMAT_VERSION})", header.format_version)));
-    }
+    let mut reader = Reader::open(path)?;
     let mut records = Vec::new();
-    let mut end = None;
-    loop {
-        use std::io::Seek;
-        let at = input.stream_position().unwrap_or(len);
-        if at >= len {
-            break;
-        }
-        if end.is_some() {
-            return Err(bad(format!("data after the end marker (byte {at})")));
-        }
-        let entry: Entry = bincode::Options::deserialize_from(codec(), &mut input)
-            .map_err(|e| bad(format!("record {} (byte {at}) is truncated or damaged: {e}", records.len())))?;
-        match entry {
-            Entry::Step(r) => records.push(*r),
-            Entry::End { steps, dropped } => end = Some((steps, dropped)),
-        }
+    while let Some(r) = reader.next_step()? {
+        records.push(r);
     }
-    Ok(Recording { header, records, end })
+    Ok(Recording { header: reader.header.clone(), records, end: reader.end, torn: reader.torn })
 }
 
 /// Where a replay stopped, when it did not replay everything identically.
@@ -492,6 +697,16 @@ pub enum Mismatch {
         /// How many are missing.
         missing: u64,
     },
+    /// A frame of the file is damaged (the error names it): the replay
+    /// stops there.
+    Damaged {
+        /// The entry and where it starts.
+        entry: u64,
+        /// Where it starts.
+        byte: u64,
+        /// What is wrong.
+        why: Damage,
+    },
 }
 
 impl std::fmt::Display for Mismatch {
@@ -509,6 +724,9 @@ impl std::fmt::Display for Mismatch {
                  the service's state after them is unknown, so the replay stops there",
                 from + missing - 1
             ),
+            Mismatch::Damaged { entry, byte, why } => {
+                write!(f, "entry {entry} (byte {byte}) of the file is damaged: {why}; the replay stops there")
+            }
         }
     }
 }
@@ -524,6 +742,9 @@ pub struct Replay {
     pub mismatch: Option<Mismatch>,
     /// The end marker's (steps answered, steps dropped), if present.
     pub end: Option<(u64, u64)>,
+    /// The last frame, if cut short (the service stopped mid-write): the
+    /// steps before it were replayed.
+    pub torn: Option<TornTail>,
 }
 
 /// The first field where two responses differ (compute time excluded).
@@ -554,24 +775,40 @@ fn command_divergence(a: &AgentCommand, b: &AgentCommand) -> Option<&'static str
     fields.iter().find(|(_, same)| !same).map(|(n, _)| *n)
 }
 
-/// Re-runs the service logic on a recording and compares every response
-/// bit for bit (compute time excluded); `each` sees every replayed step.
-pub fn replay(recording: &Recording, path: &Path, mut each: impl FnMut(&Record)) -> Result<Replay, RecordError> {
-    let header = &recording.header;
+/// Re-runs the service logic on the recording at `path`, read one step at
+/// a time (constant memory), and compares every response bit for bit
+/// (compute time excluded); `each` sees every replayed step. A gap, a
+/// divergence or a damaged frame stops it ([`Replay::mismatch`]); a torn
+/// last frame ends it ([`Replay::torn`]).
+pub fn replay(path: &Path, mut each: impl FnMut(&Record)) -> Result<Replay, RecordError> {
+    let mut reader = Reader::open(path)?;
+    let header = reader.header().clone();
     let config = ServiceConfig::from_toml(&header.config_toml)
         .map_err(|source| RecordError::Config { path: path.to_path_buf(), source })?;
     let mut stepper = Stepper::with_populations(config.capacity, &config.profiles, &config.populations, header.seed)
         .map_err(|source| RecordError::Profile { path: path.to_path_buf(), source })?;
-    let mut outcome = Replay { header: header.clone(), identical: 0, mismatch: None, end: recording.end };
+    let mut outcome = Replay { header, identical: 0, mismatch: None, end: None, torn: None };
     let mut expected = 0u64;
-    for r in &recording.records {
+    loop {
+        let r = match reader.next_step() {
+            Ok(Some(r)) => r,
+            Ok(None) => break,
+            Err(RecordError::Damaged { entry, byte, why, .. }) => {
+                outcome.mismatch = Some(Mismatch::Damaged { entry, byte, why });
+                return Ok(outcome);
+            }
+            Err(e) => return Err(e),
+        };
         if r.step != expected {
             outcome.mismatch = Some(Mismatch::Gap { from: expected, missing: r.step.saturating_sub(expected) });
             return Ok(outcome);
         }
         expected += 1;
-        let (h, cmds, _) =
-            if header.echo { stepper.echo(&r.snapshot, &r.agents) } else { stepper.step(&r.snapshot, &r.agents) };
+        let (h, cmds, _) = if outcome.header.echo {
+            stepper.echo(&r.snapshot, &r.agents)
+        } else {
+            stepper.step(&r.snapshot, &r.agents)
+        };
         let diverged =
             |agent, field| Mismatch::Divergence { step: r.step, sequence: r.snapshot.sequence, agent, field };
         if let Some(field) = header_divergence(&h, &r.response) {
@@ -589,9 +826,11 @@ pub fn replay(recording: &Recording, path: &Path, mut each: impl FnMut(&Record))
             return Ok(outcome);
         }
         outcome.identical += 1;
-        each(r);
+        each(&r);
     }
-    if let Some((steps, dropped)) = recording.end {
+    outcome.end = reader.end();
+    outcome.torn = reader.torn_tail();
+    if let Some((steps, dropped)) = outcome.end {
         if steps > expected && dropped > 0 {
             outcome.mismatch = Some(Mismatch::Gap { from: expected, missing: steps - expected });
         }
@@ -656,7 +895,7 @@ mod tests {
         assert_eq!((stats.written, stats.dropped, stats.buffers), (3000, 0, 2));
         let recording = read(&path).unwrap();
         assert_eq!(recording.end, Some((3000, 0)));
-        let outcome = replay(&recording, &path, |_| {}).unwrap();
+        let outcome = replay(&path, |_| {}).unwrap();
         assert_eq!((outcome.identical, outcome.mismatch), (3000, None));
     }
 
@@ -729,7 +968,7 @@ mod tests {
         let recording = read(&path).unwrap();
         assert!(recording.header.lossy);
         assert_eq!(recording.end, Some((3000, stats.dropped)));
-        let outcome = replay(&recording, &path, |_| {}).unwrap();
+        let outcome = replay(&path, |_| {}).unwrap();
         match outcome.mismatch {
             None => assert_eq!(stats.dropped, 0),
             Some(Mismatch::Gap { from, missing }) => {
@@ -744,13 +983,74 @@ mod tests {
         }
     }
 
+    /// The frame size of the end marker.
+    fn end_frame_len() -> usize {
+        FRAME_HEADER
+            + bincode::Options::serialized_size(codec(), &Entry::End { steps: 20, dropped: 0 }).unwrap() as usize
+    }
+
     #[test]
     fn a_recording_without_its_end_marker_is_read_and_said_to_be_incomplete() {
         let (_, path) = record_steps(RecordMode::default(), 20);
         let bytes = std::fs::read(&path).unwrap();
-        let end_len = bincode::Options::serialized_size(codec(), &Entry::End { steps: 20, dropped: 0 }).unwrap();
-        std::fs::write(&path, &bytes[..bytes.len() - end_len as usize]).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - end_frame_len()]).unwrap();
         let recording = read(&path).unwrap();
-        assert_eq!((recording.records.len(), recording.end), (20, None));
+        assert_eq!((recording.records.len(), recording.end, recording.torn), (20, None, None));
+    }
+
+    #[test]
+    fn a_torn_last_frame_is_reported_and_every_whole_step_before_it_replays() {
+        let (_, path) = record_steps(RecordMode::default(), 20);
+        let bytes = std::fs::read(&path).unwrap();
+        let without_end = bytes.len() - end_frame_len();
+        // Cut inside the last step's payload, inside its frame header, and
+        // one byte into it: each time 19 whole steps replay.
+        let last_len = {
+            let recording = read(&path).unwrap();
+            FRAME_HEADER
+                + bincode::Options::serialized_size(codec(), &Entry::Step(Box::new(recording.records[19].clone())))
+                    .unwrap() as usize
+        };
+        let last_start = without_end - last_len;
+        for cut in [without_end - 1, last_start + 100, last_start + 5, last_start + 1] {
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            let outcome = replay(&path, |_| {}).unwrap();
+            assert_eq!((outcome.identical, outcome.mismatch.clone(), outcome.end), (19, None, None), "cut at {cut}");
+            let torn = outcome.torn.expect("a torn tail");
+            assert_eq!((torn.entry, torn.byte, torn.bytes), (19, last_start as u64, (cut - last_start) as u64));
+        }
+    }
+
+    #[test]
+    fn every_single_bit_flip_after_the_magic_is_named_as_damage() {
+        let (_, path) = record_steps(RecordMode::default(), 10);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut rng = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut named = 0;
+        for _ in 0..400 {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let bit = 12 * 8 + rng % ((bytes.len() as u64 - 12) * 8);
+            let mut damaged = bytes.clone();
+            damaged[(bit / 8) as usize] ^= 1 << (bit % 8);
+            std::fs::write(&path, &damaged).unwrap();
+            match replay(&path, |_| {}) {
+                Ok(Replay { mismatch: Some(Mismatch::Damaged { .. }), .. }) => named += 1,
+                Err(RecordError::Damaged { entry: 0, byte: 12, .. }) => named += 1,
+                other => panic!("bit {bit}: {other:?}"),
+            }
+        }
+        assert_eq!(named, 400);
+    }
+
+    #[test]
+    fn a_recording_of_another_format_is_refused_by_its_version() {
+        let (_, path) = record_steps(RecordMode::default(), 2);
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[8..12].copy_from_slice(&2u32.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let e = Reader::open(&path).err().expect("refused");
+        assert!(e.to_string().contains("format version 2 (this mrldm reads 3)"), "{e}");
     }
 }
