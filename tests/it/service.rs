@@ -564,6 +564,70 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
 }
 
 #[test]
+fn replay_reads_a_long_recording_in_constant_memory() {
+    use mrldm::service::{record, ServiceConfig, Stepper};
+    use mrldm_ipc::PROTOCOL_VERSION;
+    // About 50 MB of real service steps: 600 agents, 700 steps.
+    let rig = Rig::new("replaymem");
+    let file = rig.path("long.bin");
+    let config = ServiceConfig::default();
+    let seed = 11;
+    let mut stepper = Stepper::with_populations(config.capacity, &config.profiles, &config.populations, seed).unwrap();
+    let mut h = SnapshotHeader { protocol_version: PROTOCOL_VERSION, lane_count: 1, dt_s: 0.1, ..Default::default() };
+    h.lanes[0] = Lane::main(0, 0.0, 3.5);
+    let mut agents: Vec<AgentState> = (0..600)
+        .map(|k| AgentState {
+            id: k,
+            flags: AgentFlags::CONTROLLED.bits(),
+            s_m: 30.0 * k as f64,
+            v_mps: 25.0,
+            length_m: 4.8,
+            width_m: 1.9,
+            ..Default::default()
+        })
+        .collect();
+    let mut records = Vec::new();
+    for k in 0..700 {
+        h.sequence = k;
+        h.time_s = k as f64 * 0.1;
+        agents.iter_mut().for_each(|a| a.s_m += 2.5);
+        let (response, commands, _) = stepper.step(&h, &agents);
+        let commands = commands.to_vec();
+        records.push(record::Record { step: k, snapshot: h, agents: agents.clone(), response, commands });
+    }
+    let header = record::RecordHeader {
+        magic: record::MAGIC,
+        format_version: record::FORMAT_VERSION,
+        config_toml: config.to_toml().unwrap(),
+        seed,
+        ..Default::default()
+    };
+    record::write(&file, &header, &records).unwrap();
+    drop(records);
+    let size = std::fs::metadata(&file).unwrap().len();
+    assert!(size > 40 << 20, "{size} bytes");
+    // The replay's peak resident memory, read while it runs.
+    let mut child = Command::new(BIN).arg("replay").arg(&file).stdout(Stdio::piped()).spawn().unwrap();
+    let status_file = format!("/proc/{}/status", child.id());
+    let mut peak_kb = 0u64;
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if let Ok(text) = std::fs::read_to_string(&status_file) {
+            let hwm = text.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().strip_suffix("kB"));
+            peak_kb = peak_kb.max(hwm.and_then(|v| v.trim().parse().ok()).unwrap_or(0));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let mut out = String::new();
+    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    assert!(status.success() && out.contains("700 steps replayed, all responses identical"), "{out}");
+    assert!(peak_kb > 0, "no reading of the replay's memory");
+    assert!(peak_kb * 1024 < size / 2, "replay peaked at {peak_kb} kB for a file of {size} bytes");
+}
+
+#[test]
 fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
     // The service and the host both spinning, and a third process burning a
     // core: the recorder's thread has to fight for CPU.
