@@ -23,7 +23,7 @@ What a Python host over the ``iceoryx2`` package needs, and ``Host`` does:
   shared-memory file (``/dev/shm/<prefix>_<hex>_node.<version>.global_mgmt``),
   which iceoryx2 keeps for as long as any process might come back. A
   ``Host`` that is garbage collected, or still open when the interpreter
-  exits, is closed then (a finalizer); ``close()`` says when;
+  exits, is closed then (a finalizer; see ``Host.close``);
 - a prefix admits four hosts: the fifth gets ``TooManyPeers``, with what to
   do, rather than iceoryx2's raw error.
 """
