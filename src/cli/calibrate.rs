@@ -11,7 +11,7 @@ use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use mrldm::calibrate::data::Interaction;
-use mrldm::calibrate::fit::{self, Calibrated};
+use mrldm::calibrate::fit::{self, Calibrated, Fitting};
 use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
 use mrldm::model::{MergerSpacing, MrLdmParams};
@@ -511,11 +511,11 @@ fn decision_time_us<C: Calibrated>(params: &C, refs: &[(&Interaction, &[Label])]
 type Fitted<C> = Result<(fit::Fit<C>, Vec<fit::AnnealStage>), fit::FitError>;
 
 /// The plain (not annealed) calibration of `base`.
-fn plain<C: Calibrated>(
+fn plain<C: Fitting>(
     base: C,
     search: fit::Search,
 ) -> impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C> {
-    move |data, sink| fit::calibrate(data, base, search, sink).map(|f| (f, Vec::new()))
+    move |data, sink| C::fit(data, base, search, sink).map(|f| (f, Vec::new()))
 }
 
 /// A global calibration of MR-LDM with the extra parameter `E` too.
@@ -524,7 +524,10 @@ fn extended<E: fit::ExtraParam + std::fmt::Debug + PartialEq>(
     refs: &[(&Interaction, &[Label])],
     started: Instant,
     mrldm: fit::MrLdmSetup,
-) -> Result<()> {
+) -> Result<()>
+where
+    fit::MrLdmWith<E>: Fitting,
+{
     let search = search_for::<fit::MrLdmWith<E>>(args)?;
     let base = fit::MrLdmWith::<E>::new(mrldm);
     global(args, refs, started, |s: &fit::MrLdmWith<E>| profile_toml(&s.setup), 1, plain(base, search))
@@ -639,7 +642,7 @@ fn write_population(out: &Path, fits: &[fit::LagFit<fit::MrLdmSetup>]) -> Result
     Ok(())
 }
 
-fn per_lag<C: Calibrated>(
+fn per_lag<C: Fitting>(
     args: &CalibrateArgs,
     refs: &[(&Interaction, &[Label])],
     base: C,
@@ -647,7 +650,7 @@ fn per_lag<C: Calibrated>(
 ) -> Result<Vec<fit::LagFit<C>>> {
     let search = search_for::<C>(args)?;
     let (progress, sink) = bar(refs.len() as u64, "lags")?;
-    let fits = fit::calibrate_per_lag(refs, base, search, &sink)?;
+    let fits = C::fit_per_lag(refs, base, search, &sink)?;
     progress.finish_and_clear();
     let mut w = csv::Writer::from_path(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut header = vec!["interaction_id".to_string()];

@@ -995,6 +995,52 @@ pub struct LagFit<C> {
     pub dominant_label: Label,
 }
 
+/// [`calibrate`] and [`calibrate_per_lag`] for each calibrated model,
+/// compiled here once per model: a caller that goes through this trait
+/// does not compile the optimisers again for its own crate (in a release
+/// build, that was most of the command line's build).
+pub trait Fitting: Calibrated {
+    /// [`calibrate`] for this model.
+    fn fit(
+        data: &[(&Interaction, &[Label])],
+        base: Self,
+        search: Search,
+        progress: &ProgressSink,
+    ) -> Result<Fit<Self>, argmin::core::Error>;
+    /// [`calibrate_per_lag`] for this model.
+    fn fit_per_lag(
+        data: &[(&Interaction, &[Label])],
+        base: Self,
+        search: Search,
+        progress: &ProgressSink,
+    ) -> Result<Vec<LagFit<Self>>, argmin::core::Error>;
+}
+
+macro_rules! fitting {
+    ($($model:ty),*) => {$(
+        impl Fitting for $model {
+            fn fit(
+                data: &[(&Interaction, &[Label])],
+                base: Self,
+                search: Search,
+                progress: &ProgressSink,
+            ) -> Result<Fit<Self>, argmin::core::Error> {
+                calibrate(data, base, search, progress)
+            }
+            fn fit_per_lag(
+                data: &[(&Interaction, &[Label])],
+                base: Self,
+                search: Search,
+                progress: &ProgressSink,
+            ) -> Result<Vec<LagFit<Self>>, argmin::core::Error> {
+                calibrate_per_lag(data, base, search, progress)
+            }
+        }
+    )*};
+}
+
+fitting!(MrLdmSetup, RglcParams, MrLdmWithBeta, MrLdmRampYield, MrLdmLeaderRate);
+
 /// Calibrates every interaction on its own observations, in parallel over
 /// interactions (interaction `k` with `search`'s seed plus `k`), advancing
 /// `progress` by one per interaction. Deterministic for a seed.
