@@ -120,8 +120,9 @@ impl TransportError {
     }
 
     /// A `map_err` adapter: `.map_err(TransportError::while_("loaning a sample"))`.
+    /// `what` becomes a `String` only when there is an error: with a
+    /// `&'static str`, the path that does not fail allocates nothing.
     pub fn while_<E: std::error::Error + Send + Sync + 'static>(what: impl Into<String>) -> impl FnOnce(E) -> Self {
-        let what = what.into();
         move |e| Self::new(what, e)
     }
 }

@@ -1,7 +1,7 @@
 //! After warm-up, a lag decision, its execution, an IDM step and a whole
-//! service step allocate nothing, and a host-client step allocates only the
-//! one block iceoryx2 0.10 allocates per loaned sample: a counting global
-//! allocator proves it.
+//! service step allocate nothing, and a host-client step and the service
+//! endpoint's receive-step-respond allocate only the one block iceoryx2
+//! 0.10 allocates per loaned sample: a counting global allocator proves it.
 
 use crate::common;
 
@@ -135,6 +135,64 @@ fn a_service_step_does_not_allocate_after_warm_up() {
     });
     assert!(lags > 50, "the run should exercise the lag path ({lags} lag steps)");
     assert_eq!(allocations, 0, "250 service steps allocated {allocations} times");
+}
+
+#[test]
+fn the_service_endpoint_answers_without_allocating_after_warm_up() {
+    use mrldm::host::synthetic::SyntheticScene;
+    use mrldm::service::{ServiceConfig, Stepper};
+    use mrldm_ipc::{ClientOptions, EndpointOptions, HostClient, ServiceEndpoint, WaitMode};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
+
+    // The service side in this thread (the one counted), a host in another.
+    let prefix = format!("mrldmtest_allocsvc_{}", std::process::id());
+    let options = EndpointOptions { capacity: 64, wait: WaitMode::Spin, hybrid_spin: Duration::ZERO, force: false };
+    let (mut endpoint, _) = ServiceEndpoint::open(&prefix, options).unwrap();
+    let mut stepper = Stepper::new(64, &ServiceConfig::default().profiles, 1).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let host = {
+        let (prefix, stop) = (prefix.clone(), Arc::clone(&stop));
+        std::thread::spawn(move || {
+            let mut scene = SyntheticScene::new(40);
+            let options = ClientOptions { max_agents: 64, wait: WaitMode::Spin, ..Default::default() };
+            let mut client = HostClient::connect(&prefix, options).unwrap();
+            client.wait_for_service(Duration::from_secs(20)).unwrap();
+            while !stop.load(Ordering::Relaxed) {
+                scene.advance();
+                let _ = client.step(&scene.header, &scene.agents, Instant::now() + Duration::from_millis(500));
+            }
+        })
+    };
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let mut serve_one = || loop {
+            let received = endpoint.receive_latest();
+            if let Some(snapshot) = received.snapshot {
+                let agents = snapshot.agents().expect("an honest host");
+                let (header, commands, _) = stepper.step(snapshot.header(), agents);
+                endpoint.respond(&header, commands).expect("responding");
+                return commands.len();
+            }
+            assert!(received.error.is_none(), "{:?}", received.error);
+            std::hint::spin_loop();
+        };
+        for _ in 0..200 {
+            serve_one();
+        }
+        let (answered, allocations) = counted(|| (0..1000).map(|_| serve_one()).sum::<usize>());
+        assert!(answered > 30_000, "only {answered} commands in 1000 steps");
+        // As on the host side, iceoryx2 0.10 allocates one block per loaned
+        // sample; receiving, checking, stepping and responding add nothing.
+        assert!(allocations <= 1000, "1000 service steps allocated {allocations} times (iceoryx2's loan: 1000)");
+    }));
+    stop.store(true, Ordering::Relaxed);
+    host.join().unwrap();
+    drop(endpoint);
+    let _ = mrldm_ipc::channels::release_prefix(&prefix);
+    if let Err(e) = result {
+        std::panic::resume_unwind(e);
+    }
 }
 
 #[test]
