@@ -289,7 +289,7 @@ fn search_for<C: Calibrated>(args: &CalibrateArgs) -> Result<fit::Search> {
     for f in &args.fix {
         let (name, value) = f.split_once('=').with_context(|| format!("--fix {f}: use NAME=VALUE"))?;
         let value: f64 = value.trim().parse().with_context(|| format!("--fix {f}: {value:?} is not a number"))?;
-        search.fix::<C>(name.trim(), value).map_err(anyhow::Error::msg)?;
+        search.fix::<C>(name.trim(), value)?;
     }
     Ok(search)
 }

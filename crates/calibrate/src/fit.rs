@@ -478,16 +478,42 @@ impl Default for Search {
     }
 }
 
+/// Why a parameter cannot be held fixed ([`Search::fix`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FixError {
+    /// The model has no calibrated parameter of that name.
+    #[error("--fix {name}: not a calibrated parameter (they are {known})")]
+    Unknown {
+        /// The name asked for.
+        name: String,
+        /// The model's parameters, comma-separated.
+        known: String,
+    },
+    /// The value is outside the parameter's search bounds.
+    #[error("--fix {name}={value}: outside its bounds [{lower}, {upper}]")]
+    OutOfBounds {
+        /// The parameter.
+        name: String,
+        /// The value asked for.
+        value: f64,
+        /// Its bounds.
+        lower: f64,
+        /// Its bounds.
+        upper: f64,
+    },
+}
+
 impl Search {
     /// Holds the parameter named `name` of `C` at `value`; an error names
     /// the parameter when it is unknown or `value` is outside its bounds.
-    pub fn fix<C: Calibrated>(&mut self, name: &str, value: f64) -> Result<(), String> {
+    pub fn fix<C: Calibrated>(&mut self, name: &str, value: f64) -> Result<(), FixError> {
         let i = C::NAMES
             .iter()
             .position(|n| *n == name)
-            .ok_or_else(|| format!("--fix {name}: not a calibrated parameter (they are {})", C::NAMES.join(", ")))?;
-        if !(C::LOWER[i]..=C::UPPER[i]).contains(&value) {
-            return Err(format!("--fix {name}={value}: outside its bounds [{}, {}]", C::LOWER[i], C::UPPER[i]));
+            .ok_or_else(|| FixError::Unknown { name: name.into(), known: C::NAMES.join(", ") })?;
+        let (lower, upper) = (C::LOWER[i], C::UPPER[i]);
+        if !(lower..=upper).contains(&value) {
+            return Err(FixError::OutOfBounds { name: name.into(), value, lower, upper });
         }
         self.fixed[i] = Some(value);
         Ok(())
@@ -1071,6 +1097,21 @@ mod tests {
     use super::*;
     use crate::data::{Sample, Vehicle};
     use mrldm_model::model::Kinematics;
+
+    #[test]
+    fn fixing_an_unknown_or_out_of_bounds_parameter_is_a_typed_error() {
+        let mut search = Search::default();
+        assert_eq!(search.fix::<MrLdmSetup>("tau", 1.2), Ok(()));
+        match search.fix::<MrLdmSetup>("phi9", 1.0) {
+            Err(FixError::Unknown { name, known }) => {
+                assert!(name == "phi9" && known.starts_with("phi1, phi2"), "{known}")
+            }
+            other => panic!("{other:?}"),
+        }
+        let e = search.fix::<MrLdmSetup>("tau", 1e9).unwrap_err();
+        assert!(matches!(e, FixError::OutOfBounds { value: 1e9, .. }), "{e:?}");
+        assert!(e.to_string().starts_with("--fix tau=1000000000: outside its bounds ["), "{e}");
+    }
 
     fn interaction(id: &str, n: usize) -> Interaction {
         let veh = |s: f64, d: f64, v: f64| Vehicle { kin: Kinematics { s, d, v }, len: 4.8 };

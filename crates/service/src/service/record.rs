@@ -160,13 +160,13 @@ pub enum RecordError {
         #[source]
         source: bincode::Error,
     },
-    /// Not a recording, another format version, or damaged.
-    #[error("{}: {message}", path.display())]
+    /// Not a recording, another format version, or a header cut short.
+    #[error("{}: {why}", path.display())]
     Format {
         /// The file.
         path: PathBuf,
         /// What is wrong.
-        message: String,
+        why: FormatError,
     },
     /// A frame is damaged: its length and complement disagree, its checksum
     /// does not match, or a payload whose checksum matches does not decode.
@@ -199,6 +199,23 @@ pub enum RecordError {
         #[source]
         source: mrldm_model::profile::ProfileError,
     },
+}
+
+/// Why a file is not a recording this mrldm reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum FormatError {
+    /// It does not start with [`MAGIC`].
+    #[error("not an mrldm recording (no magic)")]
+    NoMagic,
+    /// Another format version.
+    #[error("format version {found} (this mrldm reads {FORMAT_VERSION})")]
+    Version {
+        /// The file's version.
+        found: u32,
+    },
+    /// The file ends inside its header.
+    #[error("the header is cut short")]
+    HeaderCut,
 }
 
 /// What is wrong with a damaged frame.
@@ -545,15 +562,15 @@ impl Reader {
     pub fn open(path: &Path) -> Result<Self, RecordError> {
         let file = File::open(path).map_err(io_error(path))?;
         let mut input = BufReader::new(file);
-        let bad = |m: String| RecordError::Format { path: path.to_path_buf(), message: m };
+        let bad = |why| RecordError::Format { path: path.to_path_buf(), why };
         let mut start = [0u8; 12];
         let got = read_up_to(&mut input, &mut start).map_err(io_error(path))?;
         if got < 12 || start[..8] != MAGIC {
-            return Err(bad("not an mrldm recording (no magic)".into()));
+            return Err(bad(FormatError::NoMagic));
         }
         let version = u32::from_le_bytes(start[8..12].try_into().unwrap_or_default());
         if version != FORMAT_VERSION {
-            return Err(bad(format!("format version {version} (this mrldm reads {FORMAT_VERSION})")));
+            return Err(bad(FormatError::Version { found: version }));
         }
         let mut reader = Reader {
             input,
@@ -569,7 +586,7 @@ impl Reader {
         let damaged = |why| RecordError::Damaged { path: path.to_path_buf(), entry: 0, byte: 12, why };
         match reader.frame()? {
             Frame::Payload => {}
-            Frame::End | Frame::Torn(_) => return Err(bad("the header is cut short".into())),
+            Frame::End | Frame::Torn(_) => return Err(bad(FormatError::HeaderCut)),
         }
         reader.header = bincode::Options::deserialize(codec(), &reader.payload).map_err(|_| damaged(Damage::Decode))?;
         reader.at += (FRAME_HEADER + reader.payload.len()) as u64;
@@ -1051,6 +1068,7 @@ mod tests {
         bytes[8..12].copy_from_slice(&2u32.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
         let e = Reader::open(&path).err().expect("refused");
+        assert!(matches!(e, RecordError::Format { why: FormatError::Version { found: 2 }, .. }), "{e:?}");
         assert!(e.to_string().contains("format version 2 (this mrldm reads 3)"), "{e}");
     }
 }
