@@ -357,6 +357,16 @@ fn service_mode_falls_back_to_idm_at_the_deadline_and_recovers() {
     fmu.outputs_into(&mut out);
     assert_eq!(out.status[..2], [0, 0]);
     // Frozen service: each step returns at its deadline with IDM fallbacks.
+    // (Count only this run's warnings: on a loaded machine a settling step
+    // above may have timed out and warned too.)
+    let logged_before = fmu.log().len();
+    let fallback_steps = |fmu: &Fmu| {
+        let mut steps = [0u64];
+        let s = unsafe { fmi3::fmi3GetUInt64(fmu.instance, &vr::FALLBACK_STEPS, 1, steps.as_mut_ptr(), 1) };
+        assert_eq!(s, fmi3::OK);
+        steps[0]
+    };
+    let fallbacks_before = fallback_steps(&fmu);
     let pid = service.pid().to_string();
     assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
     let idm = mrldm::profile::Profile::builtin("default").unwrap().mr_idm.idm;
@@ -373,11 +383,9 @@ fn service_mode_falls_back_to_idm_at_the_deadline_and_recovers() {
         assert_eq!(out.acceleration[0], idm.acceleration(20.0, Some(LeaderGap::new(25.0, 12.0))));
         assert_eq!(out.acceleration[1], idm.acceleration(12.0, None));
     }
-    let warnings: Vec<_> = fmu.log().into_iter().filter(|(s, _)| *s == fmi3::WARNING).collect();
+    let warnings: Vec<_> = fmu.log().into_iter().skip(logged_before).filter(|(s, _)| *s == fmi3::WARNING).collect();
     assert_eq!(warnings.len(), 1, "one warning for a run of fallback steps: {warnings:?}");
-    let mut steps = [0u64];
-    assert_eq!(unsafe { fmi3::fmi3GetUInt64(fmu.instance, &vr::FALLBACK_STEPS, 1, steps.as_mut_ptr(), 1) }, fmi3::OK);
-    assert_eq!(steps[0], 3);
+    assert_eq!(fallback_steps(&fmu) - fallbacks_before, 3);
     // Thawed: answered again.
     assert!(Command::new("kill").args(["-CONT", &pid]).status().unwrap().success());
     let mut recovered = false;
