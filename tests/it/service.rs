@@ -566,34 +566,20 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
 #[test]
 fn replay_reads_a_long_recording_in_constant_memory() {
     use mrldm::service::{record, ServiceConfig, Stepper};
-    use mrldm_ipc::PROTOCOL_VERSION;
     // About 50 MB of real service steps: 600 agents, 700 steps.
     let rig = Rig::new("replaymem");
     let file = rig.path("long.bin");
     let config = ServiceConfig::default();
     let seed = 11;
     let mut stepper = Stepper::with_populations(config.capacity, &config.profiles, &config.populations, seed).unwrap();
-    let mut h = SnapshotHeader { protocol_version: PROTOCOL_VERSION, lane_count: 1, dt_s: 0.1, ..Default::default() };
-    h.lanes[0] = Lane::main(0, 0.0, 3.5);
-    let mut agents: Vec<AgentState> = (0..600)
-        .map(|k| AgentState {
-            id: k,
-            flags: AgentFlags::CONTROLLED.bits(),
-            s_m: 30.0 * k as f64,
-            v_mps: 25.0,
-            length_m: 4.8,
-            width_m: 1.9,
-            ..Default::default()
-        })
-        .collect();
+    let mut scene = mrldm::host::synthetic::SyntheticScene::new(600);
     let mut records = Vec::new();
     for k in 0..700 {
-        h.sequence = k;
-        h.time_s = k as f64 * 0.1;
-        agents.iter_mut().for_each(|a| a.s_m += 2.5);
-        let (response, commands, _) = stepper.step(&h, &agents);
+        scene.advance();
+        let (response, commands, _) = stepper.step(&scene.header, &scene.agents);
         let commands = commands.to_vec();
-        records.push(record::Record { step: k, snapshot: h, agents: agents.clone(), response, commands });
+        let (snapshot, agents) = (scene.header, scene.agents.clone());
+        records.push(record::Record { step: k, snapshot, agents, response, commands });
     }
     let header = record::RecordHeader {
         magic: record::MAGIC,
