@@ -9,7 +9,8 @@
 //! - [`scenario`]: scripted scenes (the paper's Figure 4 merge) that run the
 //!   model and the dynamics together.
 //! - [`scene`], [`service`]: the traffic service (`mrldm-service`).
-//! - [`calibrate`]: calibration on trajectory data (`mrldm-calibrate`).
+//! - `calibrate`: calibration on trajectory data (`mrldm-calibrate`), with
+//!   the `calibrate` feature.
 //! - [`host`]: the mock host and the round-trip benchmark (`mrldm-mock-host`).
 //!
 //! Each is its own crate (README, "Layout"); this one re-exports them under
@@ -50,6 +51,7 @@
 pub use mrldm_model::{dynamics, model, profile, rglc};
 pub use mrldm_service::{scene, service};
 
+#[cfg(feature = "calibrate")]
 pub use mrldm_calibrate as calibrate;
 pub use mrldm_mock_host as host;
 pub use mrldm_scenario as scenario;

@@ -13,7 +13,7 @@ training set for the paper's MR-LDM, both extensions and RGLC, then
 held-out label prior at the same H and the leader rate `r` binned alone
 (`classifier.py --bins-only`, its bins' majority on the held-out set).
 Prints a Markdown table and writes OUT_DIR/horizons.json. MRLDM_BIN
-names the binary (default target/release/mrldm).
+names the binary (default target/release/mrldm, built with `--features calibrate`).
 """
 
 import argparse

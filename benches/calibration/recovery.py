@@ -17,7 +17,7 @@ side `bounded below` or `bounded above`, on neither `not identified`.
 `--scoring` is passed to every `mrldm calibrate evaluate` and `mrldm calibrate global`.
 GEN.toml's other MR-LDM fields (`window_s`, `beta`, ...) go with every
 evaluation; the calibrations start from the defaults with those fields.
-Prints a JSON summary. Uses `mrldm` from target/release (build it first)
+Prints a JSON summary. Uses `mrldm` from target/release (build it first, `cargo build --release --features calibrate`)
 or $MRLDM; standard library only.
 """
 

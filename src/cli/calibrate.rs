@@ -17,7 +17,48 @@ use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
 use mrldm::model::{MergerSpacing, MrLdmParams};
 use mrldm::rglc::RglcParams;
 
-use super::{evaluate, report, ModelKind, ScoringArg};
+use super::{evaluate, report};
+
+/// Which decision model a calibration command works on (`--rglc` or not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelKind {
+    /// MR-LDM (the paper's model).
+    Mrldm,
+    /// The RGLC baseline (yield or block only).
+    Rglc,
+}
+
+impl ModelKind {
+    /// The model's name in the JSON summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Mrldm => "mrldm",
+            ModelKind::Rglc => "rglc",
+        }
+    }
+}
+
+/// `--scoring` of `calibrate` and `evaluate`: which state's probabilities
+/// score a sample (docs/results/CALIBRATION.md, "Recovering a generating set").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScoringArg {
+    /// The paper's: each sample by the QRE of its own state.
+    EachSample,
+    /// As the lag decides: each sample by the QRE where its decision window
+    /// began (windows of the parameters' window_s from the first sample).
+    HeldWindow,
+}
+
+impl ScoringArg {
+    /// The objective's scoring.
+    pub fn scoring(self) -> mrldm::calibrate::objective::Scoring {
+        use mrldm::calibrate::objective::Scoring;
+        match self {
+            ScoringArg::EachSample => Scoring::EachSample,
+            ScoringArg::HeldWindow => Scoring::HeldWindow,
+        }
+    }
+}
 
 #[derive(Debug, Subcommand)]
 pub enum CalibrateCommand {

@@ -10,7 +10,7 @@ use mrldm::calibrate::{data, objective};
 use mrldm::model::MrLdm;
 use mrldm::rglc::{Rglc, RglcParams};
 
-use super::{ModelKind, ScoringArg};
+use super::calibrate::{ModelKind, ScoringArg};
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {

@@ -1,66 +1,28 @@
 //! Subcommands, one file each: parse, call the library, print.
 
 mod bench;
+#[cfg(feature = "calibrate")]
 mod calibrate;
 mod child;
 mod clean;
 mod demo;
 mod eval;
+#[cfg(feature = "calibrate")]
 mod evaluate;
+#[cfg(feature = "calibrate")]
 mod extract;
+#[cfg(feature = "calibrate")]
 mod label;
 mod mock_host;
 mod replay;
+#[cfg(feature = "calibrate")]
 mod report;
 mod serve;
 mod simulate;
+#[cfg(feature = "calibrate")]
 mod synth;
 
-use std::path::Path;
-
-use anyhow::Result;
 use clap::{Parser, Subcommand};
-
-/// Which decision model a calibration command works on (`--rglc` or not).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ModelKind {
-    /// MR-LDM (the paper's model).
-    Mrldm,
-    /// The RGLC baseline (yield or block only).
-    Rglc,
-}
-
-impl ModelKind {
-    /// The model's name in the JSON summaries.
-    pub fn name(self) -> &'static str {
-        match self {
-            ModelKind::Mrldm => "mrldm",
-            ModelKind::Rglc => "rglc",
-        }
-    }
-}
-
-/// `--scoring` of `calibrate` and `evaluate`: which state's probabilities
-/// score a sample (docs/results/CALIBRATION.md, "Recovering a generating set").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ScoringArg {
-    /// The paper's: each sample by the QRE of its own state.
-    EachSample,
-    /// As the lag decides: each sample by the QRE where its decision window
-    /// began (windows of the parameters' window_s from the first sample).
-    HeldWindow,
-}
-
-impl ScoringArg {
-    /// The objective's scoring.
-    pub fn scoring(self) -> mrldm::calibrate::objective::Scoring {
-        use mrldm::calibrate::objective::Scoring;
-        match self {
-            ScoringArg::EachSample => Scoring::EachSample,
-            ScoringArg::HeldWindow => Scoring::HeldWindow,
-        }
-    }
-}
 
 /// mrldm: merge-reactive traffic behaviour (MR-LDM + MR-IDM) for driving simulators.
 #[derive(Debug, Parser)]
@@ -87,17 +49,35 @@ enum Command {
     /// Remove what crashed processes left under a prefix (dead nodes, the last shared-memory file).
     Clean(clean::CleanArgs),
     /// Interaction data: label it, extract it from mock-host runs, synthesise it.
+    #[cfg(feature = "calibrate")]
     #[command(subcommand)]
     Data(DataCommand),
     /// Calibrate MR-LDM (or the RGLC baseline) on interaction data, score and report.
+    #[cfg(feature = "calibrate")]
     #[command(subcommand)]
     Calibrate(calibrate::CalibrateCommand),
+    /// Interaction data (not in this build: `cargo build --release --features calibrate`).
+    #[cfg(not(feature = "calibrate"))]
+    Data(NotBuilt),
+    /// Calibration (not in this build: `cargo build --release --features calibrate`).
+    #[cfg(not(feature = "calibrate"))]
+    Calibrate(NotBuilt),
     /// The model on its own: its equations and games (JSON on stdin), the paper's figures.
     #[command(subcommand)]
     Model(ModelCommand),
 }
 
+/// A command group this build leaves out: its arguments, unread.
+#[cfg(not(feature = "calibrate"))]
+#[derive(Debug, clap::Args)]
+struct NotBuilt {
+    /// The command's arguments.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    rest: Vec<String>,
+}
+
 /// `mrldm data`.
+#[cfg(feature = "calibrate")]
 #[derive(Debug, Subcommand)]
 enum DataCommand {
     /// Label interaction data with the paper's ground truth (do nothing, yield behind, gap closing).
@@ -129,7 +109,8 @@ pub fn emit(text: &str) -> anyhow::Result<()> {
 }
 
 /// Creates the directory an output file goes into, if missing.
-pub fn output_dir(path: &Path) -> Result<()> {
+#[cfg(feature = "calibrate")]
+pub fn output_dir(path: &std::path::Path) -> anyhow::Result<()> {
     use anyhow::Context;
     match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => {
@@ -167,10 +148,18 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Clean(args) => clean::run(args),
+        #[cfg(feature = "calibrate")]
         Command::Data(DataCommand::Label(args)) => label::run(args),
+        #[cfg(feature = "calibrate")]
         Command::Data(DataCommand::Extract(args)) => extract::run(args),
+        #[cfg(feature = "calibrate")]
         Command::Data(DataCommand::Synth(args)) => synth::run(args),
+        #[cfg(feature = "calibrate")]
         Command::Calibrate(command) => calibrate::run(command),
+        #[cfg(not(feature = "calibrate"))]
+        Command::Data(_) | Command::Calibrate(_) => Err(anyhow::anyhow!(
+            "this mrldm was built without calibration; build it with `cargo build --release --features calibrate`"
+        )),
         Command::Model(ModelCommand::Eval(command)) => eval::run(command),
         Command::Model(ModelCommand::Simulate(args)) => simulate::run(args),
     }

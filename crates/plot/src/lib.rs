@@ -1,7 +1,7 @@
 //! Every figure mrldm draws, as PNG: the mock host's space-time diagram and
 //! the benchmark's percentiles ([`host`]), the paper's Figures 4 and 5
 //! ([`scenario`]), and the calibration's box plots and histograms
-//! ([`calibration`]).
+//! (`calibration`, with the `calibration` feature).
 //!
 //! The edge of the workspace: the one crate that links plotters. It may
 //! depend on the results it draws (mock host, scenes, calibration) and on
@@ -10,6 +10,7 @@
 
 #![warn(missing_docs)]
 
+#[cfg(feature = "calibration")]
 pub mod calibration;
 pub mod host;
 pub mod scenario;
