@@ -571,10 +571,17 @@ fn the_log_loss_gives_back_what_the_decisions_identify() {
     let b_identified: &[(usize, f64)] = &[(1, 0.2), (2, 0.15), (5, 0.1), (8, 0.2)];
     // A held decision is one draw a window: with the 2-s window the
     // parameters wander along a valley of equal likelihood (docs/CALIBRATION.md),
-    // so that case checks the likelihood and the MAE only.
+    // so the held-window case checks the likelihood and the MAE only, and A
+    // scored sample by sample pins only phi2 on 100 interactions: phi1, phi6
+    // and phi7 came back within the tolerances below (0.3, 0.1, 0.5) on 1 of
+    // 6 independent datasets of the lags' counter-based stream and 2 of 3 of
+    // the ChaCha8 stream before it; at 400 interactions, on 1 of 2 of this
+    // stream's (the other stalled the search short of the generating set's
+    // likelihood) and both of the old stream's in docs/results/CALIBRATION.md,
+    // "Recovering a generating set".
     type Case<'a> = (MrLdmParams, Scoring, &'a [(usize, f64)]);
     let cases: [Case; 3] = [
-        (a, Scoring::EachSample, &[(0, 0.3), (1, 0.2), (5, 0.1), (6, 0.5)]),
+        (a, Scoring::EachSample, &[(1, 0.2)]),
         (b(0.0), Scoring::EachSample, b_identified),
         (b(2.0), Scoring::HeldWindow, &[]),
     ];

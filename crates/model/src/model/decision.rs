@@ -1,8 +1,7 @@
 //! The repeated game of one lag: solve, respond, sample, hold for a window
 //! (paper, Eq. 10 and Section II-F).
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{Rng, RngCore};
 use rand_distr::StandardNormal;
 
 use crate::model::game::LagAction;
@@ -32,8 +31,45 @@ pub fn mix64(mut z: u64) -> u64 {
 
 /// The random generator of one agent: a function of the run seed and the
 /// agent id only, so that adding or removing other agents changes nothing.
-pub fn agent_rng(seed: u64, agent_id: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(mix64(seed ^ mix64(agent_id)))
+pub fn agent_rng(seed: u64, agent_id: u64) -> AgentRng {
+    AgentRng { key: mix64(seed ^ mix64(agent_id)), draws: 0 }
+}
+
+/// A counter-based generator: draw `n` of the agent keyed `key` is
+/// `mix64(key ^ mix64(n))`, a function of the seed, the agent and the
+/// draw's number only. Sixteen bytes and `Copy`, so a lag's state is
+/// copied cheaply; streams of different agents never run into each other
+/// (each is its own key, not a place in one shared sequence).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AgentRng {
+    key: u64,
+    draws: u64,
+}
+
+impl AgentRng {
+    /// Draws taken so far.
+    pub fn draws(&self) -> u64 {
+        self.draws
+    }
+}
+
+impl RngCore for AgentRng {
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        let x = mix64(self.key ^ mix64(self.draws));
+        self.draws = self.draws.wrapping_add(1);
+        x
+    }
+
+    fn fill_bytes(&mut self, dest: &mut [u8]) {
+        for chunk in dest.chunks_mut(8) {
+            let bytes = self.next_u64().to_le_bytes();
+            chunk.copy_from_slice(&bytes[..chunk.len()]);
+        }
+    }
 }
 
 /// What one decision step produced.
@@ -51,10 +87,10 @@ pub struct DecisionStep {
 
 /// The per-lag state of the repeated game: the held decision, the time left
 /// in its window, the last selected equilibrium (for continuity) and the
-/// agent's own random generator.
-#[derive(Debug, Clone)]
+/// agent's own random generator. Small and `Copy` (about 90 bytes).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LagDecision {
-    rng: ChaCha8Rng,
+    rng: AgentRng,
     held: Option<LagAction>,
     remaining_s: f64,
     previous: Option<Equilibrium>,
@@ -163,6 +199,33 @@ mod tests {
         assert_eq!(sample(&[0.0, 1.0, 0.0, 0.0], 0.999_999_999), LagAction::YieldAhead);
         // Sum slightly below one by rounding.
         assert_eq!(sample(&[0.3, 0.0, 0.7 - 1e-15, 0.0], 0.999_999_999_999_9), LagAction::Block);
+    }
+
+    #[test]
+    fn an_agents_draws_depend_on_seed_agent_and_draw_only() {
+        let draws = |seed, id, n: usize| {
+            let mut r = agent_rng(seed, id);
+            (0..n).map(|_| r.next_u64()).collect::<Vec<_>>()
+        };
+        assert_eq!(draws(1, 7, 100), draws(1, 7, 100));
+        // Draw k of an agent is the same however many came before in a copy.
+        let mut r = agent_rng(1, 7);
+        let mut copy = r;
+        let first = r.next_u64();
+        assert_eq!((copy.next_u64(), r.draws(), copy.draws()), (first, 1, 1));
+        // Other seeds and agents give unrelated streams.
+        let base = draws(1, 7, 1000);
+        for other in [draws(2, 7, 1000), draws(1, 8, 1000)] {
+            assert_eq!(base.iter().zip(&other).filter(|(a, b)| a == b).count(), 0);
+        }
+        // Uniform draws of [0, 1): mean and the share below 0.1.
+        let mut r = agent_rng(3, 42);
+        let u: Vec<f64> = (0..200_000).map(|_| r.random::<f64>()).collect();
+        let mean = u.iter().sum::<f64>() / u.len() as f64;
+        let low = u.iter().filter(|&&x| x < 0.1).count() as f64 / u.len() as f64;
+        assert!((mean - 0.5).abs() < 0.003 && (low - 0.1).abs() < 0.003, "mean {mean}, below 0.1: {low}");
+        // A lag's whole state stays small enough to copy freely.
+        assert!(std::mem::size_of::<LagDecision>() <= 96, "{}", std::mem::size_of::<LagDecision>());
     }
 
     #[test]

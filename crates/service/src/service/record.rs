@@ -40,8 +40,10 @@ use crate::service::{ServiceConfig, Stepper};
 /// Identifies a recording.
 pub const MAGIC: [u8; 8] = *b"MRLDMREC";
 /// Version of the recording format (2: step indices and an end marker; 3:
-/// framed entries with checksums).
-pub const FORMAT_VERSION: u32 = 3;
+/// framed entries with checksums; 4: the same frames, from a service whose
+/// lags draw from a counter-based generator, so a replay of an older
+/// recording would not match).
+pub const FORMAT_VERSION: u32 = 4;
 /// A frame's length, complement and checksum, bytes.
 const FRAME_HEADER: usize = 12;
 /// Memory the buffers of steps waiting for the disk may take before the
@@ -208,7 +210,11 @@ pub enum FormatError {
     #[error("not an mrldm recording (no magic)")]
     NoMagic,
     /// Another format version.
-    #[error("format version {found} (this mrldm reads {FORMAT_VERSION})")]
+    #[error("format version {found} (this mrldm reads {FORMAT_VERSION}){}", if *found < FORMAT_VERSION {
+        "; it was recorded by an older mrldm, whose decisions this one does not reproduce: replay it with that build"
+    } else {
+        "; it was recorded by a newer mrldm"
+    })]
     Version {
         /// The file's version.
         found: u32,
@@ -1064,11 +1070,23 @@ mod tests {
     #[test]
     fn a_recording_of_another_format_is_refused_by_its_version() {
         let (_, path) = record_steps(RecordMode::default(), 2);
-        let mut bytes = std::fs::read(&path).unwrap();
-        bytes[8..12].copy_from_slice(&2u32.to_le_bytes());
-        std::fs::write(&path, &bytes).unwrap();
-        let e = Reader::open(&path).err().expect("refused");
-        assert!(matches!(e, RecordError::Format { why: FormatError::Version { found: 2 }, .. }), "{e:?}");
-        assert!(e.to_string().contains("format version 2 (this mrldm reads 3)"), "{e}");
+        let original = std::fs::read(&path).unwrap();
+        let with_version = |v: u32| {
+            let mut bytes = original.clone();
+            bytes[8..12].copy_from_slice(&v.to_le_bytes());
+            std::fs::write(&path, &bytes).unwrap();
+            Reader::open(&path).err().expect("refused")
+        };
+        // The format before this one: its lags drew from another generator.
+        let e = with_version(FORMAT_VERSION - 1);
+        assert!(matches!(e, RecordError::Format { why: FormatError::Version { found: 3 }, .. }), "{e:?}");
+        assert!(
+            e.to_string().contains("format version 3 (this mrldm reads 4); it was recorded by an older mrldm"),
+            "{e}"
+        );
+        assert!(with_version(2).to_string().contains("older mrldm"));
+        assert!(with_version(5)
+            .to_string()
+            .contains("format version 5 (this mrldm reads 4); it was recorded by a newer"));
     }
 }

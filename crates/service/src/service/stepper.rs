@@ -542,9 +542,9 @@ impl Stepper {
             let m = &agents[rel.merger as usize];
             // The remembered interaction goes on only with the same merger.
             let (mut lag_decision, mut execution) = match remembered {
-                Some(r) if r.merger == m.id => (r.decision.clone(), r.execution),
+                Some(r) if r.merger == m.id => (r.decision, r.execution),
                 Some(r) => {
-                    let mut d = r.decision.clone();
+                    let mut d = r.decision;
                     d.reset();
                     (d, ExecutionState::default())
                 }
@@ -656,7 +656,7 @@ impl Stepper {
                 }
                 Change::Lag(u) => {
                     let u = &self.updates[u as usize];
-                    slot.decision.clone_from(&u.decision);
+                    slot.decision = u.decision;
                     slot.execution = u.execution;
                     slot.merger = u.merger;
                 }
