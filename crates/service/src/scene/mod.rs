@@ -30,28 +30,47 @@ impl Default for Relations {
     }
 }
 
+/// A sorted entry's fields, unpacked from its key.
 #[derive(Debug, Clone, Copy)]
 struct Entry {
-    /// Sort key: lane slot, then s, then agent index.
-    key: u128,
     lane_slot: u32,
     agent: u32,
-    /// The agent's own lane (false: it only overlaps this lane laterally).
-    own: bool,
 }
 
 /// A sort key of (lane slot, position, agent index): the position's bits
-/// made order-preserving, so that one integer compare sorts.
+/// made order-preserving, so that one integer compare sorts. Keys are
+/// unique (an agent has one entry per lane), so any sort gives one order.
 fn sort_key(lane_slot: usize, s: f64, agent: usize) -> u128 {
     let bits = s.to_bits();
     let s_key = if bits >> 63 == 0 { bits | (1 << 63) } else { !bits };
     ((lane_slot as u128) << 96) | (u128::from(s_key) << 32) | agent as u128
 }
 
-impl Entry {
-    fn new(lane_slot: usize, s: f64, agent: usize, own: bool) -> Self {
-        Self { key: sort_key(lane_slot, s, agent), lane_slot: lane_slot as u32, agent: agent as u32, own }
+fn unpack(key: u128) -> Entry {
+    Entry { lane_slot: (key >> 96) as u32, agent: key as u32 }
+}
+
+/// Sorts `order` (indices into `keys`) by key with insertion sort, which is
+/// linear on an order that is almost right. Gives up after `budget` moves
+/// and returns false, `order` still a permutation.
+fn insertion_sort_within(order: &mut [u32], keys: &[u128], budget: usize) -> bool {
+    let mut moves = 0;
+    for i in 1..order.len() {
+        let x = order[i];
+        let key = keys[x as usize];
+        let mut j = i;
+        while j > 0 && keys[order[j - 1] as usize] > key {
+            order[j] = order[j - 1];
+            j -= 1;
+            moves += 1;
+            if moves > budget {
+                order[j] = x;
+                return false;
+            }
+        }
+        order[j] = x;
     }
+    true
 }
 
 /// A possible lag: a vehicle in its own lane that is not merging, in the
@@ -67,7 +86,15 @@ struct Candidate {
 /// Reusable neighbour search over a snapshot.
 #[derive(Debug, Default)]
 pub struct Scene {
-    entries: Vec<Entry>,
+    /// The entries' keys in snapshot order (each agent's own lane, then the
+    /// lanes a merging vehicle also overlaps).
+    keys: Vec<u128>,
+    /// The sorting permutation of `keys`, kept from the last build: hosts
+    /// send their agents in the same order and they move little in a step,
+    /// so last step's order is almost this step's.
+    order: Vec<u32>,
+    /// The keys, sorted.
+    entries: Vec<u128>,
     /// Start of each lane slot's run in `entries`, plus one end marker.
     lane_start: [usize; MAX_LANES + 1],
     relations: Vec<Relations>,
@@ -120,6 +147,8 @@ impl Scene {
     /// Buffers for up to `capacity` agents.
     pub fn with_capacity(capacity: usize) -> Self {
         Self {
+            keys: Vec::with_capacity(2 * capacity),
+            order: Vec::with_capacity(2 * capacity),
             entries: Vec::with_capacity(2 * capacity),
             lane_start: [0; MAX_LANES + 1],
             relations: Vec::with_capacity(capacity),
@@ -132,7 +161,7 @@ impl Scene {
     /// Builds the relations of `agents`; `on_road[i]` says whether agent `i`
     /// is valid and takes part (others are invisible to everyone).
     pub fn build(&mut self, road: &Road<'_>, agents: &[AgentState], on_road: impl Fn(usize) -> bool) {
-        self.entries.clear();
+        self.keys.clear();
         self.relations.clear();
         self.slot.clear();
         self.candidates.clear();
@@ -141,27 +170,28 @@ impl Scene {
             let slot = if on_road(i) { road.slot_of(a.lane) } else { None };
             self.slot.push(slot.map_or(NONE, |s| s as u32));
             let Some(slot) = slot else { continue };
-            self.entries.push(Entry::new(slot, a.s_m, i, true));
+            self.keys.push(sort_key(slot, a.s_m, i));
             if a.agent_flags().contains(AgentFlags::MERGING) {
                 // A merging vehicle also occupies every other lane it overlaps.
                 for other in 0..road.lanes.len() {
                     if other != slot && road.overlaps(other, a.d_m, a.width_m) {
-                        self.entries.push(Entry::new(other, a.s_m, i, false));
+                        self.keys.push(sort_key(other, a.s_m, i));
                     }
                 }
             }
         }
-        self.entries.sort_unstable_by_key(|e| e.key);
-        run_starts(&mut self.lane_start, self.entries.len(), |k| self.entries[k].key);
+        self.sort_entries();
+        run_starts(&mut self.lane_start, self.entries.len(), |k| self.entries[k]);
 
         // Car-following leaders: the next entry ahead in the own lane.
-        for (k, e) in self.entries.iter().enumerate() {
-            if !e.own {
+        for (k, &key) in self.entries.iter().enumerate() {
+            let e = unpack(key);
+            if self.slot[e.agent as usize] != e.lane_slot {
                 continue;
             }
             let end = self.lane_start[e.lane_slot as usize + 1];
-            if let Some(next) = self.entries[k + 1..end].iter().find(|n| n.agent != e.agent) {
-                self.relations[e.agent as usize].leader = next.agent;
+            if let Some(next) = self.entries[k + 1..end].iter().map(|&n| unpack(n).agent).find(|&n| n != e.agent) {
+                self.relations[e.agent as usize].leader = next;
             }
         }
 
@@ -169,16 +199,33 @@ impl Scene {
 
         // Game leaders: the next vehicle ahead of each lag, its merger skipped.
         for k in 0..self.entries.len() {
-            let e = self.entries[k];
+            let e = unpack(self.entries[k]);
             let merger = self.relations[e.agent as usize].merger;
-            if !e.own || merger == NONE {
+            if merger == NONE || self.slot[e.agent as usize] != e.lane_slot {
                 continue;
             }
             let end = self.lane_start[e.lane_slot as usize + 1];
-            if let Some(next) = self.entries[k + 1..end].iter().find(|n| n.agent != e.agent && n.agent != merger) {
-                self.relations[e.agent as usize].game_leader = next.agent;
+            let mut ahead = self.entries[k + 1..end].iter().map(|&n| unpack(n).agent);
+            if let Some(next) = ahead.find(|&n| n != e.agent && n != merger) {
+                self.relations[e.agent as usize].game_leader = next;
             }
         }
+    }
+
+    /// Sorts `keys` into `entries`, starting from last build's order when
+    /// it has as many entries (then usually a few moves), else from scratch.
+    fn sort_entries(&mut self) {
+        let n = self.keys.len();
+        if self.order.len() != n {
+            self.order.clear();
+            self.order.extend(0..n as u32);
+        }
+        if !insertion_sort_within(&mut self.order, &self.keys, 4 * n + 64) {
+            let keys = &self.keys;
+            self.order.sort_unstable_by_key(|&k| keys[k as usize]);
+        }
+        self.entries.clear();
+        self.entries.extend(self.order.iter().map(|&k| self.keys[k as usize]));
     }
 
     /// Lags: for each merger, the vehicle of its target lane nearest behind
@@ -192,9 +239,10 @@ impl Scene {
     fn find_lags(&mut self, road: &Road<'_>, agents: &[AgentState]) {
         self.candidates.clear();
         let mut lane_of_candidate = 0;
-        for e in &self.entries {
+        for &key in &self.entries {
+            let e = unpack(key);
             let a = &agents[e.agent as usize];
-            if e.own && !a.agent_flags().contains(AgentFlags::MERGING) {
+            if self.slot[e.agent as usize] == e.lane_slot && !a.agent_flags().contains(AgentFlags::MERGING) {
                 while lane_of_candidate < e.lane_slot as usize {
                     lane_of_candidate += 1;
                     self.candidate_start[lane_of_candidate] = self.candidates.len();
@@ -422,6 +470,43 @@ mod tests {
                 let expected = lags_by_brute_force(&road, &agents);
                 for (i, e) in expected.iter().enumerate() {
                     prop_assert_eq!(scene.relations(i).merger, *e, "agent {}", i);
+                }
+            }
+
+            /// A scene reused across snapshots (its sort starts from last
+            /// build's order) finds what a fresh one finds, whatever moved,
+            /// joined, left or was reordered in between.
+            #[test]
+            fn a_reused_scene_finds_what_a_fresh_one_finds(
+                first in prop::collection::vec(arb_agent(), 0..40),
+                moves in prop::collection::vec((0usize..40, -30i32..30), 0..20),
+                swap in prop::option::of((0usize..40, 0usize..40)),
+                drop_last in any::<bool>(),
+            ) {
+                let lanes = lanes();
+                let road = Road { lanes: &lanes };
+                let mut agents = first;
+                let mut reused = Scene::with_capacity(4);
+                for step in 0..3 {
+                    if step > 0 {
+                        for &(k, ds) in &moves {
+                            if let Some(a) = agents.get_mut(k) {
+                                a.s_m += f64::from(ds) * step as f64;
+                            }
+                        }
+                        if let Some((i, j)) = swap.filter(|&(i, j)| i < agents.len() && j < agents.len()) {
+                            agents.swap(i, j);
+                        }
+                        if drop_last && step == 2 {
+                            agents.pop();
+                        }
+                    }
+                    reused.build(&road, &agents, |i| i % 7 != 3);
+                    let mut fresh = Scene::with_capacity(4);
+                    fresh.build(&road, &agents, |i| i % 7 != 3);
+                    for i in 0..agents.len() {
+                        prop_assert_eq!(reused.relations(i), fresh.relations(i), "step {}, agent {}", step, i);
+                    }
                 }
             }
         }
