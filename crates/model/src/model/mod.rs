@@ -137,7 +137,8 @@ impl MrLdm {
     ) -> R {
         let trace = self.payoffs.evaluate(state, spacing);
         let game = self.params.composition.compose(&trace.payoffs);
-        let equilibria = nash::equilibria(&game);
+        let mut equilibria = Equilibria::default();
+        nash::equilibria_into(&game, &mut equilibria);
         let selected = nash::select(&game, equilibria.as_slice(), previous);
         let eq = equilibria.as_slice().get(selected).copied().unwrap_or_default();
         let qre = qre::quantal_response(&game, &eq, self.params.beta);

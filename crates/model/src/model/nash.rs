@@ -122,8 +122,16 @@ pub fn expected_payoffs(game: &Game, e: &Equilibrium) -> (f64, f64) {
 /// Empty only if a payoff is not finite; callers validate that first.
 pub fn equilibria(game: &Game) -> Equilibria {
     let mut out = Equilibria::default();
+    equilibria_into(game, &mut out);
+    out
+}
+
+/// [`equilibria`] written into `out` (cleared first): the set is 3 kB, and
+/// returning it copies it, which a caller on a hot path avoids this way.
+pub fn equilibria_into(game: &Game, out: &mut Equilibria) {
+    out.items.clear();
     if !game.is_finite() {
-        return out;
+        return;
     }
     let Tolerance { merger: eps_p, lag: eps_q } = tolerance(game);
     let (change, keep) = (0, 1);
@@ -200,7 +208,6 @@ pub fn equilibria(game: &Game) -> Equilibria {
             }
         }
     }
-    out
 }
 
 /// True when both strategies are probability vectors (to `tol`) and no

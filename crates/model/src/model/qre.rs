@@ -17,7 +17,7 @@ pub fn expected_lag_payoffs(game: &Game, merger: &[f64; 2]) -> [f64; 4] {
 /// ties get exactly equal probabilities, and the result sums to 1.
 pub fn softmax(x: &[f64; 4], beta: f64) -> [f64; 4] {
     let max = x.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let w: [f64; 4] = core::array::from_fn(|i| ((x[i] - max) / beta).exp());
+    let w: [f64; 4] = core::array::from_fn(|i| crate::model::usmht::exp_nonpositive((x[i] - max) / beta));
     // The largest term is exp(0) = 1, so the sum is in [1, 4].
     let sum: f64 = w.iter().sum();
     core::array::from_fn(|i| w[i] / sum)

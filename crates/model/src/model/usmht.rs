@@ -81,15 +81,29 @@ impl Usmht {
 #[inline]
 pub fn smht(u: f64, c: f64, d: f64) -> f64 {
     if u >= 0.0 {
-        let num = (-(c - 1.0) * u).exp() - (-(c + 1.0) * u).exp();
-        let den = 1.0 + (-(c + d) * u).exp();
+        let num = exp_nonpositive(-(c - 1.0) * u) - exp_nonpositive(-(c + 1.0) * u);
+        let den = 1.0 + exp_nonpositive(-(c + d) * u);
         num / den
     } else {
         // For d = 1 the second exponent is exactly 0 (and 0 * -inf is NaN).
-        let tail = if d == 1.0 { 1.0 } else { ((d - 1.0) * u).exp() };
-        let num = ((1.0 + d) * u).exp() - tail;
-        let den = ((c + d) * u).exp() + 1.0;
+        let tail = if d == 1.0 { 1.0 } else { exp_nonpositive((d - 1.0) * u) };
+        let num = exp_nonpositive((1.0 + d) * u) - tail;
+        let den = exp_nonpositive((c + d) * u) + 1.0;
         num / den
+    }
+}
+
+/// `e^x`, with the arguments whose exponential rounds to zero (below -746)
+/// answered without calling `exp`: the urgency terms (`d` = 1000) and a
+/// sharp quantal response land
+/// there on most calls, and the library's underflow path is slow. The same
+/// value bit for bit (NaN stays NaN).
+#[inline]
+pub(crate) fn exp_nonpositive(x: f64) -> f64 {
+    if x < -746.0 {
+        0.0
+    } else {
+        x.exp()
     }
 }
 
@@ -137,6 +151,14 @@ pub fn shift(c: f64, d: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_underflow_shortcut_is_exp_itself() {
+        for x in [-745.0, -745.13, -745.14, -745.2, -746.0, -746.5, -800.0, -1e6, f64::NEG_INFINITY, -0.0, 0.0] {
+            assert_eq!(exp_nonpositive(x).to_bits(), x.exp().to_bits(), "{x}");
+        }
+        assert!(exp_nonpositive(f64::NAN).is_nan());
+    }
 
     #[test]
     fn analytic_peak_c2_d1() {

@@ -77,6 +77,8 @@ impl Prepared {
 /// The state the service keeps for one agent id between steps.
 #[derive(Debug, Clone)]
 struct AgentSlot {
+    /// The id it belongs to; `RESERVED_ID` once freed (no agent has it).
+    id: u64,
     decision: LagDecision,
     execution: ExecutionState,
     /// The merger this agent lagged last step, or `NO_MERGER`.
@@ -131,6 +133,10 @@ pub struct Stepper {
     // Scratch of one step (reused; cleared at its start).
     /// Each agent's remembered slot, `NONE` when it has none yet.
     slot_of: Vec<u32>,
+    /// The slot of each snapshot index after the last step: a hint that
+    /// saves hashing the id when the host keeps its agents' order (checked
+    /// against the slot's id, so a wrong hint costs only the lookup).
+    last_slot_of: Vec<u32>,
     /// Whether each agent claims its id (the first occurrence).
     claims: Vec<bool>,
     /// For each slot, the validation that last saw its id (duplicate
@@ -141,6 +147,8 @@ pub struct Stepper {
     /// Ids first seen in this snapshot (duplicates among new ids).
     new_ids: FxHashSet<u64>,
     change: Vec<Change>,
+    /// Each agent's IDM acceleration behind its leader (0 off the road).
+    following: Vec<f64>,
     updates: Vec<LagUpdate>,
     scene: Scene,
     status: Vec<AgentStatus>,
@@ -242,11 +250,13 @@ impl Stepper {
             index: FxHashMap::with_capacity_and_hasher(capacity, Default::default()),
             free: Vec::with_capacity(capacity),
             slot_of: Vec::with_capacity(capacity),
+            last_slot_of: Vec::with_capacity(capacity),
             claims: Vec::with_capacity(capacity),
             marks: Vec::with_capacity(capacity),
             validations: 0,
             new_ids: FxHashSet::with_capacity_and_hasher(capacity, Default::default()),
             change: Vec::with_capacity(capacity),
+            following: Vec::with_capacity(capacity),
             updates: Vec::with_capacity(capacity),
             scene: Scene::with_capacity(capacity),
             status: Vec::with_capacity(capacity),
@@ -445,6 +455,7 @@ impl Stepper {
     fn validate_agents(&mut self, session: u64, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
         let remembered = self.session == Some(session);
         self.status.clear();
+        std::mem::swap(&mut self.slot_of, &mut self.last_slot_of);
         self.slot_of.clear();
         self.claims.clear();
         if !self.new_ids.is_empty() {
@@ -452,10 +463,16 @@ impl Stepper {
         }
         self.validations += 1;
         let stamp = self.validations;
-        for a in agents {
+        for (i, a) in agents.iter().enumerate() {
             let finite = [a.s_m, a.d_m, a.v_mps, a.a_mps2, a.length_m, a.width_m].iter().all(|x| x.is_finite());
             let reserved = a.id == RESERVED_ID;
-            let known = if remembered && !reserved { self.index.get(&a.id).copied() } else { None };
+            let hint =
+                self.last_slot_of.get(i).copied().filter(|&k| self.slots.get(k as usize).is_some_and(|s| s.id == a.id));
+            let known = match (remembered && !reserved, hint) {
+                (false, _) => None,
+                (true, Some(k)) => Some(k),
+                (true, None) => self.index.get(&a.id).copied(),
+            };
             // The first occurrence of an id claims it, valid or not.
             let claims = !reserved
                 && match known {
@@ -498,6 +515,22 @@ impl Stepper {
     fn decide(&mut self, dt_s: f64, advance: bool, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
         self.change.clear();
         self.updates.clear();
+        // Car-following of every agent on the road first, in one tight loop:
+        // IDM's square root and divisions of consecutive agents overlap.
+        self.following.clear();
+        for (i, a) in agents.iter().enumerate() {
+            let rel = self.scene.relations(i);
+            let controlled = a.agent_flags().contains(AgentFlags::CONTROLLED);
+            let accel = match self.scene.slot(i) {
+                Some(_) if controlled && on_road(self.status[i]) => {
+                    let profile = if (a.profile as usize) < self.profiles.len() { a.profile as usize } else { 0 };
+                    let leader = (rel.leader != NONE).then(|| body(a).gap_to(&body(&agents[rel.leader as usize])));
+                    self.profiles[profile].executor.mr_idm.idm.acceleration(a.v_mps, leader)
+                }
+                _ => 0.0,
+            };
+            self.following.push(accel);
+        }
         for (i, a) in agents.iter().enumerate() {
             self.change.push(Change::Keep);
             if !a.agent_flags().contains(AgentFlags::CONTROLLED) {
@@ -524,7 +557,7 @@ impl Stepper {
             let rel = self.scene.relations(i);
             let me = body(a);
             let leader = (rel.leader != NONE).then(|| me.gap_to(&body(&agents[rel.leader as usize])));
-            let following = idm.acceleration(a.v_mps, leader);
+            let following = self.following[i];
             let remembered = (self.slot_of[i] != NONE).then(|| &self.slots[self.slot_of[i] as usize]);
             let merger_slot = if rel.merger == NONE { None } else { self.scene.slot(rel.merger as usize) };
             let (Some(merger_slot), false) = (merger_slot, a.agent_flags().contains(AgentFlags::MERGING)) else {
@@ -608,11 +641,12 @@ impl Stepper {
         let stamp = self.validations;
         let present = self.slot_of.iter().filter(|&&k| k != NONE).count();
         if self.index.len() > present {
-            let (marks, free) = (&self.marks, &mut self.free);
+            let (marks, free, slots) = (&self.marks, &mut self.free, &mut self.slots);
             self.index.retain(|_, k| {
                 let keep = marks[*k as usize] == stamp;
                 if !keep {
                     free.push(*k);
+                    slots[*k as usize].id = RESERVED_ID;
                 }
                 keep
             });
@@ -624,6 +658,7 @@ impl Stepper {
             let k = match self.slot_of[i] {
                 NONE => {
                     let fresh = AgentSlot {
+                        id: a.id,
                         decision: LagDecision::new(self.seed, a.id),
                         execution: ExecutionState::default(),
                         merger: NO_MERGER,
@@ -640,6 +675,7 @@ impl Stepper {
                         }
                     };
                     self.index.insert(a.id, k);
+                    self.slot_of[i] = k; // the next step's hint
                     k
                 }
                 // Nothing to store: leave the slot untouched (and uncached).
@@ -712,6 +748,50 @@ mod tests {
     fn stepper() -> Stepper {
         let c = ServiceConfig::default();
         Stepper::new(8, &c.profiles, 1).unwrap()
+    }
+
+    /// Whatever order the host sends its agents in, and however it changes
+    /// between steps (ids leaving, returning, taking each other's places),
+    /// each id gets the same command: the remembered state is found by id.
+    #[test]
+    fn the_snapshot_order_changes_no_agents_command() {
+        let c = ServiceConfig::default();
+        let (mut kept, mut shuffled) =
+            (Stepper::new(64, &c.profiles, 3).unwrap(), Stepper::new(64, &c.profiles, 3).unwrap());
+        let mut header = road();
+        let mut lags = 0;
+        for step in 0..60u64 {
+            header.sequence = step + 1;
+            header.time_s = step as f64 * 0.1;
+            // 20 main-lane vehicles and 4 mergers; ids 5 and 6 are away for a while.
+            let mut agents: Vec<AgentState> = (0..24u64)
+                .filter(|&k| !((5..7).contains(&k) && (20..30).contains(&step)))
+                .map(|k| {
+                    let t = step as f64 * 0.1;
+                    if k < 20 {
+                        agent(k + 1, 0, k as f64 * 25.0 + 24.0 * t, 24.0, AgentFlags::CONTROLLED.bits())
+                    } else {
+                        agent(k + 1, 10, (k - 20) as f64 * 120.0 + 10.0 + 20.0 * t, 20.0, AgentFlags::MERGING.bits())
+                    }
+                })
+                .collect();
+            let (_, a, _) = kept.step(&header, &agents);
+            let mut a = a.to_vec();
+            // The same snapshot, its agents in another order each step.
+            match step % 3 {
+                0 => agents.reverse(),
+                1 => agents.rotate_left(step as usize % 7 + 1),
+                _ => agents.swap(0, 3),
+            }
+            let (_, b, _) = shuffled.step(&header, &agents);
+            let mut b = b.to_vec();
+            a.sort_by_key(|c| c.id);
+            b.sort_by_key(|c| c.id);
+            assert_eq!(a, b, "step {step}");
+            lags += a.iter().filter(|c| c.merger_id != NO_MERGER).count();
+        }
+        assert!(lags > 60, "lags decided: {lags}");
+        assert_eq!(kept.tracked_agents(), shuffled.tracked_agents());
     }
 
     #[test]
