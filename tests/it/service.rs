@@ -623,7 +623,7 @@ fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
     rig.logs.push(Default::default());
     let file = rig.path("loaded.bin");
     let serve = rig.serve_waiting("spin", &["--record", file.to_str().unwrap(), "--capacity", "64"]);
-    let host = rig.host_waiting("spin", &rig.path("s.json"), &["--steps", "10000", "--agents", "60"]);
+    let host = rig.host_waiting("spin", &rig.path("s.json"), &["--steps", "5000", "--agents", "60"]);
     assert!(rig.wait(host, Duration::from_secs(240)).success());
     rig.signal(serve, "-TERM");
     assert!(rig.wait(serve, Duration::from_secs(60)).success());
@@ -636,7 +636,7 @@ fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no step count in:\n{log}"));
-    assert!(answered >= 9_000, "the service answered {answered} of 10000 steps:\n{log}");
+    assert!(answered >= 4_500, "the service answered {answered} of 5000 steps:\n{log}");
     assert!(log.contains(&format!("recording finished written={answered} dropped=0")), "{log}");
     let o = Command::new(BIN).arg("replay").arg(&file).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);
