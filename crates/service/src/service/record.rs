@@ -35,7 +35,7 @@ use tracing::warn;
 
 use mrldm_ipc::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
 
-use crate::service::{ServiceConfig, Stepper};
+use crate::service::{RateLimit, ServiceConfig, Stepper};
 
 /// Identifies a recording.
 pub const MAGIC: [u8; 8] = *b"MRLDMREC";
@@ -308,9 +308,10 @@ pub struct Recorder {
     next_step: u64,
     /// Steps the writer has written, as it goes.
     written: Arc<AtomicU64>,
-    /// Waits since the last back-pressure message: when it was, how many,
-    /// how long in all.
-    behind: (Option<Instant>, u64, Duration),
+    /// Waits since the last back-pressure message: how many, how long in all.
+    behind: (u64, Duration),
+    /// Paces the back-pressure message.
+    behind_log: RateLimit,
     thread: Option<std::thread::JoinHandle<Result<u64, RecordError>>>,
 }
 
@@ -383,7 +384,8 @@ impl Recorder {
             stats: RecordStats { buffers: initial, buffer_bytes, ..RecordStats::default() },
             next_step: 0,
             written,
-            behind: (None, 0, Duration::ZERO),
+            behind: (0, Duration::ZERO),
+            behind_log: RateLimit::every(BEHIND_LOG_INTERVAL),
             thread: Some(thread),
         })
     }
@@ -457,10 +459,10 @@ impl Recorder {
         self.stats.waits += 1;
         self.stats.waited += waited;
         self.stats.longest_wait = self.stats.longest_wait.max(waited);
-        let (last, waits, total) = &mut self.behind;
+        let (waits, total) = &mut self.behind;
         *waits += 1;
         *total += waited;
-        if last.is_none_or(|t| t.elapsed() >= BEHIND_LOG_INTERVAL) {
+        if self.behind_log.ready() {
             warn!(
                 waits = *waits,
                 waited_ms = total.as_secs_f64() * 1e3,
@@ -469,8 +471,7 @@ impl Recorder {
                  waits for it between steps; record to a faster disk, raise --record-buffer-mib, or use \
                  --record-lossy"
             );
-            *last = Some(Instant::now());
-            (*waits, *total) = (0, Duration::ZERO);
+            self.behind = (0, Duration::ZERO);
         }
         r
     }

@@ -10,7 +10,7 @@ use mrldm_ipc::{AgentStatus, EndpointOptions, ServiceEndpoint, SnapshotStatus, T
 use tracing::{info, warn};
 
 use crate::service::stepper::StepFaults;
-use crate::service::{ServiceConfig, Stepper};
+use crate::service::{RateLimit, ServiceConfig, Stepper};
 use mrldm_ipc::AGENT_STATUS_COUNT;
 
 /// How often the housekeeping thread looks for dead nodes (crashed peers).
@@ -20,7 +20,7 @@ const SIGNAL_CHECK_INTERVAL: Duration = Duration::from_millis(1);
 /// How long an event-mode wait sleeps before looking at the stop flag.
 const EVENT_WAIT: Duration = Duration::from_millis(50);
 /// At most one fault log line per kind per this interval.
-const FAULT_LOG_INTERVAL: Duration = Duration::from_secs(1);
+pub(crate) const FAULT_LOG_INTERVAL: Duration = Duration::from_secs(1);
 
 /// Why the service stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -53,20 +53,6 @@ pub struct ServeSummary {
     pub dead_nodes_cleaned: u64,
     /// Whether the prefix was left without any iceoryx2 file.
     pub prefix_released: bool,
-}
-
-/// Lets a repeated warning through at most once per [`FAULT_LOG_INTERVAL`].
-#[derive(Default)]
-struct RateLimit(Option<Instant>);
-
-impl RateLimit {
-    fn ready(&mut self) -> bool {
-        let ok = self.0.is_none_or(|t| t.elapsed() >= FAULT_LOG_INTERVAL);
-        if ok {
-            self.0 = Some(Instant::now());
-        }
-        ok
-    }
 }
 
 /// Notices several hosts on one prefix: sessions that alternate (A, B, A)
