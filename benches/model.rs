@@ -7,9 +7,9 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 use mrldm::dynamics::{integrate, ExecutionState, FollowingInput, IdmParams, LeaderGap, MergerView};
-use mrldm::model::nash::equilibria;
-use mrldm::model::usmht::Usmht;
-use mrldm::model::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing};
+use mrldm::lag::nash::equilibria;
+use mrldm::lag::usmht::Usmht;
+use mrldm::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing};
 use mrldm::profile::Profile;
 use mrldm::rglc::{LeaderGaps, Rglc, RglcHistory, RglcParams, RglcState};
 
@@ -64,7 +64,7 @@ fn bench(c: &mut Criterion) {
     // The window is zero so every step resamples: the worst case.
     let mut params = profile.mrldm;
     params.window_s = 0.0;
-    let resampling = mrldm::model::MrLdm::new(params).unwrap();
+    let resampling = mrldm::lag::MrLdm::new(params).unwrap();
     let mut decision = LagDecision::new(1, 1);
     c.bench_function("one lag decision (payoffs, equilibria, QRE, sampling)", |b| {
         b.iter(|| {

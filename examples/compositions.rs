@@ -9,7 +9,7 @@
 //! 2. The Figure 4 scene: for each target behaviour, whether some parameter
 //!    set on a small grid makes it the lag's mode decision.
 
-use mrldm::model::{Composition, LagAction, MergerSpacing, MrLdm, MrLdmParams};
+use mrldm::lag::{Composition, LagAction, MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::scenario::grid::merge_states;
 use mrldm::scenario::report::figure4_profile;
 use mrldm::scenario::MergeScene;

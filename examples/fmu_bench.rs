@@ -1,6 +1,6 @@
 //! The cost of one `fmi3DoStep` of the FMU in both modes, beside the Rust
 //! host client's round trip, in one run: the same synthetic merge scene
-//! (`mrldm_mock_host::synthetic`), the FMU called through its C functions
+//! (`mrldm_host_mock::synthetic`), the FMU called through its C functions
 //! as an importer calls them.
 //!
 //! ```sh
@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use mrldm::host::synthetic::SyntheticScene;
-use mrldm_fmu::variables::Mode;
+use mrldm_host_fmu::variables::Mode;
 use mrldm_ipc::{ClientOptions, HostClient, WaitMode};
 
 struct Served(std::process::Child, String);

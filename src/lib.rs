@@ -11,7 +11,7 @@
 //! - [`scene`], [`service`]: the traffic service (`mrldm-service`).
 //! - `calibrate`: calibration on trajectory data (`mrldm-calibrate`), with
 //!   the `calibrate` feature.
-//! - [`host`]: the mock host and the round-trip benchmark (`mrldm-mock-host`).
+//! - [`host`]: the mock host and the round-trip benchmark (`mrldm-host-mock`).
 //!
 //! Each is its own crate (README, "Layout"); this one re-exports them under
 //! one name and holds the `mrldm` command line, which parses, calls them and
@@ -21,7 +21,7 @@
 //!
 //! ```
 //! use mrldm::dynamics::{FollowingInput, ExecutionState};
-//! use mrldm::model::{GameState, Kinematics, LagDecision, MergerSpacing};
+//! use mrldm::lag::{GameState, Kinematics, LagDecision, MergerSpacing};
 //! use mrldm::profile::Profile;
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -48,10 +48,11 @@
 
 #![warn(missing_docs)]
 
-pub use mrldm_model::{dynamics, model, profile, rglc};
-pub use mrldm_service::{scene, service};
+pub use mrldm_model::{dynamics, lag, profile, rglc};
+pub use mrldm_service as service;
+pub use mrldm_service::scene;
 
 #[cfg(feature = "calibrate")]
 pub use mrldm_calibrate as calibrate;
-pub use mrldm_mock_host as host;
+pub use mrldm_host_mock as host;
 pub use mrldm_scenario as scenario;

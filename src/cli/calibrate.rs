@@ -14,7 +14,7 @@ use mrldm::calibrate::data::Interaction;
 use mrldm::calibrate::fit::{self, Calibrated, Fitting};
 use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
-use mrldm::model::{MergerSpacing, MrLdmParams};
+use mrldm::lag::{MergerSpacing, MrLdmParams};
 use mrldm::rglc::RglcParams;
 
 use super::{evaluate, report};
@@ -423,7 +423,7 @@ fn fit_mrldm_or_rglc(args: CalibrateArgs) -> Result<()> {
     if let Some(b) = args.beta {
         params.beta = b;
     }
-    mrldm::model::MrLdm::new(params).context("the starting parameters")?;
+    mrldm::lag::MrLdm::new(params).context("the starting parameters")?;
     if args.anneal.iter().any(|b| !(1e-6..=1e6).contains(b)) {
         bail!("--anneal: every beta must be in [1e-6, 1e6]");
     }

@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use mrldm::dynamics::IdmParams;
-use mrldm::model::nash::{equilibria, select};
-use mrldm::model::usmht::Usmht;
-use mrldm::model::{Equilibrium, Game, GameState, LagAction, MergerSpacing, MrLdm, MrLdmParams};
+use mrldm::lag::nash::{equilibria, select};
+use mrldm::lag::usmht::Usmht;
+use mrldm::lag::{Equilibrium, Game, GameState, LagAction, MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::rglc::{Rglc, RglcHistory, RglcParams, RglcState};
 
 #[derive(Debug, Subcommand)]

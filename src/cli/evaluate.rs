@@ -7,7 +7,7 @@ use clap::Args;
 
 use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::{data, objective};
-use mrldm::model::MrLdm;
+use mrldm::lag::MrLdm;
 use mrldm::rglc::{Rglc, RglcParams};
 
 use super::calibrate::{ModelKind, ScoringArg};

@@ -8,7 +8,7 @@ use clap::Args;
 use mrldm::calibrate::data;
 use mrldm::host::traffic::RoadLayout;
 use mrldm::host::trajectory;
-use mrldm::model::Kinematics;
+use mrldm::lag::Kinematics;
 
 #[derive(Debug, Args)]
 pub struct ExtractArgs {

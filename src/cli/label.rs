@@ -9,7 +9,7 @@ use clap::Args;
 use mrldm::calibrate::data;
 use mrldm::calibrate::label_model::LabelModel;
 use mrldm::calibrate::labels::{self, Label};
-use mrldm::model::LagAction;
+use mrldm::lag::LagAction;
 
 #[derive(Debug, Args)]
 pub struct LabelArgs {

@@ -22,7 +22,7 @@ fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBu
         .args(["-O1", "-Wall", "-Werror"])
         .args(extra_flags)
         .arg("-I")
-        .arg(root.join("host-c/include"))
+        .arg(root.join("hosts/c/include"))
         .arg(root.join(source))
         .arg(&lib)
         .args(["-lpthread", "-ldl", "-lm", "-o"])
@@ -39,8 +39,9 @@ fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBu
 fn the_c_header_has_every_code_with_its_rust_value() {
     use mrldm_ipc::{AgentStatus, Decision, LaneKind};
     use strum::IntoEnumIterator;
-    let header = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("host-c/include/mrldm_host.h"))
-        .expect("the C header");
+    let header =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("hosts/c/include/mrldm_host.h"))
+            .expect("the C header");
     let has = |name: String, code: u32| {
         assert!(header.contains(&format!("  {name} = {code},")), "the C header lacks {name} = {code}: regenerate it");
     };
@@ -62,7 +63,7 @@ fn the_c_header_has_every_code_with_its_rust_value() {
 fn null_arrays_of_length_zero_and_bad_pointers_from_c() {
     // The C side under UBSan, the Rust side with its debug precondition checks.
     let exe = compile_against_kit(
-        "host-c/tests/edge_cases.c",
+        "hosts/c/tests/edge_cases.c",
         "c-edge-cases",
         &["-fsanitize=undefined", "-fno-sanitize-recover=all"],
     );

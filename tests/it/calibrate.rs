@@ -5,7 +5,7 @@ use mrldm::calibrate::labels::{self, Label};
 use mrldm::calibrate::objective::{self, Scoring};
 use mrldm::calibrate::synth;
 use mrldm::dynamics::Closing;
-use mrldm::model::{MergerSpacing, MrLdm, MrLdmParams};
+use mrldm::lag::{MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::profile::Profile;
 use mrldm::rglc::RglcParams;
 use mrldm::service::ServiceConfig;
@@ -851,7 +851,7 @@ fn a_horizon_scores_each_label_from_an_earlier_state_and_names_itself() {
         mrldm::calibrate::samples::labelled(&read.interactions, Some(std::path::Path::new(&labels))).unwrap();
     let shifted = mrldm::calibrate::samples::ahead(&labelled, 1.0).unwrap();
     let refs: Vec<_> = shifted.iter().map(|(i, l)| (i, l.as_slice())).collect();
-    let model = MrLdm::new(mrldm::model::MrLdmParams { phi1: 1.6, ..Default::default() }).unwrap();
+    let model = MrLdm::new(mrldm::lag::MrLdmParams { phi1: 1.6, ..Default::default() }).unwrap();
     let want = objective::score(&model, &SPACING, &refs);
     assert_eq!(later["mae"].as_f64().unwrap().to_bits(), want.mae.to_bits());
     // Ten samples per interaction fewer are scored (0.1 s steps), and the

@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 
 use common::fmu::{instantiate, resources, Fmu, Outputs};
 use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
-use mrldm_fmu::fmi3;
-use mrldm_fmu::variables::{self, vr, Mode, StepStatus, INSTANTIATION_TOKEN, STATUS_NOT_SERVED};
+use mrldm_host_fmu::fmi3;
+use mrldm_host_fmu::variables::{self, vr, Mode, StepStatus, INSTANTIATION_TOKEN, STATUS_NOT_SERVED};
 use mrldm_ipc::{AgentState, AgentStatus, ClientOptions, HostClient, Lane, SnapshotHeader, MAX_LANES};
 
 const EMBEDDED: i64 = Mode::Embedded as i64;
@@ -413,14 +413,14 @@ fn the_docs_have_the_variables_table_of_this_build() {
 // --- the packed FMU, through FMPy ------------------------------------------
 
 /// Packs the FMU from the shared object cargo built for this test binary
-/// (the package's dev-dependency on `mrldm-fmu`): the path of `mrldm.fmu`
+/// (the package's dev-dependency on `mrldm-host-fmu`): the path of `mrldm.fmu`
 /// and of the shared object.
 fn packed() -> &'static (PathBuf, PathBuf) {
     static FMU: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     FMU.get_or_init(|| {
-        let so = common::built_library("mrldm_fmu", "so");
+        let so = common::built_library("mrldm_host_fmu", "so");
         let fmu = common::scratch("fmu").join("mrldm.fmu");
-        mrldm_fmu::pack::pack(&so, &fmu).expect("the FMU packs");
+        mrldm_host_fmu::pack::pack(&so, &fmu).expect("the FMU packs");
         (fmu, so)
     })
 }

@@ -7,6 +7,7 @@
 
 mod common;
 
+mod architecture;
 mod c_host;
 mod calibrate;
 mod cli;

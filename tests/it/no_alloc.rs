@@ -9,7 +9,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use mrldm::dynamics::{integrate, ExecutionState, FollowingInput, LeaderGap, MergerView};
-use mrldm::model::{GameState, Kinematics, LagDecision, MergerSpacing};
+use mrldm::lag::{GameState, Kinematics, LagDecision, MergerSpacing};
 use mrldm::profile::Profile;
 
 struct Counting;
@@ -234,8 +234,8 @@ fn a_host_client_step_does_not_allocate_after_warm_up() {
 #[test]
 fn an_embedded_fmu_step_does_not_allocate_after_warm_up() {
     use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
-    use mrldm_fmu::fmi3;
-    use mrldm_fmu::variables::Mode;
+    use mrldm_host_fmu::fmi3;
+    use mrldm_host_fmu::variables::Mode;
     use mrldm_ipc::SnapshotHeader;
 
     let layout = RoadLayout::default();

@@ -2,7 +2,7 @@
 //! parameter sets give four behaviours, and the Results section's parameter
 //! effects hold over a grid of plausible merge states.
 
-use mrldm::model::{LagAction, MergerSpacing, MrLdm, MrLdmParams};
+use mrldm::lag::{LagAction, MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::scenario::grid::merge_states;
 use mrldm::scenario::report::{figure4, figure4_profile, FIGURE4_PROFILES};
 use mrldm::scenario::{Agent, MergeScene};

@@ -24,7 +24,7 @@ fn python_cmd() -> Command {
     let bin = py.parent().expect("venv bin");
     let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
     // The repository's sources, not an installed copy that may be older.
-    let pythonpath = format!("{}:{}", root().join("hosts/sumo").display(), root().join("ipc/python").display());
+    let pythonpath = format!("{}:{}", root().join("hosts/sumo").display(), root().join("hosts/python").display());
     let mut c = Command::new(py);
     c.env("PATH", path).env("PYTHONPATH", pythonpath).env("MRLDM_BIN", env!("CARGO_BIN_EXE_mrldm")).current_dir(root());
     c

@@ -1,0 +1,87 @@
+//! The mock host's traffic against the service's logic in the same process:
+//! no shared memory, no deadline, so a run depends on its seed only. For
+//! measurements and tests of the traffic itself (the service over shared
+//! memory is `host::run`).
+
+use mrldm_ipc::{SnapshotHeader, PROTOCOL_VERSION};
+
+use crate::traffic::{RoadLayout, Traffic, TrafficConfig};
+use mrldm_model::profile::ProfileError;
+use mrldm_service::{ServiceConfig, Stepper};
+
+/// What an in-process run did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InProcessRun {
+    /// Mergers that entered the ramp.
+    pub mergers: u64,
+    /// Mergers that completed their lane change.
+    pub merged: u64,
+    /// The longest a merger stood on the ramp without a break, s.
+    pub longest_standing_s: f64,
+    /// Collision events, summed over steps.
+    pub collisions: usize,
+    /// Courtesy lane changes of main-lane vehicles.
+    pub main_lane_changes: u64,
+}
+
+/// Runs `steps` steps of 0.1 s of the mock host's traffic (`traffic`, the
+/// demo's by default) against a stepper with the default profiles and `seed`.
+pub fn run(traffic: TrafficConfig, seed: u64, steps: u64) -> Result<InProcessRun, ProfileError> {
+    let config = ServiceConfig::default();
+    let mut stepper = Stepper::with_populations(traffic.max_agents + 8, &config.profiles, &config.populations, seed)?;
+    let layout = RoadLayout::default();
+    let mut road = Traffic::new(layout, traffic);
+    let (lanes, lane_count) = layout.lanes();
+    let mut agents = Vec::with_capacity(traffic.max_agents + 1);
+    let mut commands = Vec::with_capacity(traffic.max_agents + 1);
+    let mut collisions = 0;
+    for k in 0..steps {
+        let header = SnapshotHeader {
+            protocol_version: PROTOCOL_VERSION,
+            lane_count,
+            session: 1,
+            sequence: k,
+            time_s: k as f64 * 0.1,
+            dt_s: 0.1,
+            lanes,
+        };
+        agents.clear();
+        road.snapshot(&mut agents);
+        let (_, answered, _) = stepper.step(&header, &agents);
+        commands.clear();
+        commands.extend_from_slice(answered);
+        road.advance(header.time_s, 0.1, Some(&commands));
+        collisions += road.collisions().len();
+    }
+    Ok(InProcessRun {
+        mergers: road.mergers_spawned,
+        merged: road.merged,
+        longest_standing_s: road.longest_standing_s,
+        collisions,
+        main_lane_changes: road.main_lane_changes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_merger_stands_long_at_the_demos_demand() {
+        let demo = |seed| run(TrafficConfig { seed, ..TrafficConfig::default() }, seed, 1200).unwrap();
+        let runs: Vec<InProcessRun> = (1..=10).map(demo).collect();
+        assert!(runs.iter().all(|r| r.collisions == 0), "collisions: {runs:?}");
+        assert!(runs.iter().all(|r| r.merged >= 12), "too few merges: {runs:?}");
+        // The demo's own seed within 10 s, and most seeds (7 of these 10
+        // when this was written; docs/SERVICE.md has the table).
+        assert!(runs[0].longest_standing_s <= 10.0, "seed 1: {:?}", runs[0]);
+        let within = runs.iter().filter(|r| r.longest_standing_s <= 10.0).count();
+        assert!(within >= 6, "only {within} of 10 seeds keep every merger's stand within 10 s: {runs:?}");
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_run() {
+        let demo = || run(TrafficConfig { seed: 4, ..TrafficConfig::default() }, 4, 600).unwrap();
+        assert_eq!(demo(), demo());
+    }
+}

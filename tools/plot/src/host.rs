@@ -1,0 +1,135 @@
+//! The mock host's figures: the space-time diagram of a run, drawn from its
+//! trajectory file (every vehicle of the merge lane and the ramp as a trace
+//! of position over time, coloured by the lag decision in force), and the
+//! benchmark's latency percentiles against agent count.
+
+use std::path::Path;
+
+use mrldm_host_mock::bench::BenchRun;
+use mrldm_host_mock::traffic::Kind;
+use mrldm_host_mock::trajectory;
+use mrldm_ipc::Decision;
+use plotters::prelude::*;
+
+use crate::PlotError;
+
+/// The colour of each lag decision (colour-blind safe).
+fn colour(d: Decision) -> RGBColor {
+    match d {
+        Decision::YieldBehind => RGBColor(0, 114, 178),
+        Decision::YieldAhead => RGBColor(0, 158, 115),
+        Decision::Block => RGBColor(213, 94, 0),
+        Decision::DoNothing => RGBColor(230, 159, 0),
+        Decision::None => RGBColor(190, 190, 190),
+    }
+}
+
+/// The lag decisions, in wire order.
+const DECISIONS: [Decision; 4] = [Decision::YieldBehind, Decision::YieldAhead, Decision::Block, Decision::DoNothing];
+
+/// Draws `png` from the mock host's `csv` (columns as written by
+/// [`crate::run`]): right main lane and ramp, `s` up to `s_max`.
+pub fn space_time(csv: &Path, png: &Path, s_max: f64) -> Result<(), PlotError> {
+    // (t, s) points; decided lags on top.
+    let mut plain = Vec::new();
+    let mut mergers = Vec::new();
+    let mut decided: Vec<Vec<(f64, f64)>> = vec![Vec::new(); DECISIONS.len()];
+    let mut t_max: f64 = 1.0;
+    for row in trajectory::read(csv)? {
+        let merger = row.kind == Kind::Merger;
+        if (row.lane != 0 && !merger) || !(0.0..=s_max).contains(&row.s) {
+            continue;
+        }
+        t_max = t_max.max(row.t);
+        let point = (row.t, row.s);
+        match row.decision.and_then(|d| DECISIONS.iter().position(|x| *x == d)) {
+            _ if merger => mergers.push(point),
+            Some(k) => decided[k].push(point),
+            None => plain.push(point),
+        }
+    }
+
+    crate::png(png, (1200, 800), |root| {
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(root)
+            .caption("on-ramp merge: position over time (right main lane and ramp)", ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..t_max, 0.0..s_max)?;
+        chart.configure_mesh().x_desc("t (s)").y_desc("s (m)").draw()?;
+        let gray = RGBColor(190, 190, 190);
+        chart
+            .draw_series(plain.iter().map(|p| Circle::new(*p, 1, gray.filled())))?
+            .label("main lane, no merger to react to")
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, gray.filled()));
+        chart
+            .draw_series(mergers.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))?
+            .label("merger (on the ramp or changing lanes)")
+            .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+        for (d, points) in DECISIONS.iter().zip(&decided) {
+            let (name, color) = (d.name(), colour(*d));
+            chart
+                .draw_series(points.iter().map(|p| Circle::new(*p, 2, color.filled())))?
+                .label(format!("lag: {name}"))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+        }
+        legend(&mut chart)
+    })
+}
+
+/// Draws the benchmark's round-trip percentiles (service and raw) against
+/// agent count, both axes logarithmic.
+pub fn bench_percentiles(png: &Path, runs: &[BenchRun]) -> Result<(), PlotError> {
+    crate::png(png, (1000, 650), |root| {
+        root.fill(&WHITE)?;
+        let xs: Vec<f64> = runs.iter().map(|r| r.agents as f64).collect();
+        let all = runs.iter().flat_map(|r| [r.service.p50_ns, r.service.p999_ns, r.raw.p50_ns, r.raw.p999_ns]);
+        let (lo, hi) = all.fold((u64::MAX, 0), |(a, b), x| (a.min(x), b.max(x)));
+        let (x_lo, x_hi) = (xs.iter().copied().fold(f64::INFINITY, f64::min), xs.iter().copied().fold(1.0, f64::max));
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                format!("round trip, host publish to response ({} mode)", runs.first().map_or("", |r| r.mode.as_str())),
+                ("sans-serif", 20),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(
+                (x_lo * 0.8..x_hi * 1.25).log_scale(),
+                (lo as f64 / 1e3 * 0.7..hi as f64 / 1e3 * 1.4).log_scale(),
+            )?;
+        chart.configure_mesh().x_desc("agents").y_desc("µs").draw()?;
+        type Pick = fn(&BenchRun) -> u64;
+        let series: [(&str, Pick, RGBColor); 6] = [
+            ("service p50", |r| r.service.p50_ns, RGBColor(0, 114, 178)),
+            ("service p99", |r| r.service.p99_ns, RGBColor(86, 180, 233)),
+            ("service p99.9", |r| r.service.p999_ns, RGBColor(0, 60, 120)),
+            ("raw p50", |r| r.raw.p50_ns, RGBColor(213, 94, 0)),
+            ("raw p99", |r| r.raw.p99_ns, RGBColor(230, 159, 0)),
+            ("raw p99.9", |r| r.raw.p999_ns, RGBColor(150, 60, 0)),
+        ];
+        for (name, pick, color) in series {
+            let pts: Vec<(f64, f64)> = runs.iter().map(|r| (r.agents as f64, pick(r) as f64 / 1e3)).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 3, color.filled())))?;
+        }
+        legend(&mut chart)
+    })
+}
+
+/// Both figures' legend: upper left, on a white veil.
+fn legend<'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, CT>,
+) -> crate::Drawn {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}

@@ -1,0 +1,227 @@
+//! What mrldm's process tests share: a `mrldm serve` child under its own
+//! prefix (stopped with SIGTERM and its shared memory released when dropped,
+//! also when a test fails), the binaries `cargo test --workspace` built, and
+//! the tests' Python venv.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+
+/// The workspace's root folder.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A binary of the workspace, from the target folder of the running test
+/// (`target/<profile>/`), as `cargo test --workspace` builds it before any
+/// test runs. A clear failure when it is missing.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    // target/<profile>/deps/<test> -> target/<profile>/<name>
+    let dir = exe.parent().and_then(Path::parent).expect("the test binary sits in target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: run the tests with `cargo test --workspace`, or `cargo build --bins` first",
+        path.display()
+    );
+    path
+}
+
+/// A running service under a test's own prefix.
+pub struct Served {
+    /// The prefix hosts connect to.
+    pub prefix: String,
+    child: Option<Child>,
+}
+
+impl Served {
+    /// Starts `mrldm serve --wait-mode event` under `mrldmtest_<tag>_<pid>`.
+    pub fn start(tag: &str) -> Self {
+        Self::start_with(tag, &[])
+    }
+
+    /// Like [`Served::start`], with more `mrldm serve` arguments.
+    pub fn start_with(tag: &str, args: &[&str]) -> Self {
+        let prefix = format!("mrldmtest_{tag}_{}", std::process::id());
+        let child = Command::new(bin("mrldm"))
+            .args(["serve", "--prefix", &prefix, "--wait-mode", "event"])
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("mrldm serve starts");
+        Self { prefix, child: Some(child) }
+    }
+
+    /// The service's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, |c| c.id())
+    }
+
+    /// Waits for a service that was told to stop by someone else.
+    pub fn wait(&mut self) -> ExitStatus {
+        let end = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        let mut child = self.child.take().expect("waited once");
+        loop {
+            if let Some(status) = child.try_wait().expect("the service is our child") {
+                return status;
+            }
+            if std::time::Instant::now() > end {
+                let _ = child.kill();
+                let status = child.wait().expect("the service is our child");
+                self.clean_up();
+                return status;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+
+    /// Freezes the service with SIGSTOP: its ports stay open, it answers
+    /// nothing until [`Served::thaw`] (or [`Served::stop`], which thaws first).
+    pub fn freeze(&self) {
+        let ok = Command::new("kill").args(["-STOP", &self.pid().to_string()]).status().is_ok_and(|s| s.success());
+        assert!(ok, "SIGSTOP to the service");
+    }
+
+    /// Lets a frozen service go on (SIGCONT).
+    pub fn thaw(&self) {
+        let _ = Command::new("kill").args(["-CONT", &self.pid().to_string()]).status();
+    }
+
+    /// Stops the service with SIGTERM (after a SIGCONT, in case it is
+    /// frozen); returns how it exited.
+    pub fn stop(&mut self) -> ExitStatus {
+        self.thaw();
+        let mut child = self.child.take().expect("stopped once");
+        let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+        let status = child.wait().expect("the service is our child");
+        self.clean_up();
+        status
+    }
+
+    /// Removes what a killed service (or host) left under the prefix.
+    fn clean_up(&self) {
+        if let Ok(node) = mrldm_ipc::channels::node(&self.prefix, "mrldm-test-cleanup") {
+            mrldm_ipc::channels::cleanup_dead_nodes(&node);
+        }
+        let _ = mrldm_ipc::channels::release_prefix(&self.prefix);
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            let _ = self.stop();
+        }
+    }
+}
+
+/// The Python of the tests' venv, with the wire kit (`hosts/python`, pinned
+/// `iceoryx2`, and `eclipse-zenoh` for its remote module), the SUMO host (`hosts/sumo`, pinned SUMO) and FMPy
+/// (`hosts/fmu/requirements.txt`) installed:
+/// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
+/// once under `target/pyvenv` (needs `python3` and PyPI).
+pub fn python() -> &'static std::path::PathBuf {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(|| {
+        if let Ok(p) = std::env::var("MRLDM_PYTHON") {
+            return PathBuf::from(p);
+        }
+        let root = root();
+        let venv = root.join("target").join("pyvenv");
+        let py = venv.join("bin").join("python");
+        let ok = |c: &mut Command| c.status().map(|s| s.success()).unwrap_or(false);
+        if !py.exists() {
+            assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
+        }
+        let installed =
+            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy"]).stderr(Stdio::null()));
+        if !installed {
+            assert!(
+                ok(Command::new(&py)
+                    .args(["-m", "pip", "install", "-q"])
+                    .arg(format!("{}[remote]", root.join("hosts/python").display()))
+                    .arg(root.join("hosts/sumo"))
+                    .arg("-r")
+                    .arg(root.join("hosts/fmu/requirements.txt"))),
+                "pip install ./hosts/python[remote] ./hosts/sumo -r hosts/fmu/requirements.txt (pinned iceoryx2, zenoh, SUMO and FMPy from PyPI) failed"
+            );
+        }
+        py
+    })
+}
+
+/// Agents as the Python test scripts write them (`id, lane, flags, profile,
+/// s, d, v, a, length, width`).
+pub fn agents_from_json(v: &serde_json::Value) -> Vec<mrldm_ipc::AgentState> {
+    v.as_array()
+        .expect("an array of agents")
+        .iter()
+        .map(|a| mrldm_ipc::AgentState {
+            id: a["id"].as_u64().unwrap(),
+            lane: a["lane"].as_i64().unwrap() as i32,
+            flags: a["flags"].as_u64().unwrap() as u32,
+            profile: a["profile"].as_u64().unwrap() as u32,
+            s_m: a["s"].as_f64().unwrap(),
+            d_m: a["d"].as_f64().unwrap(),
+            v_mps: a["v"].as_f64().unwrap(),
+            a_mps2: a["a"].as_f64().unwrap(),
+            length_m: a["length"].as_f64().unwrap(),
+            width_m: a["width"].as_f64().unwrap(),
+            reserved: 0,
+        })
+        .collect()
+}
+
+/// A library artifact that cargo built beside the running test binary
+/// (`target/<profile>/deps`): `lib<name>.so`, `lib<name>.a` or, for a
+/// dependency's, the same with cargo's hash in the name
+/// (`lib<name>-<hash>.<ext>`). The newest if several are there. A
+/// dev-dependency on the crate makes cargo build it, with every crate type
+/// it declares, before any test runs; no nested `cargo build` is needed.
+pub fn built_library(name: &str, ext: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let deps = exe.parent().expect("the test binary sits in target/<profile>/deps");
+    let plain = format!("lib{name}.{ext}");
+    let hashed = format!("lib{name}-");
+    let newest = std::fs::read_dir(deps)
+        .expect("the deps folder")
+        .filter_map(Result::ok)
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n == plain || (n.starts_with(&hashed) && n.ends_with(&format!(".{ext}")))
+        })
+        .filter_map(|e| Some((e.metadata().ok()?.modified().ok()?, e.path())))
+        .max();
+    match newest {
+        Some((_, path)) => path,
+        None => panic!("{plain} is not built in {}: the test needs a dev-dependency on its crate", deps.display()),
+    }
+}
+
+/// A folder for what tests build (executables, packed FMUs):
+/// `target/<profile>/test-scratch/<what>`, under the target folder so that
+/// `cargo clean` removes it and nothing is left elsewhere.
+pub fn scratch(what: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps").join("test-scratch").join(what);
+    std::fs::create_dir_all(&dir).expect("the scratch folder");
+    dir
+}
+
+/// A test that cannot set itself up here (no network namespaces, say):
+/// under CI (`CI=true`, as `.ci/run` runs) that is a failure, so nothing is
+/// skipped silently; elsewhere it prints `SKIPPED: <reason>` and the caller
+/// returns.
+pub fn cannot_run(reason: &str) {
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("cannot run under CI: {reason}");
+    }
+    eprintln!("SKIPPED: {reason}");
+}
+
+/// An example of the package under test, as `cargo test` builds them
+/// (`target/<profile>/examples/<name>`).
+pub fn example(name: &str) -> PathBuf {
+    bin(&format!("examples/{name}"))
+}
