@@ -23,15 +23,16 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use mrldm::host::synthetic::SyntheticScene;
+use mrldm::process::ChildGuard;
 use mrldm_host_fmu::variables::Mode;
 use mrldm_ipc::{ClientOptions, HostClient, WaitMode};
 
-struct Served(std::process::Child, String);
+/// The service, stopped and its prefix released when dropped.
+struct Served(ChildGuard, String);
 
 impl Drop for Served {
     fn drop(&mut self) {
-        let _ = Command::new("kill").args(["-TERM", &self.0.id().to_string()]).status();
-        let _ = self.0.wait();
+        let _ = self.0.stop();
         let _ = mrldm_ipc::channels::release_prefix(&self.1);
     }
 }
@@ -46,7 +47,7 @@ fn serve(prefix: &str) -> Served {
         .stderr(Stdio::null())
         .spawn()
         .expect("mrldm serve starts");
-    Served(child, prefix.to_string())
+    Served(ChildGuard::new(child), prefix.to_string())
 }
 
 fn row(name: &str, agents: usize, h: &Histogram<u64>) {
@@ -70,7 +71,7 @@ fn main() {
     let _service = serve(&prefix);
     println!("| agents | path | p50 µs | p99 µs | max µs | steps |\n| ---: | --- | ---: | ---: | ---: | ---: |");
     for &n in &agents_list {
-        let hist = || Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).unwrap();
+        let hist = mrldm::service::latency_histogram;
         // 1. The Rust host client.
         let mut client =
             HostClient::connect(&prefix, ClientOptions { max_agents: n, wait: WaitMode::Spin, ..Default::default() })

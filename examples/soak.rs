@@ -18,7 +18,6 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use hdrhistogram::Histogram;
 use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
 use mrldm_ipc::{ClientOptions, HostClient, SnapshotHeader, StepError};
 use plotters::prelude::*;
@@ -98,7 +97,7 @@ fn main() {
     let end = Instant::now() + Duration::from_secs_f64(args.minutes * 60.0);
     let started = Instant::now();
     let mut samples = Vec::new();
-    let mut round_trip = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("histogram bounds");
+    let mut round_trip = mrldm::service::latency_histogram();
     let (mut steps, mut misses, mut total_steps, mut total_misses) = (0u64, 0u64, 0u64, 0u64);
     let mut next_sample = started + Duration::from_secs(1);
     let mut sequence = 0u64;

@@ -1,7 +1,7 @@
 //! mrldm: human-like reactions of main-lane traffic to merging vehicles, for
 //! driving simulators.
 //!
-//! - [`model`]: MR-LDM, the game-theoretic decision of the lag vehicle.
+//! - [`lag`]: MR-LDM, the game-theoretic decision of the lag vehicle.
 //! - [`dynamics`]: IDM and MR-IDM car-following, and how each decision is
 //!   executed.
 //! - [`profile`]: named driver profiles (decision and dynamics parameters).
@@ -12,8 +12,10 @@
 //! - `calibrate`: calibration on trajectory data (`mrldm-calibrate`), with
 //!   the `calibrate` feature.
 //! - [`host`]: the mock host and the round-trip benchmark (`mrldm-host-mock`).
+//! - [`process`]: a child process stopped on every path out (the command
+//!   line's services, the tests' and the examples' processes).
 //!
-//! Each is its own crate (README, "Layout"); this one re-exports them under
+//! Each is its own crate (README, "Layout and architecture"); this one re-exports them under
 //! one name and holds the `mrldm` command line, which parses, calls them and
 //! prints. Embed `mrldm-model` alone for the model without any of the rest.
 //!
@@ -47,6 +49,8 @@
 //! esmini, a custom rig) integrate the vehicles; mrldm decides accelerations.
 
 #![warn(missing_docs)]
+
+pub mod process;
 
 pub use mrldm_model::{dynamics, lag, profile, rglc};
 pub use mrldm_service as service;

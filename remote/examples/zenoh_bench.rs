@@ -11,34 +11,28 @@
 //! It starts `mrldm serve` (spin mode) and `mrldm-gateway` from the same
 //! target directory and prints one Markdown table.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use mrldm_host_mock::synthetic::SyntheticScene;
 use mrldm_ipc::{ClientOptions, HostClient, Transport, WaitMode};
 use mrldm_remote::{self as remote, RemoteClient};
-
-struct Stop(Child);
-
-impl Drop for Stop {
-    fn drop(&mut self) {
-        let _ = Command::new("kill").args(["-TERM", &self.0.id().to_string()]).status();
-        let _ = self.0.wait();
-    }
-}
+use mrldm_testkit::ChildGuard;
 
 /// Starts `program` (`mrldm` or `mrldm-gateway`) of this target folder.
-fn spawn(program: &str, args: &[&str]) -> Stop {
+fn spawn(program: &str, args: &[&str]) -> ChildGuard {
     let exe = std::env::current_exe().unwrap();
     let path = exe.parent().and_then(|d| d.parent()).unwrap().join(program);
     assert!(path.exists(), "{} is missing: run `cargo build --release --bins --workspace` first", path.display());
-    Stop(Command::new(path).args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("mrldm starts"))
+    ChildGuard::new(
+        Command::new(path).args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("mrldm starts"),
+    )
 }
 
 fn measure<C: Transport>(client: &mut C, n: usize, steps: u64) -> (Histogram<u64>, u64) {
     let mut scene = SyntheticScene::new(n);
-    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).unwrap();
+    let mut h = mrldm_host_mock::bench::latency_histogram();
     let mut misses = 0;
     for k in 0..steps + steps / 10 {
         scene.advance();

@@ -4,13 +4,13 @@
 //! restarted; stale and duplicated responses dropped; two network
 //! namespaces joined by a veth pair where the test may create them.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mrldm_host_mock::{self as host, MockHostOptions};
 use mrldm_ipc::{AgentState, Answer, SnapshotHeader, StepError, Transport};
 use mrldm_remote::{self as remote, zenoh, RemoteClient};
-use mrldm_testkit as common;
+use mrldm_testkit::{self as common, ChildGuard};
 
 /// A port of this test process's own (tests run in parallel).
 fn port(offset: u16) -> u16 {
@@ -18,7 +18,7 @@ fn port(offset: u16) -> u16 {
 }
 
 /// A `mrldm-gateway` child, stopped when dropped.
-struct Gateway(Child, bool);
+struct Gateway(ChildGuard);
 
 impl Gateway {
     fn start(prefix: &str, endpoint: &str) -> Self {
@@ -41,22 +41,11 @@ impl Gateway {
             .stderr(Stdio::null())
             .spawn()
             .expect("mrldm-gateway starts");
-        Gateway(child, true)
+        Gateway(ChildGuard::new(child))
     }
 
     fn kill9(&mut self) {
-        let _ = Command::new("kill").args(["-KILL", &self.0.id().to_string()]).status();
-        let _ = self.0.wait();
-        self.1 = false;
-    }
-}
-
-impl Drop for Gateway {
-    fn drop(&mut self) {
-        if self.1 {
-            let _ = Command::new("kill").args(["-TERM", &self.0.id().to_string()]).status();
-            let _ = self.0.wait();
-        }
+        let _ = self.0.kill();
     }
 }
 

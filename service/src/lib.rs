@@ -55,6 +55,13 @@ impl RateLimit {
     }
 }
 
+/// An empty latency histogram in nanoseconds, 1 ns to 60 s at three
+/// significant digits: the service's compute times, the hosts' round trips
+/// and the benchmarks all count in it.
+pub fn latency_histogram() -> hdrhistogram::Histogram<u64> {
+    hdrhistogram::Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("1 ns to 60 s at 3 digits are valid bounds")
+}
+
 impl Default for RateLimit {
     fn default() -> Self {
         Self::every(server::FAULT_LOG_INTERVAL)

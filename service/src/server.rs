@@ -4,7 +4,6 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use hdrhistogram::Histogram;
 use mrldm_ipc::channels;
 use mrldm_ipc::{AgentStatus, EndpointOptions, ServiceEndpoint, SnapshotStatus, TransportError};
 use tracing::{info, warn};
@@ -225,7 +224,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
             }
             None => None,
         };
-        let mut compute = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds");
+        let mut compute = crate::latency_histogram();
         let mut faults = FaultLog::default();
         let mut last_flush = Instant::now();
         let mut last_stats = Instant::now();

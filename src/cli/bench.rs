@@ -40,7 +40,7 @@ pub struct BenchArgs {
 
 /// A child `mrldm serve` that is stopped on every path out (when dropped).
 struct Served {
-    _child: super::child::ChildGuard,
+    _child: mrldm::process::ChildGuard,
 }
 
 impl Served {
@@ -57,7 +57,7 @@ impl Served {
             .stderr(Stdio::inherit())
             .spawn()
             .context("starting mrldm serve")?;
-        Ok(Self { _child: super::child::ChildGuard::new(child) })
+        Ok(Self { _child: mrldm::process::ChildGuard::new(child) })
     }
 }
 

@@ -33,7 +33,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let log_path = args.out.join("serve.log");
     let log = std::fs::File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
     let exe = std::env::current_exe().context("finding the mrldm executable")?;
-    let mut service = super::child::ChildGuard::new(
+    let mut service = mrldm::process::ChildGuard::new(
         Command::new(exe)
             .args(["serve", "--prefix", &prefix, "--wait-mode", "hybrid", "--seed", &args.seed.to_string()])
             .stdout(Stdio::null())

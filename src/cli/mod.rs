@@ -3,7 +3,6 @@
 mod bench;
 #[cfg(feature = "calibrate")]
 mod calibrate;
-mod child;
 mod clean;
 mod demo;
 mod eval;

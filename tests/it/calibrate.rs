@@ -192,15 +192,7 @@ fn synth_mix(out: &str, profiles: &[&str], interactions: usize, seed: u64) {
     mrldm(args).unwrap();
 }
 
-/// Runs the binary; `Ok(stdout)` or `Err(stderr)`.
-fn mrldm<I: IntoIterator<Item = S>, S: AsRef<std::ffi::OsStr>>(args: I) -> Result<Vec<u8>, String> {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mrldm")).args(args).output().unwrap();
-    if out.status.success() {
-        Ok(out.stdout)
-    } else {
-        Err(String::from_utf8_lossy(&out.stderr).into_owned())
-    }
-}
+use crate::common::mrldm_result as mrldm;
 
 #[test]
 fn rglc_from_the_command_line_calibrate_evaluate_report() {

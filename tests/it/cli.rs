@@ -1,22 +1,9 @@
 //! The `mrldm` binary as a user runs it: eval, simulate, bad input.
 
-use std::io::Write;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
 
-fn mrldm(args: &[&str], stdin: Option<&str>) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mrldm"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("mrldm starts");
-    let mut pipe = child.stdin.take().unwrap();
-    pipe.write_all(stdin.unwrap_or("").as_bytes()).unwrap();
-    drop(pipe);
-    child.wait_with_output().unwrap()
-}
+use crate::common::mrldm;
 
 fn stdout(o: &Output) -> String {
     String::from_utf8(o.stdout.clone()).unwrap()
@@ -33,7 +20,7 @@ fn json(o: &Output) -> serde_json::Value {
 
 #[test]
 fn eval_usmht_analytic_values() {
-    let o = mrldm(&["model", "usmht", "--c", "2", "--d", "1", "--r", "1", "0", "-0.1", "1e6", "-1e6"], None);
+    let o = mrldm(["model", "usmht", "--c", "2", "--d", "1", "--r", "1", "0", "-0.1", "1e6", "-1e6"], None);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: Vec<f64> = stdout(&o).lines().map(|l| l.parse().unwrap()).collect();
     assert_eq!(v.len(), 4);
@@ -41,7 +28,7 @@ fn eval_usmht_analytic_values() {
     assert!(v[1] < v[0]);
     assert!(v[2].abs() < 1e-300 && v[3] == -1.0);
     // r = -1 mirrors.
-    let o = mrldm(&["model", "usmht", "--c", "2", "--d", "1", "--r", "-1", "0.1"], None);
+    let o = mrldm(["model", "usmht", "--c", "2", "--d", "1", "--r", "-1", "0.1"], None);
     let m: f64 = stdout(&o).trim().parse().unwrap();
     assert_eq!(m, v[1]);
 }
@@ -65,7 +52,7 @@ fn eval_usmht_rejects_bad_shapes_by_name() {
 
 #[test]
 fn eval_game_matching_pennies() {
-    let o = mrldm(&["model", "game"], Some(r#"{"P": [[1,-1,0,0],[-1,1,0,0]], "Q": [[-1,1,-5,-5],[1,-1,-5,-5]]}"#));
+    let o = mrldm(["model", "game"], Some(r#"{"P": [[1,-1,0,0],[-1,1,0,0]], "Q": [[-1,1,-5,-5],[1,-1,-5,-5]]}"#));
     let v = json(&o);
     let eqs = v["equilibria"].as_array().unwrap();
     assert_eq!(eqs.len(), 1);
@@ -82,7 +69,7 @@ fn eval_game_bad_input() {
         ("not json", "parsing"),
         ("{\"P\": [[1,2,3,4],[1,2,3,1e999]], \"Q\": [[0,0,0,0],[0,0,0,0]]}", "parsing"),
     ] {
-        let o = mrldm(&["model", "game"], Some(input));
+        let o = mrldm(["model", "game"], Some(input));
         assert!(!o.status.success(), "{input}");
         assert!(stderr(&o).contains(needle), "{input}: {}", stderr(&o));
     }
@@ -93,7 +80,7 @@ const STATE: &str = r#""state": {"lag": {"s": 0, "d": 0, "v": 25}, "merger": {"s
 
 #[test]
 fn eval_decide_prints_every_stage() {
-    let o = mrldm(&["model", "decide"], Some(&format!("{{\"params\": {{\"phi1\": 1.2}}, {STATE}}}")));
+    let o = mrldm(["model", "decide"], Some(&format!("{{\"params\": {{\"phi1\": 1.2}}, {STATE}}}")));
     let v = json(&o);
     for key in ["pth", "psi", "s_lat", "s_ramp", "payoffs", "P", "Q", "equilibria", "selected", "qre"] {
         assert!(!v[key].is_null(), "missing {key}");
@@ -117,7 +104,7 @@ fn eval_decide_bad_input_names_the_field() {
         ("{\"params\": {}}".into(), "state"),
     ];
     for (input, needle) in cases {
-        let o = mrldm(&["model", "decide"], Some(&input));
+        let o = mrldm(["model", "decide"], Some(&input));
         assert!(!o.status.success(), "{input}");
         let err = stderr(&o);
         assert!(err.contains(needle) && !err.contains("panicked"), "{needle}: {err}");
@@ -128,7 +115,7 @@ fn eval_decide_bad_input_names_the_field() {
 fn eval_rglc_prints_the_stage_game_and_a_distribution_over_yield_and_block() {
     let state = r#""state": {"lag_v": 25, "merger_v": 22, "lag_gap_m": 2,
         "leader": {"v": 24, "merger_gap_m": 30, "lag_gap_m": 60}, "remaining_m": 20}"#;
-    let o = mrldm(&["model", "rglc"], Some(&format!("{{\"params\": {{\"memory_s\": 0}}, {state}}}")));
+    let o = mrldm(["model", "rglc"], Some(&format!("{{\"params\": {{\"memory_s\": 0}}, {state}}}")));
     assert!(o.status.success(), "{}", stderr(&o));
     let v = json(&o);
     assert_eq!(v["stage"]["merger"][1], serde_json::json!([0.0, 0.0]), "waiting is the merger's reference");
@@ -142,7 +129,7 @@ fn eval_rglc_prints_the_stage_game_and_a_distribution_over_yield_and_block() {
         (format!("{{\"params\": {{\"phi1\": 2}}, {state}}}"), "phi1"),
         ("{\"state\": {\"lag_v\": 1}}".to_string(), "merger_v"),
     ] {
-        let o = mrldm(&["model", "rglc"], Some(&input));
+        let o = mrldm(["model", "rglc"], Some(&input));
         assert!(!o.status.success(), "{input}");
         let err = stderr(&o);
         assert!(err.contains(needle) && !err.contains("panicked"), "{needle}: {err}");
@@ -157,7 +144,7 @@ fn read(path: &Path) -> Vec<u8> {
 fn simulate_writes_csv_and_png_deterministically() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     for dir in [&a, &b] {
-        let o = mrldm(&["model", "simulate", "--seed", "4", "--out", dir.path().to_str().unwrap()], None);
+        let o = mrldm(["model", "simulate", "--seed", "4", "--out", dir.path().to_str().unwrap()], None);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let csv_a = read(&a.path().join("figure4.csv"));
@@ -188,7 +175,7 @@ fn simulate_writes_csv_and_png_deterministically() {
 #[test]
 fn simulate_beta_sweep() {
     let dir = tempfile::tempdir().unwrap();
-    let o = mrldm(&["model", "simulate", "--beta-sweep", "--out", dir.path().to_str().unwrap()], None);
+    let o = mrldm(["model", "simulate", "--beta-sweep", "--out", dir.path().to_str().unwrap()], None);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8(read(&dir.path().join("beta_sweep.csv"))).unwrap();
     let rows: Vec<Vec<String>> = text.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect();
@@ -209,12 +196,12 @@ fn simulate_rejects_a_bad_scene_file() {
     let scene = dir.path().join("scene.toml");
     std::fs::write(&scene, "dt_s = -1.0\n").unwrap();
     let o =
-        mrldm(&["model", "simulate", "--scene", scene.to_str().unwrap(), "--out", dir.path().to_str().unwrap()], None);
+        mrldm(["model", "simulate", "--scene", scene.to_str().unwrap(), "--out", dir.path().to_str().unwrap()], None);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("dt_s"), "{}", stderr(&o));
     std::fs::write(&scene, "dt_s = 0.1\nbogus = 3\n").unwrap();
     let o =
-        mrldm(&["model", "simulate", "--scene", scene.to_str().unwrap(), "--out", dir.path().to_str().unwrap()], None);
+        mrldm(["model", "simulate", "--scene", scene.to_str().unwrap(), "--out", dir.path().to_str().unwrap()], None);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("bogus"), "{}", stderr(&o));
 }
@@ -245,7 +232,7 @@ fn label_and_evaluate_a_hand_built_data_file() {
     );
     std::fs::write(&data, text).unwrap();
     let labels = dir.path().join("labels.csv");
-    let o = mrldm(&["data", "label", data.to_str().unwrap(), "--out", labels.to_str().unwrap()], None);
+    let o = mrldm(["data", "label", data.to_str().unwrap(), "--out", labels.to_str().unwrap()], None);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("2 interactions labelled, 1 dropped"), "{}", stdout(&o));
     let rows = std::fs::read_to_string(&labels).unwrap();
@@ -257,7 +244,7 @@ fn label_and_evaluate_a_hand_built_data_file() {
     let params = dir.path().join("p.toml");
     std::fs::write(&params, "phi1 = 1.2\n").unwrap();
     let v = json(&mrldm(
-        &[
+        [
             "calibrate",
             "evaluate",
             data.to_str().unwrap(),
@@ -282,9 +269,9 @@ fn malformed_data_names_file_line_and_column_or_is_skipped() {
     text += "a,9.0,0,0,NaN,4.8,10,-3.5,20,4.8,60,0,20,4.8,400\n";
     std::fs::write(&data, text).unwrap();
     let out = dir.path().join("l.csv");
-    let o = mrldm(&["data", "label", data.to_str().unwrap(), "--out", out.to_str().unwrap()], None);
+    let o = mrldm(["data", "label", data.to_str().unwrap(), "--out", out.to_str().unwrap()], None);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("bad.csv:53: column lag_v"), "{}", stderr(&o));
-    let o = mrldm(&["data", "label", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--skip-invalid"], None);
+    let o = mrldm(["data", "label", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--skip-invalid"], None);
     assert!(o.status.success() && stdout(&o).contains("1 rows skipped"), "{}", stdout(&o));
 }

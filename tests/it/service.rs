@@ -8,14 +8,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use mrldm::process::ChildGuard;
 use mrldm_ipc::{AgentFlags, AgentState, ClientOptions, HostClient, Lane, SnapshotHeader, StepError, WaitMode};
+use nix::sys::signal::Signal;
 
-const BIN: &str = env!("CARGO_BIN_EXE_mrldm");
+use crate::common::MRLDM as BIN;
 
 /// A test's processes and prefix; cleans up on drop.
 struct Rig {
     prefix: String,
-    children: Vec<Child>,
+    children: Vec<ChildGuard>,
     /// The stderr of each served process, collected as it comes.
     logs: Vec<std::sync::Arc<std::sync::Mutex<String>>>,
     dir: tempfile::TempDir,
@@ -49,9 +51,10 @@ impl Rig {
         self.push_with_log(child)
     }
 
-    fn push_with_log(&mut self, mut child: Child) -> usize {
+    fn push_with_log(&mut self, child: Child) -> usize {
+        let mut child = ChildGuard::new(child);
         let log = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
-        if let Some(mut err) = child.stderr.take() {
+        if let Some(mut err) = child.child_mut().stderr.take() {
             let sink = std::sync::Arc::clone(&log);
             std::thread::spawn(move || {
                 let mut buf = [0u8; 4096];
@@ -100,25 +103,18 @@ impl Rig {
             .stderr(Stdio::null())
             .spawn()
             .expect("mrldm mock-host starts");
-        self.children.push(child);
+        self.children.push(ChildGuard::new(child));
         self.logs.push(Default::default());
         self.children.len() - 1
     }
 
     fn wait(&mut self, i: usize, limit: Duration) -> ExitStatus {
-        let end = Instant::now() + limit;
-        loop {
-            if let Some(status) = self.children[i].try_wait().unwrap() {
-                return status;
-            }
-            assert!(Instant::now() < end, "process {i} did not exit within {limit:?}");
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        let status = self.children[i].wait_for(limit).unwrap();
+        status.unwrap_or_else(|| panic!("process {i} did not exit within {limit:?}"))
     }
 
-    fn signal(&self, i: usize, sig: &str) {
-        let pid = self.children[i].id().to_string();
-        assert!(Command::new("kill").args([sig, &pid]).status().unwrap().success());
+    fn signal(&mut self, i: usize, signal: Signal) {
+        self.children[i].signal(signal).unwrap();
     }
 
     fn shm_files(&self) -> Vec<String> {
@@ -136,7 +132,6 @@ impl Drop for Rig {
     fn drop(&mut self) {
         for c in &mut self.children {
             let _ = c.kill();
-            let _ = c.wait();
         }
         // Whatever the killed processes left: their nodes, then the prefix.
         if let Ok(node) = mrldm_ipc::channels::node(&self.prefix, "mrldm-test-cleanup") {
@@ -175,7 +170,7 @@ fn full_merge_run_is_safe_and_shows_every_decision() {
     for d in ["yield_behind", "yield_ahead", "block", "do_nothing"] {
         assert!(s["decisions"][d].as_u64().unwrap() > 0, "no {d}: {s}");
     }
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(10)).success());
 }
 
@@ -185,7 +180,7 @@ fn a_killed_host_is_cleaned_up_and_the_next_host_served() {
     let serve = rig.serve(&[]);
     let first = rig.host(&rig.path("a.json"), &["--steps", "1000000", "--realtime", "--dt", "0.01"]);
     std::thread::sleep(Duration::from_millis(1500));
-    rig.signal(first, "-KILL");
+    rig.signal(first, Signal::SIGKILL);
     rig.wait(first, Duration::from_secs(5));
     // The service itself finds the dead host (before any new host could).
     rig.wait_for_log(serve, "a peer died", Duration::from_secs(5));
@@ -194,7 +189,7 @@ fn a_killed_host_is_cleaned_up_and_the_next_host_served() {
     assert!(rig.wait(second, Duration::from_secs(60)).success());
     let s = summary(&out);
     assert_eq!(n(&s, "responses"), 300, "{s}");
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(10)).success());
 }
 
@@ -248,7 +243,7 @@ fn a_killed_service_times_out_at_the_deadline_and_a_restarted_one_serves() {
     }
     let mut step = |client: &mut HostClient| step_within(client, deadline);
 
-    rig.signal(serve, "-KILL");
+    rig.signal(serve, Signal::SIGKILL);
     rig.wait(serve, Duration::from_secs(5));
     let (r, took, _) = step(&mut client);
     assert_eq!(r, Err(StepError::Timeout));
@@ -267,7 +262,7 @@ fn a_killed_service_times_out_at_the_deadline_and_a_restarted_one_serves() {
     let (r, _, s) = step_within(&mut client, Duration::from_secs(2));
     assert_eq!(r.unwrap(), (s, 2), "the restarted service answers");
     drop(client);
-    rig.signal(again, "-TERM");
+    rig.signal(again, Signal::SIGTERM);
     assert!(rig.wait(again, Duration::from_secs(10)).success());
 }
 
@@ -293,7 +288,7 @@ fn every_injected_fault_gets_its_documented_status_and_the_service_stays_up() {
     assert!(rig.wait(host, Duration::from_secs(60)).success());
     let s = summary(&out);
     assert_eq!((n(&s, "responses"), n(&s, "faults_reported")), (200, 0), "{s}");
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(10)).success());
     rig.wait_for_log(serve, "bad input answered with fallbacks", Duration::from_secs(5));
 }
@@ -305,7 +300,7 @@ fn sigterm_exits_zero_and_leaves_no_shared_memory() {
     let host = rig.host(&rig.path("s.json"), &["--steps", "50"]);
     assert!(rig.wait(host, Duration::from_secs(60)).success());
     assert!(!rig.shm_files().is_empty(), "the service should hold shared memory while it runs");
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(10)).success());
     assert_eq!(rig.shm_files(), Vec::<String>::new());
 }
@@ -322,8 +317,8 @@ fn services_under_different_prefixes_run_side_by_side() {
     assert_eq!(n(&summary(&oa), "responses"), 300);
     assert_eq!(n(&summary(&ob), "responses"), 300);
     // SIGINT and SIGTERM both stop a service cleanly.
-    a.signal(sa, "-INT");
-    b.signal(sb, "-TERM");
+    a.signal(sa, Signal::SIGINT);
+    b.signal(sb, Signal::SIGTERM);
     assert!(a.wait(sa, Duration::from_secs(10)).success());
     assert!(b.wait(sb, Duration::from_secs(10)).success());
     assert!(a.shm_files().is_empty() && b.shm_files().is_empty());
@@ -364,7 +359,7 @@ fn a_slow_recording_sink_is_reported_and_sigterm_stops_the_service_in_bounded_ti
     // what the recording lacks.
     reading.store(false, Ordering::Relaxed);
     let asked = Instant::now();
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(20)).success());
     let took = asked.elapsed();
     assert!(took < Duration::from_secs(9), "SIGTERM took {took:?} with a stalled recording");
@@ -391,7 +386,7 @@ fn a_second_service_on_a_prefix_is_refused_unless_forced() {
     let forced = rig.serve(&["--force"]);
     rig.wait_for_log(forced, "mrldm serve ready", Duration::from_secs(20));
     for i in [forced, first] {
-        rig.signal(i, "-TERM");
+        rig.signal(i, Signal::SIGTERM);
         assert!(rig.wait(i, Duration::from_secs(10)).success());
     }
     assert_eq!(rig.shm_files(), Vec::<String>::new());
@@ -402,12 +397,12 @@ fn a_new_service_cleans_up_after_a_crashed_one() {
     let mut rig = Rig::new("stale");
     let first = rig.serve(&[]);
     rig.wait_for_log(first, "mrldm serve ready", Duration::from_secs(20));
-    rig.signal(first, "-KILL");
+    rig.signal(first, Signal::SIGKILL);
     rig.wait(first, Duration::from_secs(5));
     assert!(!rig.shm_files().is_empty(), "a killed service leaves its shared memory");
     let second = rig.serve(&[]);
     rig.wait_for_log(second, "removed stale resources", Duration::from_secs(20));
-    rig.signal(second, "-TERM");
+    rig.signal(second, Signal::SIGTERM);
     assert!(rig.wait(second, Duration::from_secs(10)).success());
     assert_eq!(rig.shm_files(), Vec::<String>::new());
 }
@@ -502,7 +497,7 @@ fn a_recorded_session_replays_bit_for_bit_and_damage_is_reported() {
     let serve = rig.serve(&["--record", file.to_str().unwrap(), "--seed", "7"]);
     let host = rig.host(&rig.path("s.json"), &["--steps", "300", "--inject-faults", "nan,repeat_seq,time_backwards"]);
     assert!(rig.wait(host, Duration::from_secs(60)).success());
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(10)).success());
     rig.wait_for_log(serve, "recording finished written=300 dropped=0", Duration::from_secs(5));
 
@@ -619,13 +614,13 @@ fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
     // core: the recorder's thread has to fight for CPU.
     let mut rig = Rig::new("recordload");
     let hog = Command::new("sh").args(["-c", "while :; do :; done"]).spawn().expect("sh runs");
-    rig.children.push(hog);
+    rig.children.push(ChildGuard::new(hog));
     rig.logs.push(Default::default());
     let file = rig.path("loaded.bin");
     let serve = rig.serve_waiting("spin", &["--record", file.to_str().unwrap(), "--capacity", "64"]);
     let host = rig.host_waiting("spin", &rig.path("s.json"), &["--steps", "5000", "--agents", "60"]);
     assert!(rig.wait(host, Duration::from_secs(240)).success());
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(60)).success());
     rig.wait_for_log(serve, "recording finished", Duration::from_secs(5));
     let log = rig.log(serve);
@@ -734,7 +729,7 @@ fn a_host_that_outlives_the_service_leaves_no_file_behind() {
     client.wait_for_service(Duration::from_secs(20)).unwrap();
     let (h, a) = road_snapshot(0);
     client.step(&h, &a, Instant::now() + Duration::from_secs(2)).unwrap();
-    rig.signal(serve, "-TERM");
+    rig.signal(serve, Signal::SIGTERM);
     assert!(rig.wait(serve, Duration::from_secs(10)).success());
     assert!(!rig.shm_files().is_empty(), "the host still holds its files");
     drop(client);

@@ -120,7 +120,7 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
     assert!(found >= 5, "{e}");
     assert_eq!(found + without, reported, "interactions + merges without a lag = SUMO's merges: {e}");
     let labels = dir.path().join("labels.csv");
-    let mrldm = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_mrldm")).args(args).output().unwrap();
+    let mrldm = |args: &[&str]| common::mrldm(args, None);
     ok(&mrldm(&["data", "label", data.to_str().unwrap(), "--out", labels.to_str().unwrap()]));
     let params = root().join("examples/serve.toml");
     let ev = ok(&mrldm(&[
@@ -163,8 +163,8 @@ fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
         }
         let decided = decisions.lines().skip(1).filter(|l| !l.ends_with(',')).count();
         assert!(decided * 2 > decisions.lines().count(), "{name}: the lags decided ({decided} rows)");
-        let label = Command::new(env!("CARGO_BIN_EXE_mrldm"))
-            .args([
+        let label = common::mrldm(
+            [
                 "data",
                 "label",
                 &p("d.csv"),
@@ -174,9 +174,9 @@ fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
                 &p("dec.csv"),
                 "--label-model",
                 &p("m.toml"),
-            ])
-            .output()
-            .unwrap();
+            ],
+            None,
+        );
         let text = ok(&label);
         assert!(text.contains("labels against the generating decisions"), "{text}");
         mrldm::calibrate::label_model::LabelModel::read(Path::new(&p("m.toml"))).unwrap();

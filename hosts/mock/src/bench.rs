@@ -133,9 +133,7 @@ pub enum BenchError {
     Step(StepError),
 }
 
-fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid bounds")
-}
+pub use mrldm_service::latency_histogram;
 
 /// Drives `warmup + steps` steps of an `agents` scene against the service
 /// under `prefix`; `tick` is called every 1000 steps (outside the timing).
@@ -152,8 +150,8 @@ pub fn measure(
     let options = ClientOptions { max_agents: agents, wait, ..ClientOptions::default() };
     let mut client = HostClient::connect(prefix, options)?;
     client.wait_for_service(Duration::from_secs(20)).map_err(|_| BenchError::ServiceGone(prefix.into()))?;
-    let mut round_trip = histogram();
-    let mut compute = histogram();
+    let mut round_trip = latency_histogram();
+    let mut compute = latency_histogram();
     let mut lags = 0u64;
     let mut answered = 0u64;
     let mut misses = 0;

@@ -332,7 +332,7 @@ fn drive<C: Transport>(
 
     let (lanes, lane_count) = layout.lanes();
     let mut summary = Summary { mergers: traffic.mergers_spawned, ..Summary::default() };
-    let mut round_trip = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("valid bounds");
+    let mut round_trip = mrldm_service::latency_histogram();
     let mut compute = round_trip.clone();
     let mut colliding: BTreeSet<(u64, u64)> = BTreeSet::new();
     let mut candidates: BTreeSet<u64> = BTreeSet::new();

@@ -4,7 +4,11 @@
 //! the tests' Python venv.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus, Stdio};
+use std::time::Duration;
+
+pub use mrldm::process::ChildGuard;
+use nix::sys::signal::Signal;
 
 /// The workspace's root folder.
 pub fn root() -> PathBuf {
@@ -31,7 +35,7 @@ pub fn bin(name: &str) -> PathBuf {
 pub struct Served {
     /// The prefix hosts connect to.
     pub prefix: String,
-    child: Option<Child>,
+    child: Option<ChildGuard>,
 }
 
 impl Served {
@@ -50,7 +54,7 @@ impl Served {
             .stderr(Stdio::null())
             .spawn()
             .expect("mrldm serve starts");
-        Self { prefix, child: Some(child) }
+        Self { prefix, child: Some(ChildGuard::new(child)) }
     }
 
     /// The service's process id.
@@ -58,34 +62,32 @@ impl Served {
         self.child.as_ref().map_or(0, |c| c.id())
     }
 
-    /// Waits for a service that was told to stop by someone else.
+    /// Waits for a service that was told to stop by someone else; kills it
+    /// after 30 s.
     pub fn wait(&mut self) -> ExitStatus {
-        let end = std::time::Instant::now() + std::time::Duration::from_secs(30);
         let mut child = self.child.take().expect("waited once");
-        loop {
-            if let Some(status) = child.try_wait().expect("the service is our child") {
-                return status;
-            }
-            if std::time::Instant::now() > end {
-                let _ = child.kill();
-                let status = child.wait().expect("the service is our child");
+        match child.wait_for(Duration::from_secs(30)).expect("the service is our child") {
+            Some(status) => status,
+            None => {
+                let status = child.kill().expect("the service is our child");
                 self.clean_up();
-                return status;
+                status
             }
-            std::thread::sleep(std::time::Duration::from_millis(10));
         }
     }
 
     /// Freezes the service with SIGSTOP: its ports stay open, it answers
     /// nothing until [`Served::thaw`] (or [`Served::stop`], which thaws first).
-    pub fn freeze(&self) {
-        let ok = Command::new("kill").args(["-STOP", &self.pid().to_string()]).status().is_ok_and(|s| s.success());
-        assert!(ok, "SIGSTOP to the service");
+    pub fn freeze(&mut self) {
+        let child = self.child.as_mut().expect("running");
+        child.signal(Signal::SIGSTOP).expect("SIGSTOP to the service");
     }
 
     /// Lets a frozen service go on (SIGCONT).
-    pub fn thaw(&self) {
-        let _ = Command::new("kill").args(["-CONT", &self.pid().to_string()]).status();
+    pub fn thaw(&mut self) {
+        if let Some(child) = self.child.as_mut() {
+            let _ = child.signal(Signal::SIGCONT);
+        }
     }
 
     /// Stops the service with SIGTERM (after a SIGCONT, in case it is
@@ -93,8 +95,7 @@ impl Served {
     pub fn stop(&mut self) -> ExitStatus {
         self.thaw();
         let mut child = self.child.take().expect("stopped once");
-        let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
-        let status = child.wait().expect("the service is our child");
+        let status = child.stop().expect("the service is our child");
         self.clean_up();
         status
     }
