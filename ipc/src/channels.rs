@@ -269,7 +269,9 @@ pub fn release_prefix(prefix: &str) -> Result<bool, IpcError> {
     }
     // SAFETY: no node uses the prefix (listed above), so no process uses the
     // segment; a process that starts under the same prefix right now would
-    // simply create it again.
+    // simply create it again. iceoryx2 0.10 offers this removal only in its
+    // `testing` module (public, compiled in every build); no other call
+    // removes the segment.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
         .map_err(TransportError::while_("removing the management segment"))?;
     Ok(true)

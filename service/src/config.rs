@@ -26,6 +26,12 @@ pub enum ConfigError {
         /// What is wrong and what to do.
         message: String,
     },
+    /// The prefix is not one iceoryx2 can use.
+    #[error("prefix: {0}")]
+    Prefix(#[source] mrldm_ipc::IpcError),
+    /// The configuration could not be written as TOML.
+    #[error("writing the configuration as TOML: {0}")]
+    Write(#[source] toml::ser::Error),
     /// A `[[profile]]` table.
     #[error(transparent)]
     Profile(#[from] ProfileSpecError),
@@ -124,7 +130,7 @@ fn invalid(field: &str, message: impl Into<String>) -> ConfigError {
 }
 
 fn check_prefix(prefix: &str) -> Result<(), ConfigError> {
-    mrldm_ipc::channels::config_for_prefix(prefix).map(|_| ()).map_err(|e| invalid("prefix", e.to_string()))
+    mrldm_ipc::channels::config_for_prefix(prefix).map(|_| ()).map_err(ConfigError::Prefix)
 }
 
 fn check_capacity(capacity: usize) -> Result<(), ConfigError> {
@@ -210,7 +216,7 @@ impl ServiceConfig {
                 .map(|(k, (n, p))| ProfileEntry::of(n, p, self.populations.get(k).map_or(&[], Vec::as_slice)))
                 .collect(),
         };
-        toml::to_string(&raw).map_err(|e| invalid("configuration", e.to_string()))
+        toml::to_string(&raw).map_err(ConfigError::Write)
     }
 }
 
@@ -257,6 +263,9 @@ mod tests {
             let err = ServiceConfig::from_toml(text).unwrap_err().to_string();
             assert!(err.contains(needle), "{text}: {err}");
         }
+        // The prefix's own error stays underneath, typed.
+        let e = ServiceConfig::from_toml("prefix = \"a/b\"").unwrap_err();
+        assert!(matches!(e, ConfigError::Prefix(mrldm_ipc::IpcError::InvalidPrefix(_))), "{e:?}");
     }
 
     #[test]

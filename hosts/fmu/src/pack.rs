@@ -4,7 +4,7 @@
 //! empty) and `documentation/index.html` (the variables table).
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use mrldm_service::ServiceConfig;
 use zip::write::SimpleFileOptions;
@@ -13,20 +13,46 @@ use crate::instance::DEFAULT_CONFIG;
 use crate::variables::{self, MODEL_IDENTIFIER};
 
 /// Why packing failed.
-#[derive(Debug)]
-pub struct PackError(pub String);
-
-impl std::fmt::Display for PackError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, thiserror::Error)]
+pub enum PackError {
+    /// The built-in profiles could not be written as TOML.
+    #[error("the built-in profiles: {0}")]
+    Profiles(#[source] mrldm_service::ConfigError),
+    /// The shared object could not be read.
+    #[error("{}: {source}", path.display())]
+    Library {
+        /// The shared object.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The FMU could not be created.
+    #[error("{}: {source}", path.display())]
+    Create {
+        /// The FMU.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An entry of the archive, or its directory at the end, could not be
+    /// written.
+    #[error("{}: {entry}: {source}", path.display())]
+    Archive {
+        /// The FMU being written.
+        path: PathBuf,
+        /// The entry being written (`the zip directory` at the end).
+        entry: String,
+        /// Why.
+        #[source]
+        source: zip::result::ZipError,
+    },
 }
-
-impl std::error::Error for PackError {}
 
 /// The files of the FMU but the binary, (path in the archive, contents).
 pub fn files() -> Result<Vec<(String, Vec<u8>)>, PackError> {
-    let config = ServiceConfig::default().to_toml().map_err(|e| PackError(format!("the built-in profiles: {e}")))?;
+    let config = ServiceConfig::default().to_toml().map_err(PackError::Profiles)?;
     let config = format!(
         "# The driver profiles the FMU decides with when its `config` parameter is\n# empty: mrldm's built-in profiles (a service configuration file).\n{config}"
     );
@@ -45,8 +71,12 @@ pub fn files() -> Result<Vec<(String, Vec<u8>)>, PackError> {
 
 /// Writes the FMU to `out` with the shared object `library`.
 pub fn pack(library: &Path, out: &Path) -> Result<(), PackError> {
-    let so = std::fs::read(library).map_err(|e| PackError(format!("{}: {e}", library.display())))?;
-    let file = std::fs::File::create(out).map_err(|e| PackError(format!("{}: {e}", out.display())))?;
+    let so = std::fs::read(library).map_err(|source| PackError::Library { path: library.into(), source })?;
+    let archive = |entry: &str| {
+        let entry = entry.to_string();
+        move |source| PackError::Archive { path: out.into(), entry, source }
+    };
+    let file = std::fs::File::create(out).map_err(|source| PackError::Create { path: out.into(), source })?;
     let mut zip = zip::ZipWriter::new(file);
     // Stored, not deflated: no compression library to build, and importers
     // unpack stored entries as well.
@@ -54,10 +84,30 @@ pub fn pack(library: &Path, out: &Path) -> Result<(), PackError> {
     let mut entries = files()?;
     entries.push((format!("binaries/x86_64-linux/{MODEL_IDENTIFIER}.so"), so));
     for (name, bytes) in entries {
-        let e = |e: &dyn std::fmt::Display| PackError(format!("{}: {name}: {e}", out.display()));
-        zip.start_file(name.as_str(), options).map_err(|x| e(&x))?;
-        zip.write_all(&bytes).map_err(|x| e(&x))?;
+        zip.start_file(name.as_str(), options).map_err(archive(&name))?;
+        zip.write_all(&bytes).map_err(|e| archive(&name)(zip::result::ZipError::Io(e)))?;
     }
-    zip.finish().map_err(|e| PackError(format!("{}: {e}", out.display())))?;
+    zip.finish().map_err(archive("the zip directory"))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_library_or_folder_is_named_with_its_cause() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("libnothing.so");
+        let e = pack(&missing, &dir.path().join("m.fmu")).unwrap_err();
+        assert!(
+            matches!(&e, PackError::Library { path, source } if *path == missing && source.kind() == std::io::ErrorKind::NotFound),
+            "{e}"
+        );
+        let so = dir.path().join("lib.so");
+        std::fs::write(&so, b"\x7fELF").unwrap();
+        let e = pack(&so, &dir.path().join("no/such/folder/m.fmu")).unwrap_err();
+        assert!(matches!(e, PackError::Create { .. }), "{e}");
+        assert!(pack(&so, &dir.path().join("m.fmu")).is_ok());
+    }
 }

@@ -44,7 +44,16 @@ pub enum LabelModelError {
         /// Why.
         source: std::io::Error,
     },
-    /// The file is not a label model.
+    /// The file is not TOML, or not tables of three numbers.
+    #[error("{path}: {}", source.message())]
+    Parse {
+        /// The file.
+        path: String,
+        /// The TOML reader's error.
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// The tables are not a label model.
     #[error("{path}: {message}")]
     Invalid {
         /// The file.
@@ -148,7 +157,8 @@ impl LabelModel {
     /// probabilities, each finite, in [0, 1], summing to 1 within 1e-6.
     pub fn parse(text: &str, path: &str) -> Result<Self, LabelModelError> {
         let invalid = |message: String| LabelModelError::Invalid { path: path.to_string(), message };
-        let mut table: BTreeMap<String, Row> = toml::from_str(text).map_err(|e| invalid(e.message().to_string()))?;
+        let mut table: BTreeMap<String, Row> =
+            toml::from_str(text).map_err(|e| LabelModelError::Parse { path: path.to_string(), source: Box::new(e) })?;
         let mut rows = [[0.0; 3]; 4];
         for d in LagAction::ALL {
             let row = table.remove(d.name()).ok_or_else(|| invalid(format!("no [{}] table", d.name())))?;
@@ -244,5 +254,9 @@ mod tests {
         assert!(err(&(good.clone() + "[merge]\ndo_nothing = 1.0\nyield_behind = 0.0\ngap_closing = 0.0\n"))
             .contains("unknown table [merge]"));
         assert!(err("[do_nothing]\ndo_nothing = 1.0\n").contains("m.toml"));
+        // Not TOML at all: the reader's own error underneath, kept typed.
+        let e = LabelModel::parse("[block\n", "m.toml").unwrap_err();
+        assert!(matches!(e, LabelModelError::Parse { .. }), "{e}");
+        assert!(std::error::Error::source(&e).is_some() && e.to_string().starts_with("m.toml: "), "{e}");
     }
 }

@@ -23,6 +23,17 @@ pub enum SampleFileError {
         #[source]
         source: csv::Error,
     },
+    /// A line could not be read (not UTF-8, say).
+    #[error("{}:{line}: {source}", path.display())]
+    Record {
+        /// The file.
+        path: PathBuf,
+        /// The line (1 is the header).
+        line: usize,
+        /// Why.
+        #[source]
+        source: csv::Error,
+    },
     /// A line is not `interaction_id,t,<value>` with a number `t` and a known value.
     #[error("{}:{line}: {message}", path.display())]
     Line {
@@ -51,7 +62,7 @@ pub fn read<T>(
     for (k, rec) in r.records().enumerate() {
         let line = k + 2;
         let bad = |message: String| SampleFileError::Line { path: path.into(), line, message };
-        let rec = rec.map_err(|e| bad(e.to_string()))?;
+        let rec = rec.map_err(|source| SampleFileError::Record { path: path.into(), line, source })?;
         let (Some(id), Some(t), Some(v)) = (rec.get(0), rec.get(1), rec.get(2)) else {
             return Err(bad(format!("expected interaction_id,t,{what}")));
         };
@@ -245,6 +256,11 @@ mod tests {
             assert!(matches!(e, SampleFileError::Line { line: l, .. } if l == line), "{e}");
             assert!(e.to_string().contains(what), "{e}");
         }
+        // A line that is not UTF-8: the CSV reader's error, typed, with the line.
+        let mut f = tempfile::NamedTempFile::new().unwrap();
+        std::io::Write::write_all(&mut f, b"interaction_id,t,label\na,0.1,do_nothing\na,0.2,\xff\n").unwrap();
+        let e = read(f.path(), "label", Label::parse).unwrap_err();
+        assert!(matches!(e, SampleFileError::Record { line: 3, .. }), "{e}");
         let missing = read(Path::new("/nonexistent/labels.csv"), "label", Label::parse).unwrap_err();
         assert!(matches!(missing, SampleFileError::Open { .. }), "{missing}");
     }
