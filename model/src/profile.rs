@@ -178,27 +178,46 @@ impl ProfileEntry {
     }
 }
 
-/// The profiles of a configuration's `[[profile]]` tables, by index, with
-/// names; the built-ins, in [`BUILTIN`] order, when there are none.
-pub fn resolve_all(entries: &[ProfileEntry]) -> Result<Vec<(String, Profile)>, ProfileSpecError> {
-    Ok(resolve_with_populations(entries)?.into_iter().map(|(n, p, _)| (n, p)).collect())
+/// A configuration's profile, resolved: its name, its parameters and, for a
+/// population, its members' decision parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProfileSpec {
+    /// The name agents' profiles are configured by.
+    pub name: String,
+    /// Decision, car-following and execution parameters.
+    pub profile: Profile,
+    /// A population's members: each agent of the profile decides with the
+    /// one its id picks, executing with `profile`'s MR-IDM. Empty (most
+    /// profiles): every agent decides with `profile.mrldm`.
+    pub members: Vec<MrLdmParams>,
 }
 
-/// [`resolve_all`] with each profile's population (empty for most).
-pub fn resolve_with_populations(
-    entries: &[ProfileEntry],
-) -> Result<Vec<(String, Profile, Vec<MrLdmParams>)>, ProfileSpecError> {
-    if entries.is_empty() {
-        return Ok(BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?, Vec::new()))).collect());
+impl ProfileSpec {
+    /// A profile that is not a population.
+    pub fn new(name: impl Into<String>, profile: Profile) -> Self {
+        Self { name: name.into(), profile, members: Vec::new() }
     }
-    let mut out: Vec<(String, Profile, Vec<MrLdmParams>)> = Vec::with_capacity(entries.len());
+
+    /// The built-in profiles, in [`BUILTIN`] order.
+    pub fn builtins() -> Vec<ProfileSpec> {
+        BUILTIN.iter().filter_map(|n| Some(ProfileSpec::new(*n, Profile::builtin(n)?))).collect()
+    }
+}
+
+/// The profiles of a configuration's `[[profile]]` tables, by index; the
+/// built-ins, in [`BUILTIN`] order, when there are none.
+pub fn resolve_all(entries: &[ProfileEntry]) -> Result<Vec<ProfileSpec>, ProfileSpecError> {
+    if entries.is_empty() {
+        return Ok(ProfileSpec::builtins());
+    }
+    let mut out: Vec<ProfileSpec> = Vec::with_capacity(entries.len());
     for entry in entries {
-        if out.iter().any(|(n, _, _)| *n == entry.name) {
+        if out.iter().any(|s| s.name == entry.name) {
             return Err(ProfileSpecError::Duplicate(entry.name.clone()));
         }
         let profile = entry.resolve()?;
-        let population = entry.resolve_population(&profile)?;
-        out.push((entry.name.clone(), profile, population));
+        let members = entry.resolve_population(&profile)?;
+        out.push(ProfileSpec { name: entry.name.clone(), profile, members });
     }
     Ok(out)
 }

@@ -6,8 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use mrldm_ipc::WaitMode;
 
-use mrldm_model::lag::MrLdmParams;
-use mrldm_model::profile::{self, Profile, ProfileEntry, ProfileSpecError, BUILTIN};
+use mrldm_model::profile::{self, ProfileEntry, ProfileSpec, ProfileSpecError};
 
 /// Most agents a service may be configured for.
 pub const MAX_CAPACITY: usize = 65_536;
@@ -86,21 +85,8 @@ pub struct ServiceConfig {
     pub seed: u64,
     /// How often the service logs its statistics.
     pub log_interval: Duration,
-    /// Driver profiles by index (an agent's `profile` field), with names.
-    pub profiles: Vec<(String, Profile)>,
-    /// Each profile's population, by the same index (empty for a profile
-    /// whose agents all share its parameters).
-    pub populations: Vec<Vec<MrLdmParams>>,
-    /// Benchmark baseline: answer with zeroed commands, run no model
-    /// (`mrldm serve --echo`; not a configuration-file field).
-    pub echo: bool,
-    /// Start even when another service answers under the prefix
-    /// (`mrldm serve --force`; not a configuration-file field).
-    pub force: bool,
-    /// Record every answered step to this file (`mrldm serve --record`).
-    pub record: Option<std::path::PathBuf>,
-    /// What the recorder does when its writer falls behind.
-    pub record_mode: crate::record::RecordMode,
+    /// Driver profiles by index (an agent's `profile` field).
+    pub profiles: Vec<ProfileSpec>,
 }
 
 /// Values that replace the configuration file's (the command line's
@@ -120,8 +106,7 @@ pub struct Overrides {
 
 impl Default for ServiceConfig {
     fn default() -> Self {
-        let builtins = BUILTIN.iter().filter_map(|n| Some((n.to_string(), Profile::builtin(n)?, Vec::new())));
-        Self::from_raw(RawConfig::default(), builtins.collect())
+        Self::from_raw(RawConfig::default(), ProfileSpec::builtins())
     }
 }
 
@@ -152,13 +137,12 @@ impl ServiceConfig {
         if !(raw.log_interval_s > 0.0 && raw.log_interval_s <= 86_400.0) {
             return Err(invalid("log_interval_s", "must be in (0, 86400] s"));
         }
-        let resolved = profile::resolve_with_populations(&raw.profiles)?;
+        let resolved = profile::resolve_all(&raw.profiles)?;
         Ok(Self::from_raw(raw, resolved))
     }
 
     /// The configuration of validated `raw` fields and resolved profiles.
-    fn from_raw(raw: RawConfig, resolved: Vec<(String, Profile, Vec<MrLdmParams>)>) -> Self {
-        let (profiles, populations) = resolved.into_iter().map(|(n, p, pop)| ((n, p), pop)).unzip();
+    fn from_raw(raw: RawConfig, profiles: Vec<ProfileSpec>) -> Self {
         Self {
             prefix: raw.prefix,
             capacity: raw.capacity,
@@ -167,11 +151,6 @@ impl ServiceConfig {
             seed: raw.seed,
             log_interval: Duration::from_secs_f64(raw.log_interval_s),
             profiles,
-            populations,
-            echo: false,
-            force: false,
-            record: None,
-            record_mode: Default::default(),
         }
     }
 
@@ -209,12 +188,7 @@ impl ServiceConfig {
             hybrid_spin_us: self.hybrid_spin.as_micros().try_into().unwrap_or(u64::MAX),
             seed: self.seed,
             log_interval_s: self.log_interval.as_secs_f64(),
-            profiles: self
-                .profiles
-                .iter()
-                .enumerate()
-                .map(|(k, (n, p))| ProfileEntry::of(n, p, self.populations.get(k).map_or(&[], Vec::as_slice)))
-                .collect(),
+            profiles: self.profiles.iter().map(|s| ProfileEntry::of(&s.name, &s.profile, &s.members)).collect(),
         };
         toml::to_string(&raw).map_err(ConfigError::Write)
     }
@@ -223,13 +197,14 @@ impl ServiceConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mrldm_model::profile::BUILTIN;
 
     #[test]
     fn defaults_have_the_builtin_profiles() {
         let c = ServiceConfig::default();
         assert_eq!(c.prefix, "mrldm");
         assert_eq!(c.wait_mode, WaitMode::Spin);
-        let names: Vec<_> = c.profiles.iter().map(|(n, _)| n.as_str()).collect();
+        let names: Vec<_> = c.profiles.iter().map(|s| s.name.as_str()).collect();
         assert_eq!(names, BUILTIN);
     }
 
@@ -241,7 +216,7 @@ mod tests {
         .unwrap();
         assert_eq!(c.capacity, 64);
         assert_eq!(c.wait_mode, WaitMode::Event);
-        let p = &c.profiles[0].1;
+        let p = &c.profiles[0].profile;
         assert_eq!(p.mrldm.phi1, 1.2);
         assert_eq!(p.mrldm.beta, 0.3);
         assert_eq!(p.mr_idm.idm.v0_mps, 22.0);
@@ -291,8 +266,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c.profiles.len(), 2);
-        assert_eq!((c.populations[0].len(), c.populations[1].len()), (0, 2));
-        assert_eq!(c.populations[1][1].phi6, 0.9);
+        assert_eq!((c.profiles[0].members.len(), c.profiles[1].members.len()), (0, 2));
+        assert_eq!(c.profiles[1].members[1].phi6, 0.9);
         assert_eq!(ServiceConfig::from_toml(&c.to_toml().unwrap()).unwrap(), c);
     }
 

@@ -809,7 +809,7 @@ pub fn replay(path: &Path, mut each: impl FnMut(&Record)) -> Result<Replay, Reco
     let header = reader.header().clone();
     let config = ServiceConfig::from_toml(&header.config_toml)
         .map_err(|source| RecordError::Config { path: path.to_path_buf(), source })?;
-    let mut stepper = Stepper::with_populations(config.capacity, &config.profiles, &config.populations, header.seed)
+    let mut stepper = Stepper::new(config.capacity, &config.profiles, header.seed)
         .map_err(|source| RecordError::Profile { path: path.to_path_buf(), source })?;
     let mut outcome = Replay { header, identical: 0, mismatch: None, end: None, torn: None };
     let mut expected = 0u64;

@@ -174,10 +174,27 @@ impl Housekeeping {
     }
 }
 
+/// How one run of the service is started, beside its configuration: the
+/// command line's switches, none of them a configuration-file field.
+#[derive(Debug, Clone, Default)]
+pub struct ServeOptions {
+    /// Benchmark baseline: answer with zeroed commands, run no model
+    /// (`mrldm serve --echo`).
+    pub echo: bool,
+    /// Start even when another service answers under the prefix
+    /// (`mrldm serve --force`).
+    pub force: bool,
+    /// Record every answered step to this file (`mrldm serve --record`).
+    pub record: Option<std::path::PathBuf>,
+    /// What the recorder does when its writer falls behind.
+    pub record_mode: crate::record::RecordMode,
+}
+
 /// Runs the service until `stop` is set or SIGINT / SIGTERM arrives. Cleans
 /// up stale resources of an earlier crashed service under the same prefix
 /// first, and releases the prefix's shared memory when it stops.
-pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
+pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) -> Result<ServeSummary, ServeError> {
+    let run = options;
     let mut summary = ServeSummary::default();
     {
         // Opening the endpoint removes what crashed processes (an earlier
@@ -186,28 +203,27 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
             capacity: config.capacity,
             wait: config.wait_mode,
             hybrid_spin: config.hybrid_spin,
-            force: config.force,
+            force: run.force,
         };
         let (mut endpoint, cleaned) = ServiceEndpoint::open(&config.prefix, options)?;
         if cleaned > 0 {
             info!(cleaned, "removed stale resources of crashed processes under this prefix");
         }
         summary.dead_nodes_cleaned += cleaned;
-        let mut stepper =
-            Stepper::with_populations(config.capacity, &config.profiles, &config.populations, config.seed)?;
-        let names: Vec<&str> = config.profiles.iter().map(|(n, _)| n.as_str()).collect();
+        let mut stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
+        let names: Vec<&str> = config.profiles.iter().map(|s| s.name.as_str()).collect();
         info!(
             prefix = %config.prefix,
             capacity = config.capacity,
             wait_mode = %config.wait_mode,
             profiles = %names.join(","),
             seed = config.seed,
-            echo = config.echo,
+            echo = run.echo,
             "mrldm serve ready"
         );
 
         let housekeeping = Housekeeping::start(&config.prefix)?;
-        let mut recorder = match &config.record {
+        let mut recorder = match &run.record {
             Some(path) => {
                 let header = crate::record::RecordHeader {
                     magic: crate::record::MAGIC,
@@ -216,11 +232,11 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                     iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
                     config_toml: config.to_toml()?,
                     seed: config.seed,
-                    echo: config.echo,
+                    echo: run.echo,
                     lossy: false,
                 };
-                info!(file = %path.display(), mode = ?config.record_mode, "recording every answered step");
-                Some(crate::record::Recorder::start(path, header, config.capacity, config.record_mode)?)
+                info!(file = %path.display(), mode = ?run.record_mode, "recording every answered step");
+                Some(crate::record::Recorder::start(path, header, config.capacity, run.record_mode)?)
             }
             None => None,
         };
@@ -266,7 +282,7 @@ pub fn serve(config: &ServiceConfig, stop: &AtomicBool) -> Result<ServeSummary, 
                 // A count past the host's shared memory is refused unread
                 // (and not recorded: there are no agents to record).
                 let (mut header, commands, step_faults) = match snapshot.agents() {
-                    Ok(agents) if config.echo => stepper.echo(input, agents),
+                    Ok(agents) if run.echo => stepper.echo(input, agents),
                     Ok(agents) => stepper.step(input, agents),
                     Err(lie) => {
                         if length_warning.ready() {

@@ -29,8 +29,8 @@ use mrldm_ipc::{
 
 use crate::scene::{Road, Scene, NONE};
 use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, FollowingInput, IdmParams, MergerView};
-use mrldm_model::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm, MrLdmParams};
-use mrldm_model::profile::{member_of, Profile, ProfileError};
+use mrldm_model::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
+use mrldm_model::profile::{member_of, Profile, ProfileError, ProfileSpec};
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -207,29 +207,15 @@ fn on_road(status: AgentStatus) -> bool {
 
 impl Stepper {
     /// A stepper for `capacity` agents with `profiles` (by index) and `seed`.
-    pub fn new(capacity: usize, profiles: &[(String, Profile)], seed: u64) -> Result<Self, ProfileError> {
-        Self::with_populations(capacity, profiles, &[], seed)
-    }
-
-    /// [`Stepper::new`] where profile `k` may be a population
-    /// (`populations[k]` non-empty): each of its agents decides with the
-    /// member its id picks ([`member_of`]), executing with the profile's
-    /// MR-IDM.
-    pub fn with_populations(
-        capacity: usize,
-        profiles: &[(String, Profile)],
-        populations: &[Vec<MrLdmParams>],
-        seed: u64,
-    ) -> Result<Self, ProfileError> {
+    /// An agent of a population profile decides with the member its id
+    /// picks ([`member_of`]), executing with the profile's MR-IDM.
+    pub fn new(capacity: usize, profiles: &[ProfileSpec], seed: u64) -> Result<Self, ProfileError> {
         let mut prepared = Vec::with_capacity(profiles.len());
-        for (k, (_, p)) in profiles.iter().enumerate() {
+        for spec in profiles {
+            let p = &spec.profile;
             let (model, executor) = p.prepare()?;
             let idm = &p.mr_idm.idm;
-            let members = populations
-                .get(k)
-                .map(|pop| pop.iter().map(|m| MrLdm::new(*m)).collect::<Result<Vec<_>, _>>())
-                .transpose()?
-                .unwrap_or_default();
+            let members = spec.members.iter().map(|m| MrLdm::new(*m)).collect::<Result<Vec<_>, _>>()?;
             prepared.push(Prepared {
                 model,
                 executor,
@@ -705,6 +691,7 @@ impl Stepper {
 mod tests {
     use super::*;
     use crate::ServiceConfig;
+    use mrldm_model::lag::MrLdmParams;
 
     fn road() -> SnapshotHeader {
         let mut h = SnapshotHeader {
@@ -797,17 +784,16 @@ mod tests {
     #[test]
     fn a_population_gives_each_agent_its_member_by_id() {
         let c = ServiceConfig::default();
-        let base = c.profiles[0].1.mrldm;
+        let base = c.profiles[0].profile.mrldm;
         let members = vec![
             MrLdmParams { phi6: -0.5, ..base },
             MrLdmParams { phi6: 1.0, ..base },
             MrLdmParams { phi1: 1.1, ..base },
         ];
-        let profiles = vec![c.profiles[0].clone()];
-        let pops = vec![members.clone()];
-        // The lag's probabilities with member m of the population, for lag id `id`.
-        let probabilities = |pops: &[Vec<MrLdmParams>], id: u64| {
-            let mut st = Stepper::with_populations(8, &profiles, pops, 5).unwrap();
+        // The lag's probabilities with the population's member for lag id `id`.
+        let probabilities = |members: &[MrLdmParams], id: u64| {
+            let profiles = [ProfileSpec { members: members.to_vec(), ..c.profiles[0].clone() }];
+            let mut st = Stepper::new(8, &profiles, 5).unwrap();
             let mut agents = scene();
             agents[0].id = id;
             let (_, cmds, _) = st.step(&road(), &agents);
@@ -816,27 +802,31 @@ mod tests {
         for id in [11u64, 12, 13, 14, 15, 16] {
             let m = member_of(5, id, members.len());
             // The same as a plain profile with that member's parameters.
-            let alone = vec![(String::from("m"), Profile { mrldm: members[m], ..c.profiles[0].1 })];
+            let alone = [ProfileSpec::new("m", Profile { mrldm: members[m], ..c.profiles[0].profile })];
             let mut st = Stepper::new(8, &alone, 5).unwrap();
             let mut agents = scene();
             agents[0].id = id;
             let (_, cmds, _) = st.step(&road(), &agents);
             let plain = cmds.iter().find(|c| c.id == id).unwrap().probabilities;
-            assert_eq!(probabilities(&pops, id), plain, "id {id} drives with member {m}");
-            assert_eq!(probabilities(&pops, id), probabilities(&pops, id), "reproducible");
+            assert_eq!(probabilities(&members, id), plain, "id {id} drives with member {m}");
+            assert_eq!(probabilities(&members, id), probabilities(&members, id), "reproducible");
         }
         // The members decide differently in this scene, so a wrong member would show.
         let each: Vec<[f64; 4]> = (0..3)
             .map(|m| {
                 let id = (11..).find(|id| member_of(5, *id, 3) == m).unwrap();
-                probabilities(&pops, id)
+                probabilities(&members, id)
             })
             .collect();
         assert!(each[0] != each[1] && each[1] != each[2] && each[0] != each[2], "{each:?}");
         let picked: std::collections::BTreeSet<usize> = (11..40).map(|id| member_of(5, id, 3)).collect();
         assert_eq!(picked.len(), 3, "every member is used");
-        // An empty population is the profile itself.
-        assert_eq!(probabilities(&[Vec::new()], 11), probabilities(&[], 11));
+        // No members: the profile itself decides.
+        let mut st = Stepper::new(8, &[ProfileSpec::new("p", c.profiles[0].profile)], 5).unwrap();
+        let mut agents = scene();
+        agents[0].id = 11;
+        let (_, cmds, _) = st.step(&road(), &agents);
+        assert_eq!(probabilities(&[], 11), cmds.iter().find(|c| c.id == 11).unwrap().probabilities);
     }
 
     #[test]

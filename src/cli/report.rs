@@ -92,17 +92,17 @@ pub fn run(args: ReportArgs) -> Result<()> {
     if let Some(p) = &args.population {
         let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
         let config = mrldm::service::ServiceConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?;
-        let (k, members) = config
-            .populations
+        let spec = config
+            .profiles
             .iter()
-            .enumerate()
-            .find(|(_, m)| !m.is_empty())
+            .find(|s| !s.members.is_empty())
             .with_context(|| format!("{}: no population profile", p.display()))?;
+        let members = &spec.members;
         let png = args.out.join("population_params.png");
         mrldm_plot::calibration::population_histograms(&png, members)?;
         md += &format!(
             "\n![the population's parameters](population_params.png)\n\nPopulation `{}`: {} members, each agent drives with one (docs/SERVICE.md, \"Population profiles\").\n",
-            config.profiles[k].0,
+            spec.name,
             members.len()
         );
     }

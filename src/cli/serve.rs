@@ -8,7 +8,8 @@ use clap::Args;
 
 use mrldm::service::config::Overrides;
 use mrldm::service::record::RecordMode;
-use mrldm::service::{server, ServiceConfig};
+use mrldm::service::server::{self, ServeOptions};
+use mrldm::service::ServiceConfig;
 use mrldm_ipc::WaitMode;
 
 #[derive(Debug, Args)]
@@ -65,13 +66,22 @@ pub fn load_config(args: &ServeArgs) -> Result<ServiceConfig> {
     let overrides =
         Overrides { prefix: args.prefix.clone(), wait_mode: args.wait_mode, capacity: args.capacity, seed: args.seed };
     config.apply(&overrides).context("on the command line")?;
-    config.echo = args.echo;
-    config.force = args.force;
-    config.record = args.record.clone();
-    let budget_bytes = args.record_buffer_mib.saturating_mul(1 << 20);
-    config.record_mode =
-        if args.record_lossy { RecordMode::Lossy { budget_bytes } } else { RecordMode::Lossless { budget_bytes } };
     Ok(config)
+}
+
+/// The run's switches from the command line.
+fn serve_options(args: &ServeArgs) -> ServeOptions {
+    let budget_bytes = args.record_buffer_mib.saturating_mul(1 << 20);
+    ServeOptions {
+        echo: args.echo,
+        force: args.force,
+        record: args.record.clone(),
+        record_mode: if args.record_lossy {
+            RecordMode::Lossy { budget_bytes }
+        } else {
+            RecordMode::Lossless { budget_bytes }
+        },
+    }
 }
 
 pub fn run(args: ServeArgs) -> Result<()> {
@@ -79,6 +89,6 @@ pub fn run(args: ServeArgs) -> Result<()> {
     let config = load_config(&args)?;
     mrldm_ipc::signals::install();
     let stop = AtomicBool::new(false);
-    server::serve(&config, &stop)?;
+    server::serve(&config, &serve_options(&args), &stop)?;
     Ok(())
 }

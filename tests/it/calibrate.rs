@@ -116,7 +116,7 @@ fn the_calibrated_profile_loads_in_the_service() {
     let report: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert!(report["observations"].as_u64().unwrap() > 0);
     let config = ServiceConfig::from_toml(&std::fs::read_to_string(&cal).unwrap()).unwrap();
-    assert_eq!(config.profiles[0].0, "calibrated");
+    assert_eq!(config.profiles[0].name, "calibrated");
     let cal_json = p("cal.json");
     assert!(std::fs::read_to_string(&cal_json).unwrap().contains("\"mae\""));
 
@@ -420,7 +420,7 @@ fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
     let text = std::fs::read_to_string(p("lags.population.toml")).unwrap();
     let config = ServiceConfig::from_toml(&text).unwrap();
     assert_eq!(config.profiles.len(), 1);
-    let members = &config.populations[0];
+    let members = &config.profiles[0].members;
     let mut rows = csv::Reader::from_path(&lags).unwrap();
     let headers = rows.headers().unwrap().clone();
     let col = |n: &str| headers.iter().position(|h| h == n).unwrap();
@@ -432,7 +432,7 @@ fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
         assert_eq!(m.tau, r[col("tau")].parse::<f64>().unwrap());
     }
     // The service starts with it.
-    mrldm::service::Stepper::with_populations(16, &config.profiles, &config.populations, config.seed).unwrap();
+    mrldm::service::Stepper::new(16, &config.profiles, config.seed).unwrap();
 }
 
 /// Label shares (do nothing, yield behind, gap closing) of labelled data.
@@ -511,7 +511,7 @@ fn both_extensions_calibrate_and_load_in_the_service() {
         let r = v["params"][field].as_f64().unwrap();
         assert!((0.0..=3.0).contains(&r), "{v}");
         let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("ext.toml")).unwrap()).unwrap();
-        let params = config.profiles[0].1.mrldm;
+        let params = config.profiles[0].profile.mrldm;
         assert_eq!(if field == "ramp_yield" { params.ramp_yield } else { params.leader_rate }, r);
         let rglc = ["calibrate", "global", "--extension", extension, "--rglc", &data, "--out", &p("x.toml")];
         let err = mrldm(rglc).unwrap_err();
@@ -625,7 +625,7 @@ fn beta_can_be_calibrated_as_a_tenth_parameter() {
     let beta = v["params"]["beta"].as_f64().unwrap();
     assert!((0.001..=1.0).contains(&beta), "{v}");
     let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("b.toml")).unwrap()).unwrap();
-    assert_eq!(config.profiles[0].1.mrldm.beta, beta);
+    assert_eq!(config.profiles[0].profile.mrldm.beta, beta);
     // Held at a value, it stays there.
     let fixed: serde_json::Value = serde_json::from_slice(
         &mrldm(args.iter().copied().chain(["--fix", "beta=0.05", data.as_str(), "--out", &p("c.toml")])).unwrap(),
@@ -658,7 +658,8 @@ fn the_report_draws_a_population() {
     )
     .unwrap();
     let members =
-        ServiceConfig::from_toml(&std::fs::read_to_string(p("lags.population.toml")).unwrap()).unwrap().populations[0]
+        ServiceConfig::from_toml(&std::fs::read_to_string(p("lags.population.toml")).unwrap()).unwrap().profiles[0]
+            .members
             .len();
     assert!(out.contains(&format!("{members} members")), "{out}");
     assert_eq!(&std::fs::read(dir.path().join("r/population_params.png")).unwrap()[..4], b"\x89PNG");
@@ -805,7 +806,7 @@ fn car_following_calibration_writes_a_loadable_profile_that_replays_the_lags_bet
     assert!(fit < start, "the fit replays the lags better: {fit} against {start}");
     // The written profile is the starting one with the fitted IDM.
     let config = ServiceConfig::from_toml(&std::fs::read_to_string(p("a.toml")).unwrap()).unwrap();
-    let profile = &config.profiles[0].1;
+    let profile = &config.profiles[0].profile;
     assert_eq!(profile.mrldm, Profile::builtin("polite").unwrap().mrldm);
     let idm = profile.mr_idm.idm;
     assert_eq!(a["params"]["time_headway_s"].as_f64().unwrap(), idm.time_headway_s);

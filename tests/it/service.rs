@@ -566,7 +566,7 @@ fn replay_reads_a_long_recording_in_constant_memory() {
     let file = rig.path("long.bin");
     let config = ServiceConfig::default();
     let seed = 11;
-    let mut stepper = Stepper::with_populations(config.capacity, &config.profiles, &config.populations, seed).unwrap();
+    let mut stepper = Stepper::new(config.capacity, &config.profiles, seed).unwrap();
     let mut scene = mrldm::host::synthetic::SyntheticScene::new(600);
     let mut records = Vec::new();
     for k in 0..700 {

@@ -300,13 +300,12 @@ impl Instance {
             read_config(&path).map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
         let config = ServiceConfig::from_toml(&text)
             .map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
-        let idm: Vec<IdmParams> = config.profiles.iter().map(|(_, p)| p.mr_idm.idm).collect();
+        let idm: Vec<IdmParams> = config.profiles.iter().map(|s| s.profile.mr_idm.idm).collect();
         let capacity = self.params.capacity;
         let (engine, note) = match self.params.mode {
             Mode::Embedded => {
-                let stepper =
-                    Stepper::with_populations(capacity, &config.profiles, &config.populations, self.params.seed)
-                        .map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
+                let stepper = Stepper::new(capacity, &config.profiles, self.params.seed)
+                    .map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
                 let note = format!(
                     "embedded: {} profiles from {}, seed {}, capacity {capacity}",
                     config.profiles.len(),

@@ -28,7 +28,7 @@ pub struct InProcessRun {
 /// demo's by default) against a stepper with the default profiles and `seed`.
 pub fn run(traffic: TrafficConfig, seed: u64, steps: u64) -> Result<InProcessRun, ProfileError> {
     let config = ServiceConfig::default();
-    let mut stepper = Stepper::with_populations(traffic.max_agents + 8, &config.profiles, &config.populations, seed)?;
+    let mut stepper = Stepper::new(traffic.max_agents + 8, &config.profiles, seed)?;
     let layout = RoadLayout::default();
     let mut road = Traffic::new(layout, traffic);
     let (lanes, lane_count) = layout.lanes();
