@@ -1,7 +1,8 @@
 //! The integration tests of the `mrldm` package, in one test binary (one
 //! link instead of a dozen): processes over real shared memory, the command
 //! line, the C kit, the FMU, the Python kit, SUMO, calibration, the paper's
-//! findings, the allocation proof and the stepper's fuzzing.
+//! findings, the allocation proof, the stepper's fuzzing, and the README
+//! against the workspace.
 //!
 //! Filter by module as usual: `cargo test --test it service::`.
 
@@ -11,6 +12,7 @@ mod architecture;
 mod c_host;
 mod calibrate;
 mod cli;
+mod docs;
 mod fmu;
 mod fuzz_stepper;
 mod no_alloc;
