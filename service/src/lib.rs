@@ -7,7 +7,9 @@
 //!   transport, so the same code serves live hosts, replays and tests);
 //! - [`server`]: the loop that waits, validates, steps and responds over the
 //!   ipc service endpoint;
-//! - [`record`]: recording and replay.
+//! - [`record`]: recording and replay;
+//! - [`in_process`]: the stepper behind the hosts' `Transport` trait, for a
+//!   host that runs the model in its own process.
 //!
 //! Data flows one way: snapshot -> scene -> the model per agent -> response.
 //! It is not a host (the mock host and the benchmarks drive it from outside)
@@ -21,6 +23,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod in_process;
 pub mod record;
 pub mod scene;
 pub mod server;

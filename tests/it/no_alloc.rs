@@ -135,6 +135,23 @@ fn a_service_step_does_not_allocate_after_warm_up() {
     });
     assert!(lags > 50, "the run should exercise the lag path ({lags} lag steps)");
     assert_eq!(allocations, 0, "250 service steps allocated {allocations} times");
+
+    // The same steps through the in-process transport.
+    use mrldm::service::in_process::InProcess;
+    use mrldm_ipc::{Answer, Transport};
+    let mut transport = InProcess::new(256, &config.profiles, 1, 1).unwrap();
+    for (h, a) in &snapshots[..50] {
+        transport.step(h, a, std::time::Instant::now()).unwrap();
+    }
+    let mut lags = 0;
+    let (_, allocations) = counted(|| {
+        for (h, a) in &snapshots[50..] {
+            let answer = transport.step(h, a, std::time::Instant::now()).unwrap();
+            lags += answer.agents().iter().filter(|c| c.decision != 0).count();
+        }
+    });
+    assert!(lags > 50, "the in-process run should exercise the lag path ({lags} lag steps)");
+    assert_eq!(allocations, 0, "250 in-process transport steps allocated {allocations} times");
 }
 
 #[test]

@@ -7,11 +7,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use mrldm_ipc::{
-    AgentCommand, AgentFlags, AgentState, AgentStatus, ClientOptions, Decision, HostClient, Lane, SnapshotHeader,
-    SnapshotStatus, StepError, WaitMode, MAX_LANES, NO_MERGER, PROTOCOL_VERSION,
+    AgentCommand, AgentFlags, AgentState, AgentStatus, Answer, ClientOptions, Decision, HostClient, Lane,
+    SnapshotHeader, SnapshotStatus, StepError, Transport, WaitMode, MAX_LANES, NO_MERGER, PROTOCOL_VERSION,
 };
 use mrldm_model::dynamics::IdmParams;
-use mrldm_service::{ServiceConfig, Stepper};
+use mrldm_service::in_process::InProcess;
+use mrldm_service::ServiceConfig;
 
 use crate::fallback::Fallback;
 use crate::variables::{self, vr, Causality, Kind, Mode, StepStatus, Variable, MAX_CAPACITY, STATUS_NOT_SERVED};
@@ -44,7 +45,7 @@ pub enum Phase {
 
 /// What a step computes with.
 enum Engine {
-    Embedded(Box<Stepper>),
+    Embedded(Box<InProcess>),
     Service(Box<HostClient>),
 }
 
@@ -304,7 +305,7 @@ impl Instance {
         let capacity = self.params.capacity;
         let (engine, note) = match self.params.mode {
             Mode::Embedded => {
-                let stepper = Stepper::new(capacity, &config.profiles, self.params.seed)
+                let stepper = InProcess::new(capacity, &config.profiles, self.params.seed, 1)
                     .map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
                 let note = format!(
                     "embedded: {} profiles from {}, seed {}, capacity {capacity}",
@@ -370,28 +371,17 @@ impl Instance {
         self.header.dt_s = h;
         let n = self.agent_count;
         let before = self.step_status;
+        let deadline = started + Duration::from_secs_f64(self.params.deadline_s);
+        let (header, agents, out) = (&self.header, &self.agents[..n], &mut self.out);
         let answered = match self.engine.as_mut() {
-            Some(Engine::Embedded(stepper)) => {
-                let (response, commands, _) = stepper.step(&self.header, &self.agents[..n]);
-                self.compute_time_s = started.elapsed().as_secs_f64();
-                self.snapshot_status = response.status;
-                fill(&mut self.out, &self.agents[..n], commands);
-                Ok(())
-            }
-            Some(Engine::Service(client)) => {
-                let deadline = started + Duration::from_secs_f64(self.params.deadline_s);
-                match client.step(&self.header, &self.agents[..n], deadline) {
-                    Ok(response) => {
-                        self.compute_time_s = response.header().compute_ns as f64 * 1e-9;
-                        self.snapshot_status = response.header().status;
-                        fill(&mut self.out, &self.agents[..n], response.agents());
-                        Ok(())
-                    }
-                    Err(e) => Err(e),
-                }
-            }
+            Some(Engine::Embedded(stepper)) => answer(stepper.as_mut(), header, agents, deadline, out),
+            Some(Engine::Service(client)) => answer(client.as_mut(), header, agents, deadline, out),
             None => return Err("fmi3DoStep: no engine (initialisation did not complete)".into()),
-        };
+        }
+        .map(|(compute_time_s, snapshot_status)| {
+            self.compute_time_s = compute_time_s;
+            self.snapshot_status = snapshot_status;
+        });
         let note =
             match answered {
                 Ok(()) => {
@@ -772,6 +762,21 @@ impl Instance {
         }
         Ok(())
     }
+}
+
+/// One step over either engine: the outputs filled from the answer, and the
+/// compute time (s) and snapshot status it reported.
+fn answer<T: Transport>(
+    transport: &mut T,
+    header: &SnapshotHeader,
+    agents: &[AgentState],
+    deadline: Instant,
+    out: &mut Outputs,
+) -> Result<(f64, u32), StepError> {
+    let response = transport.step(header, agents, deadline)?;
+    fill(out, agents, response.agents());
+    let h = response.header();
+    Ok((h.compute_ns as f64 * 1e-9, h.status))
 }
 
 /// Writes the commands (one per controlled agent among the first, in

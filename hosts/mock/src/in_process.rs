@@ -1,13 +1,16 @@
 //! The mock host's traffic against the service's logic in the same process:
-//! no shared memory, no deadline, so a run depends on its seed only. For
-//! measurements and tests of the traffic itself (the service over shared
-//! memory is `host::run`).
+//! the mock host's own driver over the in-process transport
+//! ([`mrldm_service::in_process::InProcess`]), no shared memory, no
+//! deadline, so a run depends on its seed only. For measurements and tests
+//! of the traffic itself (the service over shared memory is `host::run`).
 
-use mrldm_ipc::{SnapshotHeader, PROTOCOL_VERSION};
+use std::time::Duration;
+
+use mrldm_service::in_process::InProcess;
+use mrldm_service::ServiceConfig;
 
 use crate::traffic::{RoadLayout, Traffic, TrafficConfig};
-use mrldm_model::profile::ProfileError;
-use mrldm_service::{ServiceConfig, Stepper};
+use crate::{HostError, MockHostOptions};
 
 /// What an in-process run did.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,47 +21,35 @@ pub struct InProcessRun {
     pub merged: u64,
     /// The longest a merger stood on the ramp without a break, s.
     pub longest_standing_s: f64,
-    /// Collision events, summed over steps.
-    pub collisions: usize,
+    /// Collisions: pairs of vehicles that began to overlap.
+    pub collisions: u64,
     /// Courtesy lane changes of main-lane vehicles.
     pub main_lane_changes: u64,
 }
 
 /// Runs `steps` steps of 0.1 s of the mock host's traffic (`traffic`, the
 /// demo's by default) against a stepper with the default profiles and `seed`.
-pub fn run(traffic: TrafficConfig, seed: u64, steps: u64) -> Result<InProcessRun, ProfileError> {
+pub fn run(traffic: TrafficConfig, seed: u64, steps: u64) -> Result<InProcessRun, HostError> {
     let config = ServiceConfig::default();
-    let mut stepper = Stepper::new(traffic.max_agents + 8, &config.profiles, seed)?;
+    let mut transport = InProcess::new(traffic.max_agents + 8, &config.profiles, seed, 1)?;
+    let options = MockHostOptions {
+        prefix: "in-process".into(),
+        steps,
+        agents: traffic.max_agents,
+        dt_s: 0.1,
+        seed: traffic.seed,
+        realtime: false,
+        deadline: Duration::from_secs(1),
+        ..MockHostOptions::default()
+    };
     let layout = RoadLayout::default();
-    let mut road = Traffic::new(layout, traffic);
-    let (lanes, lane_count) = layout.lanes();
-    let mut agents = Vec::with_capacity(traffic.max_agents + 1);
-    let mut commands = Vec::with_capacity(traffic.max_agents + 1);
-    let mut collisions = 0;
-    for k in 0..steps {
-        let header = SnapshotHeader {
-            protocol_version: PROTOCOL_VERSION,
-            lane_count,
-            session: 1,
-            sequence: k,
-            time_s: k as f64 * 0.1,
-            dt_s: 0.1,
-            lanes,
-        };
-        agents.clear();
-        road.snapshot(&mut agents);
-        let (_, answered, _) = stepper.step(&header, &agents);
-        commands.clear();
-        commands.extend_from_slice(answered);
-        road.advance(header.time_s, 0.1, Some(&commands));
-        collisions += road.collisions().len();
-    }
+    let s = crate::drive(&mut transport, &options, layout, Traffic::new(layout, traffic), |_| {})?;
     Ok(InProcessRun {
-        mergers: road.mergers_spawned,
-        merged: road.merged,
-        longest_standing_s: road.longest_standing_s,
-        collisions,
-        main_lane_changes: road.main_lane_changes,
+        mergers: s.mergers,
+        merged: s.merged,
+        longest_standing_s: s.merger_longest_standing_s,
+        collisions: s.collisions,
+        main_lane_changes: s.main_lane_changes,
     })
 }
 

@@ -180,6 +180,9 @@ pub enum HostError {
     /// Connecting failed.
     #[error(transparent)]
     Ipc(#[from] mrldm_ipc::IpcError),
+    /// The in-process stepper's profiles could not be prepared.
+    #[error(transparent)]
+    Profile(#[from] mrldm_model::profile::ProfileError),
     /// No service appeared.
     #[error("no mrldm service answered under prefix {0:?} (is one running under that prefix?)")]
     NoService(String),
@@ -317,8 +320,8 @@ fn check(options: &MockHostOptions) -> Result<(), HostError> {
     Ok(())
 }
 
-/// The run itself, over either transport.
-fn drive<C: Transport>(
+/// The run itself, over any transport.
+pub(crate) fn drive<C: Transport>(
     client: &mut C,
     options: &MockHostOptions,
     layout: RoadLayout,
