@@ -26,18 +26,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     lanes[0] = Lane::main(0, 0.0, 3.5);
     lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 250.0);
     let mut header = SnapshotHeader { lane_count: 2, lanes, dt_s: 0.1, ..SnapshotHeader::default() };
-    let car = |id, lane, flags: AgentFlags, s_m, v_mps| AgentState {
-        id,
-        lane,
-        flags: flags.bits(),
-        s_m,
-        v_mps,
-        length_m: 4.5,
-        width_m: 1.8,
-        d_m: if lane == 0 { 0.0 } else { -3.5 },
-        ..AgentState::default()
-    };
-    let mut agents = [car(1, 0, AgentFlags::CONTROLLED, 0.0, 25.0), car(2, 1, AgentFlags::MERGING, 30.0, 22.0)];
+    let mut agents = [
+        AgentState::new(1, 0, 0.0, 25.0).with_flags(AgentFlags::CONTROLLED),
+        AgentState::new(2, 1, 30.0, 22.0).with_flags(AgentFlags::MERGING).with_d(-3.5),
+    ];
 
     for step in 0..100u64 {
         header.sequence = step;

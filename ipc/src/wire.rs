@@ -339,6 +339,45 @@ impl Lane {
 }
 
 impl AgentState {
+    /// Agent `id` on `lane`, front bumper at `s_m`, driving at `v_mps`: a
+    /// 4.5 m by 1.8 m car at the road's centre line (`d_m` 0), no flags,
+    /// profile 0, not accelerating. The `with_` methods set the rest.
+    pub const fn new(id: u64, lane: i32, s_m: f64, v_mps: f64) -> Self {
+        Self {
+            id,
+            lane,
+            flags: 0,
+            profile: 0,
+            reserved: 0,
+            s_m,
+            d_m: 0.0,
+            v_mps,
+            a_mps2: 0.0,
+            length_m: 4.5,
+            width_m: 1.8,
+        }
+    }
+
+    /// This agent with `flags` (controlled, merging).
+    pub const fn with_flags(self, flags: AgentFlags) -> Self {
+        Self { flags: flags.bits(), ..self }
+    }
+
+    /// This agent with driver profile `profile`.
+    pub const fn with_profile(self, profile: u32) -> Self {
+        Self { profile, ..self }
+    }
+
+    /// This agent at lateral position `d_m`.
+    pub const fn with_d(self, d_m: f64) -> Self {
+        Self { d_m, ..self }
+    }
+
+    /// This agent `length_m` long and `width_m` wide.
+    pub const fn with_size(self, length_m: f64, width_m: f64) -> Self {
+        Self { length_m, width_m, ..self }
+    }
+
     /// Its flags, unknown bits kept.
     pub fn agent_flags(&self) -> AgentFlags {
         AgentFlags::from_bits_retain(self.flags)
@@ -417,6 +456,29 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_agent_is_built_field_by_field() {
+        let a = AgentState::new(7, 1, 30.0, 22.0)
+            .with_flags(AgentFlags::CONTROLLED | AgentFlags::MERGING)
+            .with_profile(2)
+            .with_d(-3.5)
+            .with_size(4.8, 1.9);
+        let want = AgentState {
+            id: 7,
+            lane: 1,
+            flags: 3,
+            profile: 2,
+            s_m: 30.0,
+            d_m: -3.5,
+            v_mps: 22.0,
+            length_m: 4.8,
+            width_m: 1.9,
+            ..AgentState::default()
+        };
+        assert_eq!(a, want);
+        assert_eq!((AgentState::new(1, 0, 0.0, 0.0).length_m, AgentState::new(1, 0, 0.0, 0.0).width_m), (4.5, 1.8));
+    }
 
     #[test]
     fn type_names_are_explicit() {

@@ -95,28 +95,8 @@ fn scene() -> (SnapshotHeader, Vec<AgentState>) {
         dt_s: 0.05,
         ..Default::default()
     };
-    let agents = vec![
-        AgentState {
-            id: 1,
-            lane: 0,
-            flags: 1,
-            s_m: 0.0,
-            v_mps: 20.0,
-            length_m: 4.5,
-            width_m: 1.8,
-            ..Default::default()
-        },
-        AgentState {
-            id: 2,
-            lane: 0,
-            flags: 1,
-            s_m: 40.0,
-            v_mps: 18.0,
-            length_m: 4.5,
-            width_m: 1.8,
-            ..Default::default()
-        },
-    ];
+    let controlled = |a: AgentState| a.with_flags(mrldm_ipc::AgentFlags::CONTROLLED);
+    let agents = vec![controlled(AgentState::new(1, 0, 0.0, 20.0)), controlled(AgentState::new(2, 0, 40.0, 18.0))];
     (header, agents)
 }
 

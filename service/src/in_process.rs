@@ -99,17 +99,10 @@ mod tests {
         let mut lanes = [Lane::default(); MAX_LANES];
         lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
         lanes[1] = Lane { id: 1, kind: 1, merges_into: 0, center_d_m: -3.5, width_m: 3.5, end_s_m: 250.0, reserved: 0 };
-        let car = |id, lane, flags: AgentFlags, s_m, v_mps| AgentState {
-            id,
-            lane,
-            flags: flags.bits(),
-            s_m,
-            v_mps,
-            length_m: 4.6,
-            width_m: 1.8,
-            ..Default::default()
-        };
-        let agents = [car(1, 0, AgentFlags::CONTROLLED, 95.0, 25.0), car(9, 1, AgentFlags::MERGING, 110.0, 22.0)];
+        let agents = [
+            AgentState::new(1, 0, 95.0, 25.0).with_flags(AgentFlags::CONTROLLED),
+            AgentState::new(9, 1, 110.0, 22.0).with_flags(AgentFlags::MERGING).with_d(-3.5),
+        ];
         let mut transport = InProcess::new(8, &config.profiles, 3, 42).unwrap();
         let mut stepper = Stepper::new(8, &config.profiles, 3).unwrap();
         let mut lagged = 0;

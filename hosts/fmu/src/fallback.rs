@@ -55,7 +55,7 @@ mod tests {
     use super::*;
 
     fn agent(id: u64, lane: i32, s_m: f64, v_mps: f64) -> AgentState {
-        AgentState { id, lane, s_m, v_mps, length_m: 5.0, width_m: 2.0, ..AgentState::default() }
+        AgentState::new(id, lane, s_m, v_mps).with_size(5.0, 2.0)
     }
 
     #[test]

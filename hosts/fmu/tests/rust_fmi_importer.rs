@@ -52,38 +52,9 @@ fn rust_fmi_imports_the_fmu_and_steps_it_like_the_stepper() {
     inst.set_float64(&[vr::LANE_WIDTH], &[3.5; MAX_LANES]).unwrap();
 
     let mut agents = vec![
-        AgentState {
-            id: 1,
-            lane: 0,
-            flags: 1,
-            s_m: 120.0,
-            v_mps: 24.0,
-            length_m: 4.6,
-            width_m: 1.8,
-            ..Default::default()
-        },
-        AgentState {
-            id: 2,
-            lane: 0,
-            flags: 1,
-            profile: 3,
-            s_m: 95.0,
-            v_mps: 25.0,
-            length_m: 4.6,
-            width_m: 1.8,
-            ..Default::default()
-        },
-        AgentState {
-            id: 9,
-            lane: 1,
-            flags: 2,
-            s_m: 110.0,
-            d_m: -3.5,
-            v_mps: 21.0,
-            length_m: 4.4,
-            width_m: 1.8,
-            ..Default::default()
-        },
+        AgentState::new(1, 0, 120.0, 24.0).with_flags(AgentFlags::CONTROLLED).with_size(4.6, 1.8),
+        AgentState::new(2, 0, 95.0, 25.0).with_flags(AgentFlags::CONTROLLED).with_profile(3).with_size(4.6, 1.8),
+        AgentState::new(9, 1, 110.0, 21.0).with_flags(AgentFlags::MERGING).with_d(-3.5).with_size(4.4, 1.8),
     ];
     let config = ServiceConfig::default();
     let mut stepper = Stepper::new(cap, &config.profiles, 0).unwrap();

@@ -43,32 +43,19 @@ impl SyntheticScene {
         let mut agents = Vec::with_capacity(n);
         for k in 0..main {
             let lane = (k % 3) as i32;
-            agents.push(AgentState {
-                id: k as u64 + 1,
-                lane,
-                flags: AgentFlags::CONTROLLED.bits(),
-                profile: (k % 5) as u32,
-                s_m: (k / 3) as f64 * MAIN_SPACING_M + 7.0 * lane as f64,
-                d_m: 3.5 * lane as f64,
-                v_mps: 24.0 + (k % 7) as f64 * 0.5,
-                length_m: 4.8,
-                width_m: 1.9,
-                ..Default::default()
-            });
+            let s_m = (k / 3) as f64 * MAIN_SPACING_M + 7.0 * lane as f64;
+            let car = AgentState::new(k as u64 + 1, lane, s_m, 24.0 + (k % 7) as f64 * 0.5);
+            agents.push(
+                car.with_flags(AgentFlags::CONTROLLED)
+                    .with_profile((k % 5) as u32)
+                    .with_d(3.5 * lane as f64)
+                    .with_size(4.8, 1.9),
+            );
         }
         let spacing = road_m / (mergers.max(1) as f64);
         for k in 0..mergers {
-            agents.push(AgentState {
-                id: (main + k) as u64 + 1,
-                lane: 10,
-                flags: AgentFlags::MERGING.bits(),
-                s_m: 15.0 + k as f64 * spacing,
-                d_m: -3.5,
-                v_mps: 22.0,
-                length_m: 4.8,
-                width_m: 1.9,
-                ..Default::default()
-            });
+            let car = AgentState::new((main + k) as u64 + 1, 10, 15.0 + k as f64 * spacing, 22.0);
+            agents.push(car.with_flags(AgentFlags::MERGING).with_d(-3.5).with_size(4.8, 1.9));
         }
         Self { header, agents }
     }
