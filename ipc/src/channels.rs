@@ -32,8 +32,9 @@ pub const MAX_PREFIX_LEN: usize = 64;
 pub const MAX_PORTS: usize = 4;
 /// Snapshots or responses queued per subscriber; the oldest is dropped on
 /// overflow, so a stalled reader never blocks a writer.
-const BUFFER_SIZE: usize = 4;
-const MAX_NODES: usize = 16;
+pub const BUFFER_SIZE: usize = 4;
+/// Nodes per service: the service, the hosts, and crashed ones.
+pub const MAX_NODES: usize = 16;
 
 /// The iceoryx2 configuration of a prefix: its shared-memory files are named
 /// `<prefix>_...`, so services under different prefixes never meet.

@@ -33,6 +33,27 @@ fn python_structures_have_the_rust_layout() {
 }
 
 #[test]
+fn python_limits_are_the_rust_limits() {
+    use mrldm_ipc::channels;
+    let out = Command::new(python())
+        .args(["-c", "import json, mrldm_ipc; print(json.dumps(mrldm_ipc.limits()))"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rust = serde_json::json!({
+        "snapshot_service": channels::SNAPSHOT_SERVICE,
+        "response_service": channels::RESPONSE_SERVICE,
+        "snapshot_event": channels::SNAPSHOT_EVENT,
+        "max_prefix_len": channels::MAX_PREFIX_LEN,
+        "max_ports": channels::MAX_PORTS,
+        "buffer_size": channels::BUFFER_SIZE,
+        "max_nodes": channels::MAX_NODES,
+    });
+    assert_eq!(py, rust);
+}
+
+#[test]
 fn python_codes_are_the_rust_codes() {
     use mrldm_ipc::{AgentFlags, AgentStatus, Decision, LaneKind, SnapshotStatus};
     use std::collections::BTreeMap;

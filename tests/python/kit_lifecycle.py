@@ -8,7 +8,8 @@ import os
 import subprocess
 import sys
 
-from mrldm_ipc import Host, TooManyPeers, _global_mgmt_files
+from mrldm_ipc import Host, TooManyPeers
+from mrldm_ipc.host import _global_mgmt_files
 
 prefix = sys.argv[1]
 other = prefix + "_b"  # a prefix that the old glob "<prefix>_*" also matched

@@ -13,30 +13,37 @@ the ``AgentCommand`` array, on the keys ``mrldm/<prefix>/snapshot`` and
         header, commands = host.step(header, agents, deadline_s=0.005)
 """
 
+from __future__ import annotations
+
 import ctypes
 import os
 import time
 import warnings
+from collections.abc import Iterable
+from typing import Any
 
 import zenoh
 
-from . import PROTOCOL_VERSION, AgentCommand, AgentState, ResponseHeader, SnapshotHeader, Timeout
+from .wire import PROTOCOL_VERSION, AgentCommand, ResponseHeader, SnapshotHeader, Timeout
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1000
 
 
-def keys(prefix: str):
+def keys(prefix: str) -> tuple[str, str, str]:
     """(snapshot, response, gateway liveliness) key expressions of ``prefix``."""
     return (f"mrldm/{prefix}/snapshot", f"mrldm/{prefix}/response", f"mrldm/{prefix}/gateway")
 
 
-def config(listen=(), connect=()):
+def config(listen: Iterable[str] = (), connect: Iterable[str] = ()) -> zenoh.Config:
     """The zenoh configuration mrldm uses by default (as ``mrldm_ipc::remote::config``):
     peer mode, no multicast scouting, a 1 s lease, zenoh's shared memory off, connect retried in
     the background."""
     c = zenoh.Config()
-    as_list = lambda xs: "[" + ",".join(f'"{x}"' for x in xs) + "]"
+
+    def as_list(xs: Iterable[str]) -> str:
+        return "[" + ",".join(f'"{x}"' for x in xs) + "]"
+
     for key, value in [
         ("mode", '"peer"'),
         ("scouting/multicast/enabled", "false"),
@@ -60,26 +67,28 @@ class RemoteHost:
     [AgentCommand]) or raises ``Timeout`` at the deadline; stale and foreign
     responses are dropped by session and sequence."""
 
-    def __init__(self, prefix: str, connect=(DEFAULT_ENDPOINT,), config_file=None):
+    def __init__(
+        self, prefix: str, connect: Iterable[str] = (DEFAULT_ENDPOINT,), config_file: str | None = None
+    ) -> None:
         snapshot_key, response_key, gateway_key = keys(prefix)
         conf = zenoh.Config.from_file(config_file) if config_file else config(connect=connect)
-        self.zenoh = zenoh.open(conf)
+        self.zenoh: zenoh.Session | None = zenoh.open(conf)
         self.publisher = self.zenoh.declare_publisher(
             snapshot_key, congestion_control=zenoh.CongestionControl.DROP, express=True
         )
         self.subscriber = self.zenoh.declare_subscriber(response_key, zenoh.handlers.FifoChannel(64))
         self._alive = False
 
-        def on_liveliness(sample):
+        def on_liveliness(sample: zenoh.Sample) -> None:
             self._alive = sample.kind == zenoh.SampleKind.PUT
 
         self.liveliness = self.zenoh.liveliness().declare_subscriber(gateway_key, on_liveliness, history=True)
         self.session = int.from_bytes(os.urandom(8), "little")
 
-    def __enter__(self):
+    def __enter__(self) -> RemoteHost:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:
@@ -92,16 +101,22 @@ class RemoteHost:
             return
         while self.subscriber.try_recv() is not None:
             pass  # what a flood left queued
-        for entity in (self.liveliness, self.subscriber, self.publisher):
+        entities: tuple[Any, ...] = (self.liveliness, self.subscriber, self.publisher)
+        for entity in entities:
             try:
                 entity.undeclare()
             except zenoh.ZError as e:
-                warnings.warn(f"RemoteHost.close: undeclaring {type(entity).__name__}: {e}", RuntimeWarning)
+                warnings.warn(
+                    f"RemoteHost.close: undeclaring {type(entity).__name__}: {e}", RuntimeWarning, stacklevel=2
+                )
         try:
             session.close()
         except zenoh.ZError as e:
-            warnings.warn(f"RemoteHost.close: the zenoh session did not close ({e}); "
-                          "it is released when the process exits", RuntimeWarning)
+            warnings.warn(
+                f"RemoteHost.close: the zenoh session did not close ({e}); " "it is released when the process exits",
+                RuntimeWarning,
+                stacklevel=2,
+            )
 
     def gateway_connected(self) -> bool:
         """True while the gateway's liveliness token is seen (a dead gateway
@@ -114,7 +129,7 @@ class RemoteHost:
             time.sleep(0.005)
         return self._alive
 
-    def step(self, header: SnapshotHeader, agents, deadline_s: float):
+    def step(self, header: SnapshotHeader, agents: Any, deadline_s: float) -> tuple[ResponseHeader, list[AgentCommand]]:
         """Sends a snapshot; returns (ResponseHeader, [AgentCommand]) or raises
         ``Timeout`` (also at once when no gateway is connected)."""
         while self.subscriber.try_recv() is not None:
@@ -123,8 +138,11 @@ class RemoteHost:
             raise Timeout()
         header.protocol_version = PROTOCOL_VERSION
         header.session = self.session
-        payload = bytes(header) + b"".join(bytes(a) for a in agents) if not isinstance(agents, ctypes.Array) \
+        payload = (
+            bytes(header) + b"".join(bytes(a) for a in agents)
+            if not isinstance(agents, ctypes.Array)
             else bytes(header) + bytes(agents)
+        )
         self.publisher.put(payload)
         end = time.monotonic() + deadline_s
         hsize, csize = ctypes.sizeof(ResponseHeader), ctypes.sizeof(AgentCommand)

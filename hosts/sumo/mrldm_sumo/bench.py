@@ -42,8 +42,12 @@ def measure(n, steps, traci, mrldm_bin=None, wait_mode="event"):
                           downstream_m=4000.0)
         summary, host = run(cfg, opts)
         t = {k: sorted(v[WARMUP:]) for k, v in host.timing.items()}
-        p50 = lambda xs: xs[len(xs) // 2] * 1e3 if xs else None
-        p99 = lambda xs: xs[int(0.99 * (len(xs) - 1))] * 1e3 if xs else None
+        def p50(xs):
+            return xs[len(xs) // 2] * 1e3 if xs else None
+
+        def p99(xs):
+            return xs[int(0.99 * (len(xs) - 1))] * 1e3 if xs else None
+
         agents = host.counts["controlled_agent_steps"] / max(1, host.step_index)
         out["paired" if paired else "alone"] = {
             "sumo_p50_ms": p50(t["sumo"]), "sumo_p99_ms": p99(t["sumo"]),

@@ -53,7 +53,9 @@ def interactions(rows, merged, end_s):
                 break
             window.append((t, m, lag, leader))
         window.reverse()
-        veh = lambda r: [r[4], r[5], r[6], r[7]] if r is not None else ["", "", "", ""]
+        def veh(r):
+            return [r[4], r[5], r[6], r[7]] if r is not None else ["", "", "", ""]
+
         iid = f"{mid}|{final[1]}"
         samples = [[iid, t] + veh(lag) + veh(m) + veh(leader) + [end_s] for t, m, lag, leader in window]
         # The lag's decision answered for that step ("" when none yet, or in SUMO-only runs).

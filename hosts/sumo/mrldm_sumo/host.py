@@ -22,16 +22,15 @@ Each step (docs/SUMO.md, "One step"):
    current speed.
 """
 
+import ctypes
 import math
 import time
 
-import numpy as np
-
 import mrldm_ipc as ipc
+import numpy as np
+import traci.constants as tc
 
 from .network import RAMP_LANE_ID
-
-import traci.constants as tc
 
 VARS = [
     tc.VAR_LANE_ID,
@@ -49,10 +48,10 @@ AGENT_DTYPE = np.dtype(
         "names": [f for f, _ in ipc.AgentState._fields_],
         "formats": ["<u8", "<i4", "<u4", "<u4", "<u4", "<f8", "<f8", "<f8", "<f8", "<f8", "<f8"],
         "offsets": [getattr(ipc.AgentState, f).offset for f, _ in ipc.AgentState._fields_],
-        "itemsize": ipc.ctypes.sizeof(ipc.AgentState),
+        "itemsize": ctypes.sizeof(ipc.AgentState),
     }
 )
-assert AGENT_DTYPE.itemsize == ipc.ctypes.sizeof(ipc.AgentState)
+assert AGENT_DTYPE.itemsize == ctypes.sizeof(ipc.AgentState)
 
 # The numpy view of ipc.AgentCommand, and the positions of its fields in a
 # ``tolist()`` tuple.
@@ -61,10 +60,10 @@ COMMAND_DTYPE = np.dtype(
         "names": ["id", "accel_mps2", "probabilities", "decision", "status", "merger_id"],
         "formats": ["<u8", "<f8", ("<f8", (4,)), "<u4", "<u4", "<u8"],
         "offsets": [getattr(ipc.AgentCommand, f).offset for f, _ in ipc.AgentCommand._fields_],
-        "itemsize": ipc.ctypes.sizeof(ipc.AgentCommand),
+        "itemsize": ctypes.sizeof(ipc.AgentCommand),
     }
 )
-assert COMMAND_DTYPE.itemsize == ipc.ctypes.sizeof(ipc.AgentCommand)
+assert COMMAND_DTYPE.itemsize == ctypes.sizeof(ipc.AgentCommand)
 C_ACCEL, C_PROBS, C_DECISION, C_STATUS, C_MERGER = 1, 2, 3, 4, 5
 # Lag decisions by code ("none" is no lag decision).
 DECISION_NAMES = {code: name for code, name in ipc.DECISIONS.items() if name != "none"}

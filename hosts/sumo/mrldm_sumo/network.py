@@ -84,7 +84,7 @@ def acceleration_lanes(net):
     found = []
     for edge in net.getEdges(withInternal=False):
         lanes = edge.getLanes()
-        if len(lanes) < 2 or not any(_continues(l) for l in lanes):
+        if len(lanes) < 2 or not any(_continues(lane) for lane in lanes):
             continue
         for i, lane in enumerate(lanes[:-1]):
             left = lanes[i + 1]

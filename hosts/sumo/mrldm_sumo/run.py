@@ -75,7 +75,9 @@ def _percentiles(xs):
     if not xs:
         return {"p50": None, "p90": None, "p99": None, "mean": None}
     xs = sorted(xs)
-    q = lambda p: xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
+    def q(p):
+        return xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
+
     return {"p50": q(0.5), "p90": q(0.9), "p99": q(0.99), "mean": statistics.fmean(xs)}
 
 
@@ -106,7 +108,7 @@ def lag_gaps(rows, merge, merged_at):
     at a step is ``lag_of`` (the service's rule); the time gap is the gap
     from the lag's front to the merger's rear over the lag's speed (0 when
     they overlap); TTC that gap over the closing speed, when closing."""
-    ramp = next(l for l in merge.lanes if l.kind == "ramp")
+    ramp = next(lane for lane in merge.lanes if lane.kind == "ramp")
     moving = ramp.center_d + 0.2 * ramp.width
     gaps, ttcs = {}, {}
     for t, rs in by_time(rows):
@@ -202,7 +204,9 @@ def summarize(host, merge, opts, wall, still_merging, log):
     duration_s = host.step_index * host.dt
     decisions = {k[len("decision_"):]: v for k, v in c.items() if k.startswith("decision_")}
     total_dec = sum(decisions.values())
-    ms = lambda xs: {k: (v * 1e3 if v is not None else None) for k, v in _percentiles(xs).items()}
+    def ms(xs):
+        return {k: (v * 1e3 if v is not None else None) for k, v in _percentiles(xs).items()}
+
     return {
         "scenario": opts.out and os.path.basename(os.path.normpath(opts.out)),
         "mrldm": opts.mrldm,

@@ -59,7 +59,9 @@ def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=N
     p = {**SCENARIOS[name], "main_len": 1200.0, "out_len": 1200.0, **(params or {})}
     os.makedirs(out_dir, exist_ok=True)
     ang, org = p["angle"], p["origin"]
-    pt = lambda x, y: "%.2f,%.2f" % _xy(x, y, ang, org)
+    def pt(x, y):
+        return "%.2f,%.2f" % _xy(x, y, ang, org)
+
     L = p["main_len"]
     nodes = {"A": (-L, 0.0), "J1": (0.0, 0.0), "J2": (p["acc_m"], 0.0), "B": (p["acc_m"] + p["out_len"], 0.0),
              "R": (-400.0, -60.0)}
@@ -87,7 +89,6 @@ def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=N
             f.write(f'  <connection from="main_in" to="merge" fromLane="{i}" toLane="{i + 1}"/>\n')
             f.write(f'  <connection from="merge" to="main_out" fromLane="{i + 1}" toLane="{i}"/>\n')
         f.write("</connections>\n")
-    net = os.path.join(out_dir, f"{name}.net.xml")
     subprocess.run(
         [netconvert or tool("netconvert"), "-n", f"{name}.nod.xml", "-e", f"{name}.edg.xml", "-x", f"{name}.con.xml", "-o", f"{name}.net.xml",
          "--no-warnings", "true", "--offset.disable-normalization", "true"],

@@ -43,7 +43,7 @@ def main():
         sim.start(["sumo", "-c", cfg, "--no-step-log", "true", "--begin", "0", "--end", "100"])
         host = SumoHost(sim, merge, None)
         lanes = merge.lanes
-        main_lanes = [l for l in net.getEdge("merge").getLanes()]
+        main_lanes = list(net.getEdge("merge").getLanes())
         probes = [("main_in", 0, 900.0), ("main_in", net.getEdge("main_in").getLaneNumber() - 1, 1000.0),
                   ("ramp", 0, 200.0), ("merge", 0, 50.0), ("merge", 1, 10.0),
                   ("merge", net.getEdge("merge").getLaneNumber() - 1, 80.0), ("main_out", 0, 60.0)]

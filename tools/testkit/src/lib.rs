@@ -140,12 +140,13 @@ pub fn python() -> &'static std::path::PathBuf {
         if !installed {
             assert!(
                 ok(Command::new(&py)
-                    .args(["-m", "pip", "install", "-q"])
+                    .args(["-m", "pip", "install", "-q", "-c"])
+                    .arg(root.join("hosts/constraints.txt"))
                     .arg(format!("{}[remote]", root.join("hosts/python").display()))
                     .arg(root.join("hosts/sumo"))
                     .arg("-r")
                     .arg(root.join("hosts/fmu/requirements.txt"))),
-                "pip install ./hosts/python[remote] ./hosts/sumo -r hosts/fmu/requirements.txt (pinned iceoryx2, zenoh, SUMO and FMPy from PyPI) failed"
+                "pip install -c hosts/constraints.txt ./hosts/python[remote] ./hosts/sumo -r hosts/fmu/requirements.txt (pinned iceoryx2, zenoh, SUMO and FMPy from PyPI) failed"
             );
         }
         py

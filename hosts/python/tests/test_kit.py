@@ -1,0 +1,56 @@
+"""The Python kit on its own: the structures' layout rules, the code tables,
+and a host without a service (no response by the deadline, nothing left
+behind). The layout against Rust's is a Rust test (tests/it/python_host.rs)."""
+
+import ctypes
+import os
+import time
+
+import pytest
+
+import mrldm_ipc
+from mrldm_ipc import AgentState, Host, SnapshotHeader, Timeout
+
+
+@pytest.mark.parametrize("struct", mrldm_ipc.STRUCTS, ids=lambda s: s.__name__)
+def test_structures_have_no_hidden_padding(struct: type[mrldm_ipc.WireStruct]) -> None:
+    # Every byte is a named field (padding is an explicit `reserved`), so the
+    # bytes are the same whatever the compiler on either side does.
+    fields = sum(ctypes.sizeof(t) for _, t, *_ in struct._fields_)
+    assert ctypes.sizeof(struct) == fields
+    assert ctypes.sizeof(struct) % 8 == 0
+    assert struct.type_name() == f"mrldm::{struct.__name__}"
+
+
+def test_code_tables_name_each_code_once() -> None:
+    for table, codes in mrldm_ipc.codes().items():
+        assert len(set(codes.values())) == len(codes), table
+    assert mrldm_ipc.AGENT_STATUSES[0] == "ok"
+    assert mrldm_ipc.DECISIONS[0] == "none"
+    assert mrldm_ipc.RESERVED_ID == mrldm_ipc.NO_MERGER == 2**64 - 1
+
+
+def test_limits_are_the_constants_the_host_uses() -> None:
+    limits = mrldm_ipc.limits()
+    assert limits["max_ports"] == mrldm_ipc.MAX_PORTS
+    assert limits["snapshot_service"] == mrldm_ipc.SNAPSHOT_SERVICE
+
+
+def _files(prefix: str) -> list[str]:
+    return [f for f in os.listdir("/dev/shm") if f.startswith(prefix + "_")]
+
+
+def test_a_step_without_a_service_times_out_at_its_deadline_and_close_leaves_nothing() -> None:
+    prefix = f"mrldmtest_pykit_{os.getpid()}"
+    header = SnapshotHeader(lane_count=0, sequence=1, dt_s=0.1)
+    agents = (AgentState * 1)()
+    with Host(prefix, max_agents=4) as host:
+        assert not host.service_connected()
+        started = time.monotonic()
+        with pytest.raises(Timeout):
+            host.step(header, agents, deadline_s=0.05)
+        took = time.monotonic() - started
+        assert 0.05 <= took < 1.0, took
+        assert header.session == host.session and header.protocol_version == mrldm_ipc.PROTOCOL_VERSION
+    assert _files(prefix) == []
+    assert mrldm_ipc.release_prefix(prefix)
