@@ -666,20 +666,10 @@ fn write_json(out: &Path, report: &impl serde::Serialize) -> Result<()> {
 /// with one population profile whose members are the calibrated lags, so
 /// `mrldm serve --config` gives each new agent one of their parameter sets.
 fn write_population(out: &Path, fits: &[fit::LagFit<fit::MrLdmSetup>]) -> Result<()> {
-    let members: Vec<MrLdmParams> = fits.iter().map(|f| f.fit.params.params).collect();
-    let profile = mrldm::profile::Profile::default();
-    let entry = mrldm::profile::ProfileEntry::of("population", &profile, &members);
-    let mut root = toml::Table::new();
-    root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
     let path = out.with_extension("population.toml");
-    let text = format!(
-        "# {} lags calibrated one by one by mrldm calibrate per-lag: each agent of profile 0 drives with one of\n# them, chosen by its id. Load with: mrldm serve --config {}\n{}",
-        members.len(),
-        path.display(),
-        toml::to_string(&root)?
-    );
+    let text = fit::population_toml(fits, &path.display().to_string())?;
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
-    eprintln!("wrote {} (a population of {} parameter sets)", path.display(), members.len());
+    eprintln!("wrote {} (a population of {} parameter sets)", path.display(), fits.len());
     Ok(())
 }
 
@@ -693,33 +683,14 @@ fn per_lag<C: Fitting>(
     let (progress, sink) = bar(refs.len() as u64, "lags")?;
     let fits = C::fit_per_lag(refs, base, search, &sink)?;
     progress.finish_and_clear();
-    let mut w = csv::Writer::from_path(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut header = vec!["interaction_id".to_string()];
-    header.extend(C::NAMES.iter().map(|n| n.to_string()));
-    header.extend(["mae", "observations", "dominant_label"].map(String::from));
-    w.write_record(&header)?;
-    let (mut total, mut n) = (0.0, 0usize);
-    // Errors and observations without do nothing, over all lags.
-    let (mut total_no_dn, mut n_no_dn) = (0.0, 0usize);
-    for f in &fits {
-        let score = &f.fit.score;
-        let dn = score.per_label.get(Label::DoNothing.name()).map_or(0, |s| s.observations);
-        total_no_dn += score.mae_without_do_nothing * (score.observations - dn) as f64;
-        n_no_dn += score.observations - dn;
-        let mut row = vec![f.interaction_id.clone()];
-        row.extend(f.fit.params.values().iter().map(|v| v.to_string()));
-        row.extend([score.mae.to_string(), score.observations.to_string(), f.dominant_label.name().to_string()]);
-        w.write_record(&row)?;
-        total += score.mae * score.observations as f64;
-        n += score.observations;
-    }
-    w.flush()?;
+    fit::write_per_lag(&args.out, &fits).with_context(|| format!("writing {}", args.out.display()))?;
+    let totals = fit::PerLagTotals::of(&fits);
     let report = PerLagSummary {
         model: args.model.name().into(),
         data: args.input.display().to_string(),
-        mae: if n > 0 { total / n as f64 } else { 0.0 },
-        mae_without_do_nothing: if n_no_dn > 0 { total_no_dn / n_no_dn as f64 } else { 0.0 },
-        observations: n,
+        mae: totals.mae,
+        mae_without_do_nothing: totals.mae_without_do_nothing,
+        observations: totals.observations,
         interactions: fits.len(),
         parameters: C::NAMES.len(),
         time_s: started.elapsed().as_secs_f64(),

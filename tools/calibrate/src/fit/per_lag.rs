@@ -91,3 +91,69 @@ pub fn calibrate_per_lag<C: Calibrated>(
         })
         .collect()
 }
+
+/// A per-lag calibration's MAEs over all its lags' observations (each lag
+/// weighted by its observations), with and without `do_nothing`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerLagTotals {
+    /// MAE over every observation of every lag.
+    pub mae: f64,
+    /// MAE over the observations not labelled `do_nothing`.
+    pub mae_without_do_nothing: f64,
+    /// Observations, all lags.
+    pub observations: usize,
+}
+
+impl PerLagTotals {
+    /// The totals of `fits` (zeros when there are none).
+    pub fn of<C>(fits: &[LagFit<C>]) -> Self {
+        let (mut total, mut n, mut total_no_dn, mut n_no_dn) = (0.0, 0usize, 0.0, 0usize);
+        for f in fits {
+            let score = &f.fit.score;
+            let dn = score.per_label.get(Label::DoNothing.name()).map_or(0, |s| s.observations);
+            total_no_dn += score.mae_without_do_nothing * (score.observations - dn) as f64;
+            n_no_dn += score.observations - dn;
+            total += score.mae * score.observations as f64;
+            n += score.observations;
+        }
+        let mean = |t: f64, n: usize| if n > 0 { t / n as f64 } else { 0.0 };
+        Self { mae: mean(total, n), mae_without_do_nothing: mean(total_no_dn, n_no_dn), observations: n }
+    }
+}
+
+/// Writes the per-lag CSV (`interaction_id`, the model's parameters, `mae`,
+/// `observations`, `dominant_label`) that [`crate::report::read_per_lag`]
+/// reads back.
+pub fn write_per_lag<C: Calibrated>(path: &std::path::Path, fits: &[LagFit<C>]) -> Result<(), csv::Error> {
+    let mut w = csv::Writer::from_path(path)?;
+    let mut header = vec!["interaction_id".to_string()];
+    header.extend(C::NAMES.iter().map(|n| n.to_string()));
+    header.extend(["mae", "observations", "dominant_label"].map(String::from));
+    w.write_record(&header)?;
+    for f in fits {
+        let score = &f.fit.score;
+        let mut row = vec![f.interaction_id.clone()];
+        row.extend(f.fit.params.values().iter().map(|v| v.to_string()));
+        row.extend([score.mae.to_string(), score.observations.to_string(), f.dominant_label.name().to_string()]);
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// A service configuration with one population profile, `population`,
+/// whose members are the lags' calibrated parameters: `mrldm serve
+/// --config` with it gives each agent of profile 0 one of them, chosen by
+/// its id. `load_path` is named in its comment.
+pub fn population_toml(fits: &[LagFit<MrLdmSetup>], load_path: &str) -> Result<String, toml::ser::Error> {
+    let members: Vec<mrldm_model::lag::MrLdmParams> = fits.iter().map(|f| f.fit.params.params).collect();
+    let profile = mrldm_model::profile::Profile::default();
+    let entry = mrldm_model::profile::ProfileEntry::of("population", &profile, &members);
+    let mut root = toml::Table::new();
+    root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
+    Ok(format!(
+        "# {} lags calibrated one by one by mrldm calibrate per-lag: each agent of profile 0 drives with one of\n# them, chosen by its id. Load with: mrldm serve --config {load_path}\n{}",
+        members.len(),
+        toml::to_string(&root)?
+    ))
+}
