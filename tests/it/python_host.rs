@@ -16,31 +16,28 @@ fn python() -> &'static PathBuf {
     common::python()
 }
 
+/// `call` (a function of the kit, such as `layout()`) as the kit returns
+/// it, through JSON.
+fn kit<T: serde::de::DeserializeOwned>(call: &str) -> T {
+    let script = format!("import json, mrldm_ipc; print(json.dumps(mrldm_ipc.{call}))");
+    let out = Command::new(python()).args(["-c", &script]).output().unwrap();
+    assert!(out.status.success(), "{call}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn python_structures_have_the_rust_layout() {
-    let out = Command::new(python())
-        .args(["-c", "import json, mrldm_ipc; print(json.dumps(mrldm_ipc.layout()))"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: Vec<(String, usize, usize)> = serde_json::from_slice(&out.stdout).unwrap();
+    let py: Vec<(String, usize, usize)> = kit("layout()");
     let rust: Vec<(String, usize, usize)> =
         mrldm_ipc::wire::layout().into_iter().map(|(n, o, s)| (n.to_string(), o, s)).collect();
     assert_eq!(py, rust);
-    let version =
-        Command::new(python()).args(["-c", "import mrldm_ipc; print(mrldm_ipc.PROTOCOL_VERSION)"]).output().unwrap();
-    assert_eq!(String::from_utf8_lossy(&version.stdout).trim(), mrldm_ipc::PROTOCOL_VERSION.to_string());
+    assert_eq!(kit::<u32>("PROTOCOL_VERSION"), mrldm_ipc::PROTOCOL_VERSION);
 }
 
 #[test]
 fn python_limits_are_the_rust_limits() {
     use mrldm_ipc::channels;
-    let out = Command::new(python())
-        .args(["-c", "import json, mrldm_ipc; print(json.dumps(mrldm_ipc.limits()))"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py: serde_json::Value = kit("limits()");
     let rust = serde_json::json!({
         "snapshot_service": channels::SNAPSHOT_SERVICE,
         "response_service": channels::RESPONSE_SERVICE,
@@ -58,12 +55,7 @@ fn python_codes_are_the_rust_codes() {
     use mrldm_ipc::{AgentFlags, AgentStatus, Decision, LaneKind, SnapshotStatus};
     use std::collections::BTreeMap;
     use strum::IntoEnumIterator;
-    let out = Command::new(python())
-        .args(["-c", "import json, mrldm_ipc; print(json.dumps(mrldm_ipc.codes()))"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: BTreeMap<String, BTreeMap<String, String>> = serde_json::from_slice(&out.stdout).unwrap();
+    let py: BTreeMap<String, BTreeMap<String, String>> = kit("codes()");
     let table = |rows: Vec<(u32, &str)>| rows.into_iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     let mut rust: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     rust.insert("decision".into(), table(Decision::iter().map(|d| (d.code(), d.name())).collect()));
