@@ -12,14 +12,13 @@ use mrldm_ipc::{
 };
 use mrldm_model::profile::{ProfileError, ProfileSpec};
 
-use crate::{StepFaults, Stepper};
+use crate::Stepper;
 
 /// A [`Stepper`] as a [`Transport`].
 #[derive(Debug)]
 pub struct InProcess {
     stepper: Stepper,
     session: u64,
-    faults: StepFaults,
 }
 
 /// The answer to one step: the response header and the stepper's commands,
@@ -43,12 +42,7 @@ impl InProcess {
     /// A stepper for `capacity` agents with `profiles` and `seed`, under
     /// session `session` (what every snapshot is stamped with).
     pub fn new(capacity: usize, profiles: &[ProfileSpec], seed: u64, session: u64) -> Result<Self, ProfileError> {
-        Ok(Self { stepper: Stepper::new(capacity, profiles, seed)?, session, faults: StepFaults::default() })
-    }
-
-    /// What the last step refused (the service logs these).
-    pub fn last_faults(&self) -> StepFaults {
-        self.faults
+        Ok(Self { stepper: Stepper::new(capacity, profiles, seed)?, session })
     }
 }
 
@@ -80,8 +74,7 @@ impl Transport for InProcess {
     ) -> Result<InProcessAnswer<'_>, StepError> {
         let started = Instant::now();
         let header = SnapshotHeader { protocol_version: PROTOCOL_VERSION, session: self.session, ..*header };
-        let (mut response, commands, faults) = self.stepper.step(&header, agents);
-        self.faults = faults;
+        let (mut response, commands, _) = self.stepper.step(&header, agents);
         response.compute_ns = started.elapsed().as_nanos().try_into().unwrap_or(u64::MAX);
         Ok(InProcessAnswer { header: response, agents: commands })
     }
@@ -97,8 +90,8 @@ mod tests {
     fn it_answers_as_the_stepper_does_stamped_with_its_session() {
         let config = ServiceConfig::default();
         let mut lanes = [Lane::default(); MAX_LANES];
-        lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
-        lanes[1] = Lane { id: 1, kind: 1, merges_into: 0, center_d_m: -3.5, width_m: 3.5, end_s_m: 250.0, reserved: 0 };
+        lanes[0] = Lane::main(0, 0.0, 3.5);
+        lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 250.0);
         let agents = [
             AgentState::new(1, 0, 95.0, 25.0).with_flags(AgentFlags::CONTROLLED),
             AgentState::new(9, 1, 110.0, 22.0).with_flags(AgentFlags::MERGING).with_d(-3.5),
