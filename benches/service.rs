@@ -5,7 +5,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 
-use mrldm::host::synthetic::SyntheticScene;
+use mrldm::bench::synthetic::SyntheticScene;
 use mrldm::scene::{Road, Scene};
 use mrldm::service::{ServiceConfig, Stepper};
 use mrldm_ipc::{AgentFlags, AgentState, Lane};

@@ -1,6 +1,6 @@
 //! The cost of one `fmi3DoStep` of the FMU in both modes, beside the Rust
 //! host client's round trip, in one run: the same synthetic merge scene
-//! (`mrldm_host_mock::synthetic`), the FMU called through its C functions
+//! (`mrldm_bench::synthetic`), the FMU called through its C functions
 //! as an importer calls them.
 //!
 //! ```sh
@@ -22,7 +22,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use mrldm::host::synthetic::SyntheticScene;
+use mrldm::bench::synthetic::SyntheticScene;
 use mrldm::process::ChildGuard;
 use mrldm_host_fmu::variables::Mode;
 use mrldm_ipc::{ClientOptions, HostClient, WaitMode};

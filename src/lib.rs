@@ -11,7 +11,8 @@
 //! - [`scene`], [`service`]: the traffic service (`mrldm-service`).
 //! - `calibrate`: calibration on trajectory data (`mrldm-calibrate`), with
 //!   the `calibrate` feature.
-//! - [`host`]: the mock host and the round-trip benchmark (`mrldm-host-mock`).
+//! - [`host`]: the mock host (`mrldm-host-mock`).
+//! - [`bench`]: the round-trip benchmark (`mrldm-bench`).
 //! - [`process`]: a child process stopped on every path out (the command
 //!   line's services, the tests' and the examples' processes).
 //!
@@ -56,6 +57,7 @@ pub use mrldm_model::{dynamics, lag, profile, rglc};
 pub use mrldm_service as service;
 pub use mrldm_service::scene;
 
+pub use mrldm_bench as bench;
 #[cfg(feature = "calibrate")]
 pub use mrldm_calibrate as calibrate;
 pub use mrldm_host_mock as host;

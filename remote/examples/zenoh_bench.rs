@@ -15,7 +15,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use mrldm_host_mock::synthetic::SyntheticScene;
+use mrldm_bench::synthetic::SyntheticScene;
 use mrldm_ipc::{ClientOptions, HostClient, Transport, WaitMode};
 use mrldm_remote::{self as remote, RemoteClient};
 use mrldm_testkit::ChildGuard;
@@ -32,7 +32,7 @@ fn spawn(program: &str, args: &[&str]) -> ChildGuard {
 
 fn measure<C: Transport>(client: &mut C, n: usize, steps: u64) -> (Histogram<u64>, u64) {
     let mut scene = SyntheticScene::new(n);
-    let mut h = mrldm_host_mock::bench::latency_histogram();
+    let mut h = mrldm_bench::latency_histogram();
     let mut misses = 0;
     for k in 0..steps + steps / 10 {
         scene.advance();

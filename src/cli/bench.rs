@@ -10,7 +10,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use mrldm::host::bench::{measure, BenchRun, Machine};
+use mrldm::bench::{measure, BenchRun, Machine};
 use mrldm_ipc::WaitMode;
 
 #[derive(Debug, Args)]

@@ -156,7 +156,7 @@ fn a_service_step_does_not_allocate_after_warm_up() {
 
 #[test]
 fn the_service_endpoint_answers_without_allocating_after_warm_up() {
-    use mrldm::host::synthetic::SyntheticScene;
+    use mrldm::bench::synthetic::SyntheticScene;
     use mrldm::service::{ServiceConfig, Stepper};
     use mrldm_ipc::{ClientOptions, EndpointOptions, HostClient, ServiceEndpoint, WaitMode};
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -214,7 +214,7 @@ fn the_service_endpoint_answers_without_allocating_after_warm_up() {
 
 #[test]
 fn a_host_client_step_does_not_allocate_after_warm_up() {
-    use mrldm::host::synthetic::SyntheticScene;
+    use mrldm::bench::synthetic::SyntheticScene;
     use mrldm_ipc::{ClientOptions, HostClient, WaitMode};
     use std::time::{Duration, Instant};
 

@@ -567,7 +567,7 @@ fn replay_reads_a_long_recording_in_constant_memory() {
     let config = ServiceConfig::default();
     let seed = 11;
     let mut stepper = Stepper::new(config.capacity, &config.profiles, seed).unwrap();
-    let mut scene = mrldm::host::synthetic::SyntheticScene::new(600);
+    let mut scene = mrldm::bench::synthetic::SyntheticScene::new(600);
     let mut records = Vec::new();
     for k in 0..700 {
         scene.advance();

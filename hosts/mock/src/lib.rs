@@ -3,9 +3,8 @@
 //! snapshot per step through the host client, integrates the controlled
 //! vehicles with the accelerations it gets back, injects faults on request
 //! ([`faults`]), writes its trajectory ([`trajectory`]) and counts what
-//! happened. Also here: the raw round-trip benchmark ([`mod@bench`]) and a
-//! closed loop without a transport ([`in_process`]). Their figures are
-//! drawn by `mrldm-plot`.
+//! happened. Also here: the same closed loop without a transport
+//! ([`in_process`]). Its figures are drawn by `mrldm-plot`.
 //!
 //! What it may depend on: the model (its drivers), ipc (its client), the
 //! service (the in-process loop), CSV, serde and histograms; not
@@ -16,10 +15,8 @@
 
 #![warn(missing_docs)]
 
-pub mod bench;
 pub mod faults;
 pub mod in_process;
-pub mod synthetic;
 pub mod traffic;
 pub mod trajectory;
 

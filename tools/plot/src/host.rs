@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use mrldm_host_mock::bench::BenchRun;
+use mrldm_bench::BenchRun;
 use mrldm_host_mock::traffic::Kind;
 use mrldm_host_mock::trajectory;
 use mrldm_ipc::Decision;
