@@ -7,15 +7,11 @@ mod clean;
 mod demo;
 mod eval;
 #[cfg(feature = "calibrate")]
-mod evaluate;
-#[cfg(feature = "calibrate")]
 mod extract;
 #[cfg(feature = "calibrate")]
 mod label;
 mod mock_host;
 mod replay;
-#[cfg(feature = "calibrate")]
-mod report;
 mod serve;
 mod simulate;
 #[cfg(feature = "calibrate")]

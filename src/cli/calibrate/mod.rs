@@ -1,23 +1,28 @@
 //! `mrldm calibrate global | per-lag | car-following | evaluate | report`:
 //! fit MR-LDM (or the RGLC baseline) to interaction data, score a parameter
 //! set, and write the comparison report. Each subcommand takes only its own
-//! flags, so clap refuses the combinations that make no sense.
+//! flags, so clap refuses the combinations that make no sense. This file
+//! holds the flags and the dispatch; each fit writes its results from its
+//! own file.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use mrldm::calibrate::data::Interaction;
-use mrldm::calibrate::fit::{self, Calibrated, Fitting};
+use mrldm::calibrate::fit::{self, Calibrated};
 use mrldm::calibrate::labels::Label;
-use mrldm::calibrate::report::{GlobalSummary, PerLagSummary};
 use mrldm::lag::{MergerSpacing, MrLdmParams};
 use mrldm::rglc::RglcParams;
 
-use super::{evaluate, report};
+mod car_following;
+mod evaluate;
+mod global;
+mod per_lag;
+mod report;
 
 /// Which decision model a calibration command works on (`--rglc` or not).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -395,7 +400,7 @@ pub fn run(command: CalibrateCommand) -> Result<()> {
             fit_mrldm_or_rglc(args)
         }
         CalibrateCommand::PerLag(a) => fit_mrldm_or_rglc(CalibrateArgs::of(a.data, a.model, a.search, a.out, true)),
-        CalibrateCommand::CarFollowing(a) => car_following(&a),
+        CalibrateCommand::CarFollowing(a) => car_following::run(&a),
         CalibrateCommand::Evaluate(a) => evaluate::run(a),
         CalibrateCommand::Report(a) => report::run(a),
     }
@@ -437,12 +442,12 @@ fn fit_mrldm_or_rglc(args: CalibrateArgs) -> Result<()> {
     mrldm.scoring = args.scoring.scoring();
     let betas = args.anneal.clone();
     if args.calibrate_beta {
-        return extended::<fit::Beta>(&args, &refs, started, mrldm);
+        return global::extended::<fit::Beta>(&args, &refs, started, mrldm);
     }
     match args.extension {
         Extension::None => {}
-        Extension::RampYield => return extended::<fit::RampYield>(&args, &refs, started, mrldm),
-        Extension::LeaderRate => return extended::<fit::LeaderRate>(&args, &refs, started, mrldm),
+        Extension::RampYield => return global::extended::<fit::RampYield>(&args, &refs, started, mrldm),
+        Extension::LeaderRate => return global::extended::<fit::LeaderRate>(&args, &refs, started, mrldm),
     }
     match (args.model, args.per_lag) {
         (ModelKind::Mrldm, false) if !betas.is_empty() => {
@@ -450,74 +455,22 @@ fn fit_mrldm_or_rglc(args: CalibrateArgs) -> Result<()> {
             let fitter = |data: &[(&Interaction, &[Label])], sink: &fit::ProgressSink| {
                 fit::anneal(data, mrldm, search, &betas, sink)
             };
-            global(&args, &refs, started, profile_toml, betas.len() as u64, fitter)
+            global::global(&args, &refs, started, global::profile_toml, betas.len() as u64, fitter)
         }
         (ModelKind::Mrldm, false) => {
             let search = search_for::<fit::MrLdmSetup>(&args)?;
-            global(&args, &refs, started, profile_toml, 1, plain(mrldm, search))
+            global::global(&args, &refs, started, global::profile_toml, 1, global::plain(mrldm, search))
         }
         (ModelKind::Rglc, false) => {
             let search = search_for::<RglcParams>(&args)?;
-            global(&args, &refs, started, rglc_toml, 1, plain(RglcParams::default(), search))
+            global::global(&args, &refs, started, global::rglc_toml, 1, global::plain(RglcParams::default(), search))
         }
         (ModelKind::Mrldm, true) => {
-            let fits = per_lag(&args, &refs, mrldm, started)?;
-            write_population(&args.out, &fits)
+            let fits = per_lag::per_lag(&args, &refs, mrldm, started)?;
+            per_lag::write_population(&args.out, &fits)
         }
-        (ModelKind::Rglc, true) => per_lag(&args, &refs, RglcParams::default(), started).map(|_| ()),
+        (ModelKind::Rglc, true) => per_lag::per_lag(&args, &refs, RglcParams::default(), started).map(|_| ()),
     }
-}
-
-/// `car-following`: the lags' IDM, written into the starting profile.
-fn car_following(args: &CarFollowingArgs) -> Result<()> {
-    use mrldm::calibrate::following;
-    let started = Instant::now();
-    let data = mrldm::calibrate::data::read(&args.input, args.skip_invalid)?;
-    let mut profile = match &args.params {
-        Some(p) => mrldm::calibrate::params::read_profile(p)?,
-        None => mrldm::profile::Profile::default(),
-    };
-    let refs: Vec<&Interaction> = data.interactions.iter().collect();
-    let search = following::FollowingSearch { starts: args.starts, seed: args.seed, max_iters: args.max_iters };
-    let fit = following::calibrate(&refs, profile.mr_idm.idm, search)?;
-    profile.mr_idm.idm = fit.params;
-    let entry = mrldm::profile::ProfileEntry::of("calibrated", &profile, &[]);
-    let mut root = toml::Table::new();
-    root.insert("profile".into(), toml::Value::Array(vec![toml::Value::try_from(entry)?]));
-    let header = format!(
-        "# Car-following calibrated by mrldm calibrate car-following on {} ({} samples, gap RMSE {:.3} m).\n# Load with: mrldm serve --config {}\n",
-        args.input.display(),
-        fit.score.samples,
-        fit.score.rmse_gap_m,
-        args.out.display()
-    );
-    std::fs::write(&args.out, header + &toml::to_string(&root)?)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    let report = mrldm::calibrate::report::FollowingSummary {
-        data: args.input.display().to_string(),
-        params: following::NAMES.iter().map(|n| n.to_string()).zip(following::values(&fit.params)).collect(),
-        score: fit.score,
-        start: following::NAMES.iter().map(|n| n.to_string()).zip(following::values(&fit.base_params)).collect(),
-        start_score: fit.base_score,
-        evaluations: fit.evaluations,
-        time_s: started.elapsed().as_secs_f64(),
-    };
-    write_json(&args.out, &report)
-}
-
-/// MR-LDM's result: a `[[profile]]` the service loads.
-fn profile_toml(setup: &fit::MrLdmSetup) -> Result<String> {
-    let mut table = toml::Table::new();
-    table.insert("name".into(), "calibrated".into());
-    table.insert("mrldm".into(), toml::Value::try_from(setup.params)?);
-    let mut root = toml::Table::new();
-    root.insert("profile".into(), toml::Value::Array(vec![toml::Value::Table(table)]));
-    Ok(toml::to_string(&root)?)
-}
-
-/// RGLC's result: its parameters, as `mrldm calibrate evaluate --rglc` reads them.
-fn rglc_toml(params: &RglcParams) -> Result<String> {
-    Ok(toml::to_string(params)?)
 }
 
 /// The calibration's progress on a terminal progress bar.
@@ -535,123 +488,9 @@ fn bar(len: u64, what: &str) -> Result<(ProgressBar, fit::ProgressSink)> {
     Ok((bar.clone(), std::sync::Arc::new(Bar(bar))))
 }
 
-/// The time of one decision (one observation of one lag) with `params`,
-/// µs: scoring passes over all the data until at least 200 ms have passed.
-/// The "time per iteration for one actor" of the paper's Table II.
-fn decision_time_us<C: Calibrated>(params: &C, refs: &[(&Interaction, &[Label])], observations: usize) -> Result<f64> {
-    let started = Instant::now();
-    let mut passes = 0u32;
-    while passes == 0 || started.elapsed() < Duration::from_millis(200) {
-        std::hint::black_box(params.score(refs)?);
-        passes += 1;
-    }
-    Ok(started.elapsed().as_secs_f64() * 1e6 / (f64::from(passes) * observations.max(1) as f64))
-}
-
-/// A calibration: the fit and, when annealed, its stages.
-type Fitted<C> = Result<(fit::Fit<C>, Vec<fit::AnnealStage>), fit::FitError>;
-
-/// The plain (not annealed) calibration of `base`.
-fn plain<C: Fitting>(
-    base: C,
-    search: fit::Search,
-) -> impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C> {
-    move |data, sink| C::fit(data, base, search, sink).map(|f| (f, Vec::new()))
-}
-
-/// A global calibration of MR-LDM with the extra parameter `E` too.
-fn extended<E: fit::ExtraParam + std::fmt::Debug + PartialEq>(
-    args: &CalibrateArgs,
-    refs: &[(&Interaction, &[Label])],
-    started: Instant,
-    mrldm: fit::MrLdmSetup,
-) -> Result<()>
-where
-    fit::MrLdmWith<E>: Fitting,
-{
-    let search = search_for::<fit::MrLdmWith<E>>(args)?;
-    let base = fit::MrLdmWith::<E>::new(mrldm);
-    global(args, refs, started, |s: &fit::MrLdmWith<E>| profile_toml(&s.setup), 1, plain(base, search))
-}
-
-fn global<C: Calibrated>(
-    args: &CalibrateArgs,
-    refs: &[(&Interaction, &[Label])],
-    started: Instant,
-    to_toml: fn(&C) -> Result<String>,
-    stages: u64,
-    fitter: impl Fn(&[(&Interaction, &[Label])], &fit::ProgressSink) -> Fitted<C>,
-) -> Result<()> {
-    let search = search_for::<C>(args)?;
-    let folds = args.folds.unwrap_or(0);
-    let (progress, sink) = bar(search.iterations() * stages * (1 + folds as u64), "iterations")?;
-    let (f, anneal) = fitter(refs, &sink)?;
-    let held_out = match args.folds {
-        Some(k) => Some(fit::cross_validate_with(refs, k, args.seed, |train| fitter(train, &sink).map(|(f, _)| f))?),
-        None => None,
-    };
-    progress.finish_and_clear();
-    let time_s = started.elapsed().as_secs_f64();
-    let score = &f.score;
-    let header = format!(
-        "# Calibrated by mrldm calibrate global ({}) on {} ({} observations, MAE {:.4}).\n",
-        args.model.name(),
-        args.input.display(),
-        score.observations,
-        score.mae
-    );
-    let usage = match args.model {
-        ModelKind::Mrldm => format!("# Load with: mrldm serve --config {}\n", args.out.display()),
-        ModelKind::Rglc => format!("# Score with: mrldm calibrate evaluate --rglc --params {}\n", args.out.display()),
-    };
-    std::fs::write(&args.out, header + &usage + &to_toml(&f.params)?)
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    let report = GlobalSummary {
-        model: args.model.name().into(),
-        data: args.input.display().to_string(),
-        mae: score.mae,
-        mae_without_do_nothing: score.mae_without_do_nothing,
-        observations: score.observations,
-        per_label: score.per_label.clone(),
-        interactions: refs.len(),
-        parameters: C::NAMES.len(),
-        evaluations: f.evaluations,
-        method: search.method,
-        loss: search.loss,
-        log_loss: Some(score.log_loss),
-        time_s,
-        us_per_decision: Some(decision_time_us(&f.params, refs, score.observations)?),
-        params: C::NAMES.iter().map(|n| n.to_string()).zip(f.params.values()).collect(),
-        baselines: Some(score.baselines.clone()),
-        beats_prior: Some(score.beats_prior),
-        held_out,
-        anneal,
-        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
-        scoring: scoring_name(args),
-        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
-    };
-    warn_prior(score, report.held_out.as_ref());
-    write_json(&args.out, &report)
-}
-
 /// The JSON's `scoring`: absent for the paper's.
 fn scoring_name(args: &CalibrateArgs) -> Option<mrldm::calibrate::objective::Scoring> {
     (args.scoring != ScoringArg::EachSample).then(|| args.scoring.scoring())
-}
-
-/// Says so on stderr when a calibration does not beat the label prior.
-fn warn_prior(score: &mrldm::calibrate::objective::Score, held_out: Option<&fit::CrossValidation>) {
-    let b = &score.baselines;
-    if !score.beats_prior {
-        eprintln!(
-            "warning: the calibrated MAE {:.4} does not beat the label prior ({} everywhere: {:.4}); the model \
-             learned nothing the label shares do not say",
-            score.mae, b.prior_label, b.prior_mae
-        );
-    }
-    if let Some(cv) = held_out.filter(|cv| !cv.beats_prior) {
-        eprintln!("warning: held out, the MAE {:.4} does not beat the label prior ({:.4})", cv.mae, cv.prior_mae);
-    }
 }
 
 /// Writes the JSON summary next to `out` and prints it.
@@ -660,49 +499,4 @@ fn write_json(out: &Path, report: &impl serde::Serialize) -> Result<()> {
     let path = out.with_extension("json");
     std::fs::write(&path, &text).with_context(|| format!("writing {}", path.display()))?;
     super::emit(&text)
-}
-
-/// Beside a per-lag CSV, `<out>.population.toml`: a service configuration
-/// with one population profile whose members are the calibrated lags, so
-/// `mrldm serve --config` gives each new agent one of their parameter sets.
-fn write_population(out: &Path, fits: &[fit::LagFit<fit::MrLdmSetup>]) -> Result<()> {
-    let path = out.with_extension("population.toml");
-    let text = fit::population_toml(fits, &path.display().to_string())?;
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
-    eprintln!("wrote {} (a population of {} parameter sets)", path.display(), fits.len());
-    Ok(())
-}
-
-fn per_lag<C: Fitting>(
-    args: &CalibrateArgs,
-    refs: &[(&Interaction, &[Label])],
-    base: C,
-    started: Instant,
-) -> Result<Vec<fit::LagFit<C>>> {
-    let search = search_for::<C>(args)?;
-    let (progress, sink) = bar(refs.len() as u64, "lags")?;
-    let fits = C::fit_per_lag(refs, base, search, &sink)?;
-    progress.finish_and_clear();
-    fit::write_per_lag(&args.out, &fits).with_context(|| format!("writing {}", args.out.display()))?;
-    let totals = fit::PerLagTotals::of(&fits);
-    let report = PerLagSummary {
-        model: args.model.name().into(),
-        data: args.input.display().to_string(),
-        mae: totals.mae,
-        mae_without_do_nothing: totals.mae_without_do_nothing,
-        observations: totals.observations,
-        interactions: fits.len(),
-        parameters: C::NAMES.len(),
-        time_s: started.elapsed().as_secs_f64(),
-        in_sample: true,
-        baselines: Some({
-            let counts = mrldm::calibrate::objective::label_counts(refs);
-            mrldm::calibrate::objective::Baselines::of(&counts, &counts)
-        }),
-        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
-        scoring: scoring_name(args),
-        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
-    };
-    write_json(&args.out, &report)?;
-    Ok(fits)
 }

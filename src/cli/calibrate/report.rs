@@ -108,5 +108,5 @@ pub fn run(args: ReportArgs) -> Result<()> {
     }
     let path = args.out.join("report.md");
     std::fs::write(&path, &md).with_context(|| format!("writing {}", path.display()))?;
-    super::emit(&(md + &format!("\nwrote {}\n", path.display())))
+    super::super::emit(&(md + &format!("\nwrote {}\n", path.display())))
 }

@@ -10,7 +10,7 @@ use mrldm::calibrate::{data, objective};
 use mrldm::lag::MrLdm;
 use mrldm::rglc::{Rglc, RglcParams};
 
-use super::calibrate::{ModelKind, ScoringArg};
+use super::{ModelKind, ScoringArg};
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
@@ -32,7 +32,7 @@ pub struct EvaluateArgs {
     #[arg(long)]
     skip_invalid: bool,
     /// Score each label from the lag's state this many seconds earlier (docs/CALIBRATION.md, "Horizon").
-    #[arg(long, default_value_t = 0.0, value_name = "H", value_parser = super::calibrate::horizon)]
+    #[arg(long, default_value_t = 0.0, value_name = "H", value_parser = super::horizon)]
     horizon: f64,
 }
 
@@ -55,13 +55,8 @@ fn read_rglc(path: &Path) -> Result<Rglc> {
 pub fn run(args: EvaluateArgs) -> Result<()> {
     let data = data::read(&args.input, args.skip_invalid)?;
     let (mut owned, mut borrowed) = (Vec::new(), Vec::new());
-    let refs: Vec<(&data::Interaction, &[Label])> = super::calibrate::labelled(
-        &data.interactions,
-        args.labels.as_deref(),
-        args.horizon,
-        &mut owned,
-        &mut borrowed,
-    )?;
+    let refs: Vec<(&data::Interaction, &[Label])> =
+        super::labelled(&data.interactions, args.labels.as_deref(), args.horizon, &mut owned, &mut borrowed)?;
     let score = match if args.rglc { ModelKind::Rglc } else { ModelKind::Mrldm } {
         ModelKind::Mrldm => {
             let (params, spacing) = mrldm::calibrate::params::read(&args.params)?;
@@ -71,5 +66,5 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         ModelKind::Rglc => objective::score_rglc(&read_rglc(&args.params)?, &refs)?,
     };
     let scored = Scored { score, horizon_s: (args.horizon > 0.0).then_some(args.horizon) };
-    super::emit(&(serde_json::to_string_pretty(&scored)? + "\n"))
+    super::super::emit(&(serde_json::to_string_pretty(&scored)? + "\n"))
 }
