@@ -18,6 +18,7 @@ use std::ffi::{c_char, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
+use crate::access::api;
 use crate::instance::{Instance, Refused, StepNote};
 use crate::variables::INSTANTIATION_TOKEN;
 
@@ -343,7 +344,7 @@ pub unsafe extern "C" fn fmi3DoStep(
             };
             if !last_successful_time.is_null() {
                 let mut t = [0.0];
-                let _ = h.instance.get_f64(&[crate::variables::vr::TIME], &mut t);
+                let _ = h.instance.get::<api::Float64>(&[crate::variables::vr::TIME], &mut t);
                 *last_successful_time = t[0];
             }
             status
@@ -352,7 +353,7 @@ pub unsafe extern "C" fn fmi3DoStep(
 }
 
 macro_rules! getter_setter {
-    ($get:ident, $set:ident, $t:ty, $iget:ident, $iset:ident) => {
+    ($get:ident, $set:ident, $t:ty, $api:ident) => {
         #[doc = concat!("`", stringify!($get), "`.")]
         #[no_mangle]
         pub unsafe extern "C" fn $get(
@@ -364,7 +365,7 @@ macro_rules! getter_setter {
         ) -> Status {
             unsafe {
                 with(instance, |h| match (slice(vrs, n_vrs), slice_mut(values, n_values)) {
-                    (Some(vrs), Some(values)) => run(h, |i| i.$iget(vrs, values)),
+                    (Some(vrs), Some(values)) => run(h, |i| i.get::<api::$api>(vrs, values)),
                     _ => h.refuse(concat!(stringify!($get), ": a NULL array").into()),
                 })
             }
@@ -381,7 +382,7 @@ macro_rules! getter_setter {
         ) -> Status {
             unsafe {
                 with(instance, |h| match (slice(vrs, n_vrs), slice(values, n_values)) {
-                    (Some(vrs), Some(values)) => run(h, |i| i.$iset(vrs, values)),
+                    (Some(vrs), Some(values)) => run(h, |i| i.set::<api::$api>(vrs, values)),
                     _ => h.refuse(concat!(stringify!($set), ": a NULL array").into()),
                 })
             }
@@ -389,11 +390,11 @@ macro_rules! getter_setter {
     };
 }
 
-getter_setter!(fmi3GetFloat64, fmi3SetFloat64, f64, get_f64, set_f64);
-getter_setter!(fmi3GetInt32, fmi3SetInt32, i32, get_i32, set_i32);
-getter_setter!(fmi3GetUInt32, fmi3SetUInt32, u32, get_u32, set_u32);
-getter_setter!(fmi3GetInt64, fmi3SetInt64, i64, get_i64, set_i64);
-getter_setter!(fmi3GetUInt64, fmi3SetUInt64, u64, get_u64, set_u64);
+getter_setter!(fmi3GetFloat64, fmi3SetFloat64, f64, Float64);
+getter_setter!(fmi3GetInt32, fmi3SetInt32, i32, Int32);
+getter_setter!(fmi3GetUInt32, fmi3SetUInt32, u32, UInt32);
+getter_setter!(fmi3GetInt64, fmi3SetInt64, i64, Int64);
+getter_setter!(fmi3GetUInt64, fmi3SetUInt64, u64, UInt64);
 
 /// Getters and setters of types no variable has: refused unless empty.
 macro_rules! no_variables_of_type {
@@ -450,7 +451,7 @@ pub unsafe extern "C" fn fmi3GetString(
 ) -> Status {
     unsafe {
         with(instance, |h| match (slice(vrs, n_vrs), slice_mut(values, n_values)) {
-            (Some(vrs), Some(values)) => run(h, |i| i.get_string(vrs, values)),
+            (Some(vrs), Some(values)) => run(h, |i| i.get::<api::String>(vrs, values)),
             _ => h.refuse("fmi3GetString: a NULL array".into()),
         })
     }
@@ -475,7 +476,7 @@ pub unsafe extern "C" fn fmi3SetString(
                     }
                     owned.push(CStr::from_ptr(p).to_owned());
                 }
-                run(h, |i| i.set_string(vrs, &owned))
+                run(h, |i| i.set::<api::String>(vrs, &owned))
             }
             _ => h.refuse("fmi3SetString: a NULL array".into()),
         })

@@ -7,15 +7,16 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use mrldm_ipc::{
-    AgentCommand, AgentFlags, AgentState, AgentStatus, Answer, ClientOptions, Decision, HostClient, Lane,
-    SnapshotHeader, SnapshotStatus, StepError, Transport, WaitMode, MAX_LANES, NO_MERGER, PROTOCOL_VERSION,
+    AgentCommand, AgentFlags, AgentState, AgentStatus, Answer, ClientOptions, Decision, HostClient, SnapshotHeader,
+    SnapshotStatus, StepError, Transport, WaitMode, NO_MERGER, PROTOCOL_VERSION,
 };
 use mrldm_model::dynamics::IdmParams;
 use mrldm_service::in_process::InProcess;
 use mrldm_service::ServiceConfig;
 
+use crate::access::Api;
 use crate::fallback::Fallback;
-use crate::variables::{self, vr, Causality, Kind, Mode, StepStatus, Variable, MAX_CAPACITY, STATUS_NOT_SERVED};
+use crate::variables::{self, Causality, Mode, StepStatus, Variable, STATUS_NOT_SERVED};
 
 /// A refused call: the message for the importer's logger. The instance is
 /// unchanged by a refused call.
@@ -51,12 +52,12 @@ enum Engine {
 
 /// The per-slot outputs.
 #[derive(Debug, Default)]
-struct Outputs {
-    acceleration: Vec<f64>,
-    decision: Vec<i64>,
-    probabilities: [Vec<f64>; 4],
-    status: Vec<i64>,
-    merger_id: Vec<u64>,
+pub(crate) struct Outputs {
+    pub(crate) acceleration: Vec<f64>,
+    pub(crate) decision: Vec<i64>,
+    pub(crate) probabilities: [Vec<f64>; 4],
+    pub(crate) status: Vec<i64>,
+    pub(crate) merger_id: Vec<u64>,
 }
 
 impl Outputs {
@@ -104,15 +105,15 @@ impl Outputs {
 
 /// The parameters, as set.
 #[derive(Debug, Clone)]
-struct Parameters {
-    capacity: usize,
-    mode: Mode,
-    prefix: std::ffi::CString,
-    deadline_s: f64,
-    connect_timeout_s: f64,
-    config: std::ffi::CString,
-    seed: u64,
-    step_size_s: f64,
+pub(crate) struct Parameters {
+    pub(crate) capacity: usize,
+    pub(crate) mode: Mode,
+    pub(crate) prefix: std::ffi::CString,
+    pub(crate) deadline_s: f64,
+    pub(crate) connect_timeout_s: f64,
+    pub(crate) config: std::ffi::CString,
+    pub(crate) seed: u64,
+    pub(crate) step_size_s: f64,
 }
 
 impl Default for Parameters {
@@ -139,18 +140,18 @@ pub struct Instance {
     pub name: String,
     resources: PathBuf,
     phase: Phase,
-    params: Parameters,
-    header: SnapshotHeader,
-    agent_count: usize,
-    agents: Vec<AgentState>,
-    out: Outputs,
-    step_status: StepStatus,
-    snapshot_status: u32,
-    agents_answered: u32,
-    compute_time_s: f64,
-    step_time_s: f64,
-    fallback_steps: u64,
-    time_s: f64,
+    pub(crate) params: Parameters,
+    pub(crate) header: SnapshotHeader,
+    pub(crate) agent_count: usize,
+    pub(crate) agents: Vec<AgentState>,
+    pub(crate) out: Outputs,
+    pub(crate) step_status: StepStatus,
+    pub(crate) snapshot_status: u32,
+    pub(crate) agents_answered: u32,
+    pub(crate) compute_time_s: f64,
+    pub(crate) step_time_s: f64,
+    pub(crate) fallback_steps: u64,
+    pub(crate) time_s: f64,
     engine: Option<Engine>,
     idm: Vec<IdmParams>,
     fallback: Fallback,
@@ -236,7 +237,7 @@ impl Instance {
         }
     }
 
-    fn expect(&self, call: &str, phases: &[Phase]) -> Result<(), Refused> {
+    fn allowed_in(&self, call: &str, phases: &[Phase]) -> Result<(), Refused> {
         if phases.contains(&self.phase) {
             Ok(())
         } else {
@@ -246,14 +247,14 @@ impl Instance {
 
     /// fmi3EnterConfigurationMode.
     pub fn enter_configuration(&mut self) -> Result<(), Refused> {
-        self.expect("fmi3EnterConfigurationMode", &[Phase::Instantiated])?;
+        self.allowed_in("fmi3EnterConfigurationMode", &[Phase::Instantiated])?;
         self.phase = Phase::Configuration;
         Ok(())
     }
 
     /// fmi3ExitConfigurationMode: the arrays take the new capacity.
     pub fn exit_configuration(&mut self) -> Result<(), Refused> {
-        self.expect("fmi3ExitConfigurationMode", &[Phase::Configuration])?;
+        self.allowed_in("fmi3ExitConfigurationMode", &[Phase::Configuration])?;
         let n = self.params.capacity;
         if self.agents.len() != n {
             self.agents = Self::start_agents(n);
@@ -267,7 +268,7 @@ impl Instance {
 
     /// fmi3EnterInitializationMode at `start_time_s`.
     pub fn enter_initialization(&mut self, start_time_s: f64) -> Result<(), Refused> {
-        self.expect("fmi3EnterInitializationMode", &[Phase::Instantiated])?;
+        self.allowed_in("fmi3EnterInitializationMode", &[Phase::Instantiated])?;
         if !start_time_s.is_finite() {
             return Err(format!("fmi3EnterInitializationMode: startTime {start_time_s} is not finite").into());
         }
@@ -295,7 +296,7 @@ impl Instance {
     /// stepper (embedded) or connects to the service (service mode, waiting
     /// at most `connect_timeout`). Returns a note for the log.
     pub fn exit_initialization(&mut self) -> Result<String, Refused> {
-        self.expect("fmi3ExitInitializationMode", &[Phase::Initialization])?;
+        self.allowed_in("fmi3ExitInitializationMode", &[Phase::Initialization])?;
         let path = self.config_path();
         let text =
             read_config(&path).map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
@@ -342,7 +343,7 @@ impl Instance {
 
     /// fmi3Terminate: disconnects from the service.
     pub fn terminate(&mut self) -> Result<(), Refused> {
-        self.expect("fmi3Terminate", &[Phase::Step, Phase::Initialization])?;
+        self.allowed_in("fmi3Terminate", &[Phase::Step, Phase::Initialization])?;
         self.engine = None;
         self.phase = Phase::Terminated;
         Ok(())
@@ -351,7 +352,7 @@ impl Instance {
     /// fmi3DoStep from `t` over `h`: the agents' states at `t` in, the
     /// commands for `[t, t + h)` out.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<StepNote, Refused> {
-        self.expect("fmi3DoStep", &[Phase::Step])?;
+        self.allowed_in("fmi3DoStep", &[Phase::Step])?;
         if !(h.is_finite() && h > 0.0) {
             return Err(format!("fmi3DoStep: communicationStepSize {h} is not a positive finite number").into());
         }
@@ -458,7 +459,7 @@ impl Instance {
         );
     }
 
-    // --- getters and setters -------------------------------------------
+    // --- getters and setters: served from the variable table's accessors ---
 
     /// The variables `vrs` of API type `api`, checked: known, of that type,
     /// settable now (for `set`), and `n_values` the sum of their sizes.
@@ -466,8 +467,8 @@ impl Instance {
         let mut total = 0usize;
         for &r in vrs {
             let v = variables::variable(r).ok_or_else(|| format!("{call}: no variable has value reference {r}"))?;
-            if v.kind.api() != api {
-                let t = v.kind.api();
+            if v.access.api() != api {
+                let t = v.access.api();
                 return Err(format!(
                     "{call}: {} (value reference {r}) is a {t} variable (fmi3Get{t}, fmi3Set{t})",
                     v.name
@@ -506,259 +507,32 @@ impl Instance {
         }
     }
 
-    /// fmi3SetFloat64.
-    pub fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), Refused> {
-        let call = "fmi3SetFloat64";
-        self.check(call, "Float64", vrs, values.len(), true)?;
-        // Validate everything first: a refused call changes nothing.
-        for (r, xs) in each(self.params.capacity, vrs, values) {
-            let v = variables::variable(r).expect("checked");
-            let n = xs.len();
-            for (i, &x) in xs.iter().enumerate() {
-                let infinite_ok = r == vr::LANE_END_S && x.is_infinite();
-                let ok = match r {
-                    vr::DEADLINE => x > 0.0 && x <= 10.0,
-                    vr::CONNECT_TIMEOUT => (0.0..=600.0).contains(&x),
-                    vr::STEP_SIZE => x.is_finite() && x >= 0.0,
-                    _ => x.is_finite() || infinite_ok,
-                };
-                if !ok {
-                    let at = if n > 1 { format!("[{i}]") } else { String::new() };
-                    return Err(format!("{call}: {}{at} = {x} is not allowed ({})", v.name, v.description).into());
-                }
-            }
-        }
-        for (r, x) in each(self.params.capacity, vrs, values) {
-            match r {
-                vr::DEADLINE => self.params.deadline_s = x[0],
-                vr::CONNECT_TIMEOUT => self.params.connect_timeout_s = x[0],
-                vr::STEP_SIZE => self.params.step_size_s = x[0],
-                vr::LANE_CENTER_D => set_lanes(&mut self.header.lanes, x, |l, x| l.center_d_m = x),
-                vr::LANE_WIDTH => set_lanes(&mut self.header.lanes, x, |l, x| l.width_m = x),
-                vr::LANE_END_S => set_lanes(&mut self.header.lanes, x, |l, x| l.end_s_m = x),
-                vr::S => set_agents(&mut self.agents, x, |a, x| a.s_m = x),
-                vr::D => set_agents(&mut self.agents, x, |a, x| a.d_m = x),
-                vr::V => set_agents(&mut self.agents, x, |a, x| a.v_mps = x),
-                vr::A => set_agents(&mut self.agents, x, |a, x| a.a_mps2 = x),
-                vr::LENGTH => set_agents(&mut self.agents, x, |a, x| a.length_m = x),
-                vr::WIDTH => set_agents(&mut self.agents, x, |a, x| a.width_m = x),
-                _ => unreachable!("checked: {r} is a settable Float64"),
-            }
+    /// `fmi3Get<A>`: the values of `vrs`, in order, into `values`. String
+    /// pointers point into the instance and stay valid until the next set.
+    pub fn get<A: Api>(&self, vrs: &[u32], values: &mut [A::Out]) -> Result<(), Refused> {
+        let call = A::GET;
+        self.check(call, A::NAME, vrs, values.len(), false)?;
+        for (v, out) in each_mut(self.params.capacity, vrs, values) {
+            let (read, _) = A::of(&v.access).expect("checked: the variable is of this type");
+            read(self, out);
         }
         Ok(())
     }
 
-    /// fmi3GetFloat64.
-    pub fn get_f64(&self, vrs: &[u32], values: &mut [f64]) -> Result<(), Refused> {
-        self.check("fmi3GetFloat64", "Float64", vrs, values.len(), false)?;
-        for (r, out) in each_mut(self.params.capacity, vrs, values) {
-            let lanes = &self.header.lanes;
-            match r {
-                vr::TIME => out[0] = self.time_s,
-                vr::DEADLINE => out[0] = self.params.deadline_s,
-                vr::CONNECT_TIMEOUT => out[0] = self.params.connect_timeout_s,
-                vr::STEP_SIZE => out[0] = self.params.step_size_s,
-                vr::LANE_CENTER_D => get_each(lanes, out, |l| l.center_d_m),
-                vr::LANE_WIDTH => get_each(lanes, out, |l| l.width_m),
-                vr::LANE_END_S => get_each(lanes, out, |l| l.end_s_m),
-                vr::S => get_each(&self.agents, out, |a| a.s_m),
-                vr::D => get_each(&self.agents, out, |a| a.d_m),
-                vr::V => get_each(&self.agents, out, |a| a.v_mps),
-                vr::A => get_each(&self.agents, out, |a| a.a_mps2),
-                vr::LENGTH => get_each(&self.agents, out, |a| a.length_m),
-                vr::WIDTH => get_each(&self.agents, out, |a| a.width_m),
-                vr::ACCELERATION => out.copy_from_slice(&self.out.acceleration),
-                vr::P_YIELD_BEHIND => out.copy_from_slice(&self.out.probabilities[0]),
-                vr::P_YIELD_AHEAD => out.copy_from_slice(&self.out.probabilities[1]),
-                vr::P_BLOCK => out.copy_from_slice(&self.out.probabilities[2]),
-                vr::P_DO_NOTHING => out.copy_from_slice(&self.out.probabilities[3]),
-                vr::COMPUTE_TIME => out[0] = self.compute_time_s,
-                vr::STEP_TIME => out[0] = self.step_time_s,
-                _ => unreachable!("checked: {r} is a Float64"),
-            }
+    /// `fmi3Set<A>`: every value checked first, so that a refused call
+    /// changes nothing, then written.
+    pub fn set<A: Api>(&mut self, vrs: &[u32], values: &[A::In]) -> Result<(), Refused> {
+        let call = A::SET;
+        self.check(call, A::NAME, vrs, values.len(), true)?;
+        for (v, x) in each(self.params.capacity, vrs, values) {
+            let (_, set) = A::of(&v.access).expect("checked: the variable is of this type");
+            let (allowed, _) = set.expect("checked: the variable is settable");
+            allowed(self, v, x).map_err(|reason| format!("{call}: {reason}"))?;
         }
-        Ok(())
-    }
-
-    /// fmi3SetInt32.
-    pub fn set_i32(&mut self, vrs: &[u32], values: &[i32]) -> Result<(), Refused> {
-        self.check("fmi3SetInt32", "Int32", vrs, values.len(), true)?;
-        for (r, x) in each(self.params.capacity, vrs, values) {
-            match r {
-                vr::LANE_ID => set_lanes(&mut self.header.lanes, x, |l, x| l.id = x),
-                vr::LANE_MERGES_INTO => set_lanes(&mut self.header.lanes, x, |l, x| l.merges_into = x),
-                vr::LANE => set_agents(&mut self.agents, x, |a, x| a.lane = x),
-                _ => unreachable!("checked: {r} is a settable Int32"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3GetInt32.
-    pub fn get_i32(&self, vrs: &[u32], values: &mut [i32]) -> Result<(), Refused> {
-        self.check("fmi3GetInt32", "Int32", vrs, values.len(), false)?;
-        for (r, out) in each_mut(self.params.capacity, vrs, values) {
-            match r {
-                vr::LANE_ID => get_each(&self.header.lanes, out, |l| l.id),
-                vr::LANE_MERGES_INTO => get_each(&self.header.lanes, out, |l| l.merges_into),
-                vr::LANE => get_each(&self.agents, out, |a| a.lane),
-                _ => unreachable!("checked: {r} is an Int32"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3SetUInt32.
-    pub fn set_u32(&mut self, vrs: &[u32], values: &[u32]) -> Result<(), Refused> {
-        let call = "fmi3SetUInt32";
-        self.check(call, "UInt32", vrs, values.len(), true)?;
-        for (r, xs) in each(self.params.capacity, vrs, values) {
-            let x = xs[0];
-            let bad = match r {
-                vr::CAPACITY => (x == 0 || x as usize > MAX_CAPACITY)
-                    .then(|| format!("capacity = {x}: must be 1 to {MAX_CAPACITY}")),
-                vr::LANE_COUNT => (x as usize > MAX_LANES).then(|| format!("lane_count = {x}: at most {MAX_LANES}")),
-                vr::AGENT_COUNT => (x as usize > self.params.capacity)
-                    .then(|| format!("agent_count = {x}: more than capacity {}", self.params.capacity)),
-                _ => None,
-            };
-            if let Some(b) = bad {
-                return Err(format!("{call}: {b}").into());
-            }
-        }
-        for (r, x) in each(self.params.capacity, vrs, values) {
-            match r {
-                vr::CAPACITY => self.params.capacity = x[0] as usize,
-                vr::LANE_COUNT => self.header.lane_count = x[0],
-                vr::AGENT_COUNT => self.agent_count = x[0] as usize,
-                vr::FLAGS => set_agents(&mut self.agents, x, |a, x| a.flags = x),
-                vr::PROFILE => set_agents(&mut self.agents, x, |a, x| a.profile = x),
-                _ => unreachable!("checked: {r} is a settable UInt32"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3GetUInt32.
-    pub fn get_u32(&self, vrs: &[u32], values: &mut [u32]) -> Result<(), Refused> {
-        self.check("fmi3GetUInt32", "UInt32", vrs, values.len(), false)?;
-        for (r, out) in each_mut(self.params.capacity, vrs, values) {
-            match r {
-                vr::CAPACITY => out[0] = self.params.capacity as u32,
-                vr::LANE_COUNT => out[0] = self.header.lane_count,
-                vr::AGENT_COUNT => out[0] = self.agent_count as u32,
-                vr::FLAGS => get_each(&self.agents, out, |a| a.flags),
-                vr::PROFILE => get_each(&self.agents, out, |a| a.profile),
-                vr::SNAPSHOT_STATUS => out[0] = self.snapshot_status,
-                vr::AGENTS_ANSWERED => out[0] = self.agents_answered,
-                _ => unreachable!("checked: {r} is a UInt32"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3SetUInt64.
-    pub fn set_u64(&mut self, vrs: &[u32], values: &[u64]) -> Result<(), Refused> {
-        self.check("fmi3SetUInt64", "UInt64", vrs, values.len(), true)?;
-        for (r, x) in each(self.params.capacity, vrs, values) {
-            match r {
-                vr::SEED => self.params.seed = x[0],
-                vr::ID => set_agents(&mut self.agents, x, |a, x| a.id = x),
-                _ => unreachable!("checked: {r} is a settable UInt64"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3GetUInt64.
-    pub fn get_u64(&self, vrs: &[u32], values: &mut [u64]) -> Result<(), Refused> {
-        self.check("fmi3GetUInt64", "UInt64", vrs, values.len(), false)?;
-        for (r, out) in each_mut(self.params.capacity, vrs, values) {
-            match r {
-                vr::SEED => out[0] = self.params.seed,
-                vr::ID => get_each(&self.agents, out, |a| a.id),
-                vr::MERGER_ID => out.copy_from_slice(&self.out.merger_id),
-                vr::FALLBACK_STEPS => out[0] = self.fallback_steps,
-                _ => unreachable!("checked: {r} is a UInt64"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3SetInt64 (enumerations).
-    pub fn set_i64(&mut self, vrs: &[u32], values: &[i64]) -> Result<(), Refused> {
-        let call = "fmi3SetInt64";
-        self.check(call, "Int64", vrs, values.len(), true)?;
-        for (r, xs) in each(self.params.capacity, vrs, values) {
-            let v = variables::variable(r).expect("checked");
-            let n = xs.len();
-            if let Kind::Enum(t) = v.kind {
-                if let Some((i, x)) = xs.iter().enumerate().find(|(_, x)| !t.contains(**x)) {
-                    let at = if n > 1 { format!("[{i}]") } else { String::new() };
-                    let items: Vec<String> = t.items().iter().map(|(name, v)| format!("{v} {name}")).collect();
-                    return Err(
-                        format!("{call}: {}{at} = {x} is not a {} ({})", v.name, t.name(), items.join(", ")).into()
-                    );
-                }
-            }
-        }
-        for (r, x) in each(self.params.capacity, vrs, values) {
-            match r {
-                vr::MODE => {
-                    self.params.mode = if x[0] == Mode::Service as i64 { Mode::Service } else { Mode::Embedded }
-                }
-                vr::LANE_KIND => set_lanes(&mut self.header.lanes, x, |l, x| l.kind = x as u32),
-                _ => unreachable!("checked: {r} is a settable enumeration"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3GetInt64 (enumerations).
-    pub fn get_i64(&self, vrs: &[u32], values: &mut [i64]) -> Result<(), Refused> {
-        self.check("fmi3GetInt64", "Int64", vrs, values.len(), false)?;
-        for (r, out) in each_mut(self.params.capacity, vrs, values) {
-            match r {
-                vr::MODE => out[0] = self.params.mode as i64,
-                vr::LANE_KIND => get_each(&self.header.lanes, out, |l| i64::from(l.kind)),
-                vr::DECISION => out.copy_from_slice(&self.out.decision),
-                vr::STATUS => out.copy_from_slice(&self.out.status),
-                vr::STEP_STATUS => out[0] = self.step_status as i64,
-                _ => unreachable!("checked: {r} is an enumeration"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3SetString.
-    pub fn set_string(&mut self, vrs: &[u32], values: &[std::ffi::CString]) -> Result<(), Refused> {
-        let call = "fmi3SetString";
-        self.check(call, "String", vrs, values.len(), true)?;
-        for (&r, x) in vrs.iter().zip(values) {
-            if r == vr::PREFIX {
-                let p = x.to_string_lossy();
-                mrldm_ipc::channels::config_for_prefix(&p).map_err(|e| format!("{call}: prefix {p:?}: {e}"))?;
-            }
-        }
-        for (&r, x) in vrs.iter().zip(values) {
-            match r {
-                vr::PREFIX => self.params.prefix = x.clone(),
-                vr::CONFIG => self.params.config = x.clone(),
-                _ => unreachable!("checked: {r} is a settable String"),
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi3GetString: pointers into the instance, valid until the next set.
-    pub fn get_string(&self, vrs: &[u32], values: &mut [*const std::ffi::c_char]) -> Result<(), Refused> {
-        self.check("fmi3GetString", "String", vrs, values.len(), false)?;
-        for (&r, out) in vrs.iter().zip(values) {
-            *out = match r {
-                vr::PREFIX => self.params.prefix.as_ptr(),
-                vr::CONFIG => self.params.config.as_ptr(),
-                _ => unreachable!("checked: {r} is a String"),
-            };
+        for (v, x) in each(self.params.capacity, vrs, values) {
+            let (_, set) = A::of(&v.access).expect("checked: the variable is of this type");
+            let (_, write) = set.expect("checked: the variable is settable");
+            write(self, x);
         }
         Ok(())
     }
@@ -800,41 +574,29 @@ fn fill(out: &mut Outputs, agents: &[AgentState], commands: &[AgentCommand]) {
 }
 
 /// Each of `vrs` with its values in `values` (the sizes checked before).
-fn each<'a, T>(capacity: usize, vrs: &'a [u32], values: &'a [T]) -> impl Iterator<Item = (u32, &'a [T])> {
+fn each<'a, T>(capacity: usize, vrs: &'a [u32], values: &'a [T]) -> impl Iterator<Item = (&'static Variable, &'a [T])> {
     let mut rest = values;
     vrs.iter().map(move |&r| {
-        let (x, tail) = rest.split_at(variables::variable(r).expect("checked").len(capacity));
+        let v = variables::variable(r).expect("checked");
+        let (x, tail) = rest.split_at(v.len(capacity));
         rest = tail;
-        (r, x)
+        (v, x)
     })
 }
 
 /// [`each`] for an importer's array to write into.
-fn each_mut<'a, T>(capacity: usize, vrs: &'a [u32], values: &'a mut [T]) -> impl Iterator<Item = (u32, &'a mut [T])> {
+fn each_mut<'a, T>(
+    capacity: usize,
+    vrs: &'a [u32],
+    values: &'a mut [T],
+) -> impl Iterator<Item = (&'static Variable, &'a mut [T])> {
     let mut rest = values;
     vrs.iter().map(move |&r| {
-        let (x, tail) = std::mem::take(&mut rest).split_at_mut(variables::variable(r).expect("checked").len(capacity));
+        let v = variables::variable(r).expect("checked");
+        let (x, tail) = std::mem::take(&mut rest).split_at_mut(v.len(capacity));
         rest = tail;
-        (r, x)
+        (v, x)
     })
-}
-
-fn set_lanes<T: Copy>(lanes: &mut [Lane; MAX_LANES], x: &[T], f: impl Fn(&mut Lane, T)) {
-    for (l, &x) in lanes.iter_mut().zip(x) {
-        f(l, x);
-    }
-}
-
-fn set_agents<T: Copy>(agents: &mut [AgentState], x: &[T], f: impl Fn(&mut AgentState, T)) {
-    for (a, &x) in agents.iter_mut().zip(x) {
-        f(a, x);
-    }
-}
-
-fn get_each<S, T>(items: &[S], out: &mut [T], f: impl Fn(&S) -> T) {
-    for (o, item) in out.iter_mut().zip(items) {
-        *o = f(item);
-    }
 }
 
 /// The largest configuration file read, bytes: profiles and populations

@@ -4,6 +4,7 @@
 //! mode), or of the same stepper inside the FMU (`embedded` mode).
 //!
 //! - [`variables`]: the variable table, `modelDescription.xml` from it.
+//! - [`access`]: the table's accessor column: where each variable lives.
 //! - [`instance`]: one instance in safe Rust: state machine, storage, step.
 //! - [`fallback`]: IDM accelerations for controlled agents left unanswered.
 //! - [`fmi3`]: the exported C API.
@@ -14,6 +15,7 @@
 //! IDM; it has no CLI and draws nothing.
 #![warn(missing_docs)]
 
+pub mod access;
 pub mod fallback;
 pub mod fmi3;
 pub mod instance;

@@ -1,12 +1,16 @@
 //! The FMU's variables, once: value references, types, causality, units and
 //! descriptions. `modelDescription.xml` and the documentation's table are
-//! written from this table, and the instance checks every get and set
-//! against it, so the three cannot drift apart.
+//! written from this table, and the instance serves every get and set
+//! from its accessor column ([`crate::access`]), so the three cannot drift
+//! apart.
 
 use std::fmt::Write as _;
 
 use mrldm_ipc::{AgentStatus, Decision, LaneKind, MAX_LANES, PROTOCOL_VERSION};
 use strum::IntoEnumIterator;
+
+use crate::access::{self, agent, lane, output, scalar, Access};
+use crate::instance::Instance;
 
 /// The FMU's model identifier: the shared object is `binaries/x86_64-linux/mrldm.so`.
 pub const MODEL_IDENTIFIER: &str = "mrldm";
@@ -251,6 +255,8 @@ pub struct Variable {
     pub start: &'static str,
     /// What it is.
     pub description: &'static str,
+    /// Where its values live in an instance, and how they are set.
+    pub access: Access,
 }
 
 #[allow(clippy::too_many_arguments)] // one row of the table
@@ -264,8 +270,9 @@ const fn var(
     unit: Option<&'static str>,
     start: &'static str,
     description: &'static str,
+    access: Access,
 ) -> Variable {
-    Variable { vr, name, kind, causality, variability, shape, unit, start, description }
+    Variable { vr, name, kind, causality, variability, shape, unit, start, description, access }
 }
 
 use Causality::{Independent, Input, Output, Parameter, StructuralParameter};
@@ -280,74 +287,135 @@ const MPS2: Option<&str> = Some("m/s2");
 
 /// Every variable, by value reference.
 pub const VARIABLES: &[Variable] = &[
-    var(vr::TIME, "time", Float64, Independent, Continuous, Scalar, S, "", "Simulation time."),
+    var(vr::TIME, "time", Float64, Independent, Continuous, Scalar, S, "", "Simulation time.",
+        scalar!(Float64, |i: &Instance| i.time_s)),
     var(vr::CAPACITY, "capacity", UInt32, StructuralParameter, Fixed, Scalar, None, "32",
-        "Most agents per step: the length of every per-slot array (1 to 100000; set in configuration mode)."),
+        "Most agents per step: the length of every per-slot array (1 to 100000; set in configuration mode).",
+        Access::UInt32(
+            |i, o| o[0] = i.params.capacity as u32,
+            Some((access::capacity, |i, x| i.params.capacity = x[0] as usize)),
+        )),
     var(vr::MODE, "mode", Kind::Enum(EnumType::Mode), Parameter, Fixed, Scalar, None, "2",
-        "service: each step is one round trip to a running `mrldm serve`; embedded: the same stepper runs inside the FMU."),
+        "service: each step is one round trip to a running `mrldm serve`; embedded: the same stepper runs inside the FMU.",
+        Access::Int64(
+            |i, o| o[0] = i.params.mode as i64,
+            Some((access::item, |i, x| {
+                i.params.mode = if x[0] == Mode::Service as i64 { Mode::Service } else { Mode::Embedded }
+            })),
+        )),
     var(vr::PREFIX, "prefix", Str, Parameter, Fixed, Scalar, None, "mrldm",
-        "Service mode: the iceoryx2 prefix of the running service."),
+        "Service mode: the iceoryx2 prefix of the running service.",
+        Access::String(
+            |i, o| o[0] = i.params.prefix.as_ptr(),
+            Some((access::prefix, |i, x| i.params.prefix = x[0].clone())),
+        )),
     var(vr::DEADLINE, "deadline", Float64, Parameter, Fixed, Scalar, S, "0.001",
-        "Service mode: the longest a step waits for the service's answer (0 < deadline <= 10 s); then IDM fallbacks."),
+        "Service mode: the longest a step waits for the service's answer (0 < deadline <= 10 s); then IDM fallbacks.",
+        scalar!(Float64, params.deadline_s, access::deadline)),
     var(vr::CONNECT_TIMEOUT, "connect_timeout", Float64, Parameter, Fixed, Scalar, S, "5",
-        "Service mode: how long fmi3ExitInitializationMode waits for the service to appear (0 to 600 s)."),
+        "Service mode: how long fmi3ExitInitializationMode waits for the service to appear (0 to 600 s).",
+        scalar!(Float64, params.connect_timeout_s, access::connect_timeout)),
     var(vr::CONFIG, "config", Str, Parameter, Fixed, Scalar, None, "",
-        "Driver profiles (a service configuration file): an absolute path or one relative to the FMU's resources; empty: resources/mrldm.toml (the built-in profiles). Embedded mode decides with it; both modes take fallback IDM parameters from it."),
+        "Driver profiles (a service configuration file): an absolute path or one relative to the FMU's resources; empty: resources/mrldm.toml (the built-in profiles). Embedded mode decides with it; both modes take fallback IDM parameters from it.",
+        Access::String(
+            |i, o| o[0] = i.params.config.as_ptr(),
+            Some((access::any, |i, x| i.params.config = x[0].clone())),
+        )),
     var(vr::SEED, "seed", UInt64, Parameter, Fixed, Scalar, None, "0",
-        "Embedded mode: the model's seed (a configuration file's seed is not used; 0, as `mrldm serve`'s default)."),
+        "Embedded mode: the model's seed (a configuration file's seed is not used; 0, as `mrldm serve`'s default).",
+        scalar!(UInt64, params.seed, access::any)),
     var(vr::STEP_SIZE, "step_size", Float64, Parameter, Fixed, Scalar, S, "0",
-        "If > 0, every fmi3DoStep must have this communication step size; 0: any positive step size."),
+        "If > 0, every fmi3DoStep must have this communication step size; 0: any positive step size.",
+        scalar!(Float64, params.step_size_s, access::non_negative)),
     var(vr::LANE_COUNT, "lane_count", UInt32, Input, Discrete, Scalar, None, "0",
-        "Lanes in the road description (0 to 8)."),
-    var(vr::LANE_ID, "lane_id", Int32, Input, Discrete, Lanes, None, "0", "Lane id, unique in the road."),
+        "Lanes in the road description (0 to 8).",
+        scalar!(UInt32, header.lane_count, access::lane_count)),
+    var(vr::LANE_ID, "lane_id", Int32, Input, Discrete, Lanes, None, "0", "Lane id, unique in the road.",
+        lane!(Int32, id, access::any)),
     var(vr::LANE_KIND, "lane_kind", Kind::Enum(EnumType::LaneKind), Input, Discrete, Lanes, None, "0",
-        "Main lane or ramp (acceleration lane)."),
+        "Main lane or ramp (acceleration lane).",
+        Access::Int64(
+            |i, o| access::get_each(&i.header.lanes, o, |l| i64::from(l.kind)),
+            Some((access::item, |i, x| access::set_lanes(&mut i.header.lanes, x, |l, x| l.kind = x as u32))),
+        )),
     var(vr::LANE_MERGES_INTO, "lane_merges_into", Int32, Input, Discrete, Lanes, None, "-1",
-        "For a ramp: the id of the main lane it merges into; -1 for a main lane."),
+        "For a ramp: the id of the main lane it merges into; -1 for a main lane.",
+        lane!(Int32, merges_into, access::any)),
     var(vr::LANE_CENTER_D, "lane_center_d", Float64, Input, Discrete, Lanes, M, "0",
-        "Lateral position of the lane centre."),
-    var(vr::LANE_WIDTH, "lane_width", Float64, Input, Discrete, Lanes, M, "3.5", "Lane width (> 0)."),
+        "Lateral position of the lane centre.",
+        lane!(Float64, center_d_m, access::finite)),
+    var(vr::LANE_WIDTH, "lane_width", Float64, Input, Discrete, Lanes, M, "3.5", "Lane width (> 0).",
+        lane!(Float64, width_m, access::finite)),
     var(vr::LANE_END_S, "lane_end_s", Float64, Input, Discrete, Lanes, M, "0",
-        "For a ramp: where it ends (finite); not used for main lanes (may be infinite)."),
+        "For a ramp: where it ends (finite); not used for main lanes (may be infinite).",
+        lane!(Float64, end_s_m, access::not_nan)),
     var(vr::AGENT_COUNT, "agent_count", UInt32, Input, Discrete, Scalar, None, "0",
-        "Agent slots in use this step, from slot 0 (at most capacity)."),
+        "Agent slots in use this step, from slot 0 (at most capacity).",
+        Access::UInt32(
+            |i, o| o[0] = i.agent_count as u32,
+            Some((access::agent_count, |i, x| i.agent_count = x[0] as usize)),
+        )),
     var(vr::ID, "id", UInt64, Input, Discrete, Slots, None, "0",
-        "Agent id, unique while the agent exists (not 18446744073709551615)."),
-    var(vr::LANE, "lane", Int32, Input, Discrete, Slots, None, "0", "The agent's lane id."),
+        "Agent id, unique while the agent exists (not 18446744073709551615).",
+        agent!(UInt64, id, access::any)),
+    var(vr::LANE, "lane", Int32, Input, Discrete, Slots, None, "0", "The agent's lane id.",
+        agent!(Int32, lane, access::any)),
     var(vr::FLAGS, "flags", UInt32, Input, Discrete, Slots, None, "0",
-        "Agent flags: 1 CONTROLLED (mrldm answers for it), 2 MERGING (changing onto the main road)."),
+        "Agent flags: 1 CONTROLLED (mrldm answers for it), 2 MERGING (changing onto the main road).",
+        agent!(UInt32, flags, access::any)),
     var(vr::PROFILE, "profile", UInt32, Input, Discrete, Slots, None, "0",
-        "Driver profile index in the configuration."),
-    var(vr::S, "s", Float64, Input, Continuous, Slots, M, "0", "Front-bumper position along the road."),
-    var(vr::D, "d", Float64, Input, Continuous, Slots, M, "0", "Lateral position of the vehicle centre."),
-    var(vr::V, "v", Float64, Input, Continuous, Slots, MPS, "0", "Speed along the road (>= 0)."),
-    var(vr::A, "a", Float64, Input, Continuous, Slots, MPS2, "0", "Current acceleration (informational)."),
-    var(vr::LENGTH, "length", Float64, Input, Discrete, Slots, M, "4.5", "Vehicle length (> 0)."),
-    var(vr::WIDTH, "width", Float64, Input, Discrete, Slots, M, "1.8", "Vehicle width (> 0)."),
+        "Driver profile index in the configuration.",
+        agent!(UInt32, profile, access::any)),
+    var(vr::S, "s", Float64, Input, Continuous, Slots, M, "0", "Front-bumper position along the road.",
+        agent!(Float64, s_m, access::finite)),
+    var(vr::D, "d", Float64, Input, Continuous, Slots, M, "0", "Lateral position of the vehicle centre.",
+        agent!(Float64, d_m, access::finite)),
+    var(vr::V, "v", Float64, Input, Continuous, Slots, MPS, "0", "Speed along the road (>= 0).",
+        agent!(Float64, v_mps, access::finite)),
+    var(vr::A, "a", Float64, Input, Continuous, Slots, MPS2, "0", "Current acceleration (informational).",
+        agent!(Float64, a_mps2, access::finite)),
+    var(vr::LENGTH, "length", Float64, Input, Discrete, Slots, M, "4.5", "Vehicle length (> 0).",
+        agent!(Float64, length_m, access::finite)),
+    var(vr::WIDTH, "width", Float64, Input, Discrete, Slots, M, "1.8", "Vehicle width (> 0).",
+        agent!(Float64, width_m, access::finite)),
     var(vr::ACCELERATION, "acceleration", Float64, Output, Discrete, Slots, MPS2, "0",
-        "Acceleration to apply until the next communication point (controlled slots; the IDM fallback when not answered; 0 for slots not served)."),
+        "Acceleration to apply until the next communication point (controlled slots; the IDM fallback when not answered; 0 for slots not served).",
+        output!(Float64, acceleration)),
     var(vr::DECISION, "decision", Kind::Enum(EnumType::Decision), Output, Discrete, Slots, None, "0",
-        "The lag decision in force (none when the agent is not a lag)."),
-    var(vr::P_YIELD_BEHIND, "p_yield_behind", Float64, Output, Discrete, Slots, None, "0", "Probability of yield behind."),
-    var(vr::P_YIELD_AHEAD, "p_yield_ahead", Float64, Output, Discrete, Slots, None, "0", "Probability of yield ahead."),
-    var(vr::P_BLOCK, "p_block", Float64, Output, Discrete, Slots, None, "0", "Probability of block."),
-    var(vr::P_DO_NOTHING, "p_do_nothing", Float64, Output, Discrete, Slots, None, "0", "Probability of do nothing."),
+        "The lag decision in force (none when the agent is not a lag).",
+        output!(Int64, decision)),
+    var(vr::P_YIELD_BEHIND, "p_yield_behind", Float64, Output, Discrete, Slots, None, "0", "Probability of yield behind.",
+        output!(Float64, probabilities[0])),
+    var(vr::P_YIELD_AHEAD, "p_yield_ahead", Float64, Output, Discrete, Slots, None, "0", "Probability of yield ahead.",
+        output!(Float64, probabilities[1])),
+    var(vr::P_BLOCK, "p_block", Float64, Output, Discrete, Slots, None, "0", "Probability of block.",
+        output!(Float64, probabilities[2])),
+    var(vr::P_DO_NOTHING, "p_do_nothing", Float64, Output, Discrete, Slots, None, "0", "Probability of do nothing.",
+        output!(Float64, probabilities[3])),
     var(vr::STATUS, "status", Kind::Enum(EnumType::AgentStatus), Output, Discrete, Slots, None, "-1",
-        "The slot's status: the wire's agent status, fallback when a controlled slot got no answer, not_served for slots not controlled or unused."),
+        "The slot's status: the wire's agent status, fallback when a controlled slot got no answer, not_served for slots not controlled or unused.",
+        output!(Int64, status)),
     var(vr::MERGER_ID, "merger_id", UInt64, Output, Discrete, Slots, None, "18446744073709551615",
-        "Id of the merger the agent lags, or 18446744073709551615."),
+        "Id of the merger the agent lags, or 18446744073709551615.",
+        output!(UInt64, merger_id)),
     var(vr::STEP_STATUS, "step_status", Kind::Enum(EnumType::StepStatus), Output, Discrete, Scalar, None, "0",
-        "What the last step did: ok, held (the service held the snapshot: see snapshot_status), or why it fell back to IDM."),
+        "What the last step did: ok, held (the service held the snapshot: see snapshot_status), or why it fell back to IDM.",
+        scalar!(Int64, |i: &Instance| i.step_status as i64)),
     var(vr::SNAPSHOT_STATUS, "snapshot_status", UInt32, Output, Discrete, Scalar, None, "0",
-        "The response's snapshot status bits (ipc/README.md; 0 when all is well)."),
+        "The response's snapshot status bits (ipc/README.md; 0 when all is well).",
+        scalar!(UInt32, |i: &Instance| i.snapshot_status)),
     var(vr::AGENTS_ANSWERED, "agents_answered", UInt32, Output, Discrete, Scalar, None, "0",
-        "Controlled agents the model answered in the last step."),
+        "Controlled agents the model answered in the last step.",
+        scalar!(UInt32, |i: &Instance| i.agents_answered)),
     var(vr::COMPUTE_TIME, "compute_time", Float64, Output, Discrete, Scalar, S, "0",
-        "The model's compute time of the last step (the service's, in service mode)."),
+        "The model's compute time of the last step (the service's, in service mode).",
+        scalar!(Float64, |i: &Instance| i.compute_time_s)),
     var(vr::STEP_TIME, "step_time", Float64, Output, Discrete, Scalar, S, "0",
-        "Wall time of the last fmi3DoStep, round trip included."),
+        "Wall time of the last fmi3DoStep, round trip included.",
+        scalar!(Float64, |i: &Instance| i.step_time_s)),
     var(vr::FALLBACK_STEPS, "fallback_steps", UInt64, Output, Discrete, Scalar, None, "0",
-        "Steps since initialisation that fell back to IDM."),
+        "Steps since initialisation that fell back to IDM.",
+        scalar!(UInt64, |i: &Instance| i.fallback_steps)),
 ];
 
 /// The variable with value reference `vr`.
@@ -536,6 +604,15 @@ pub fn markdown_table() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_accessors_agree_with_the_types_and_causalities() {
+        for v in VARIABLES {
+            assert_eq!(v.access.api(), v.kind.api(), "{}", v.name);
+            let settable = !matches!(v.causality, Causality::Output | Causality::Independent);
+            assert_eq!(v.access.settable(), settable, "{}", v.name);
+        }
+    }
 
     #[test]
     fn value_references_and_names_are_unique() {
