@@ -5,7 +5,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use mrldm_ipc::channels;
-use mrldm_ipc::{AgentStatus, EndpointOptions, ServiceEndpoint, SnapshotStatus, TransportError};
+use mrldm_ipc::{
+    AgentCommand, AgentState, AgentStatus, EndpointOptions, LengthBeyondMapping, ResponseHeader, ServiceEndpoint,
+    SnapshotHeader, SnapshotStatus, TransportError,
+};
 use tracing::{info, warn};
 
 use crate::stepper::StepFaults;
@@ -73,6 +76,17 @@ impl SessionWatch {
         let came_back = self.previous == Some(session);
         self.previous = self.current.replace(session);
         came_back && self.warning.ready()
+    }
+
+    /// [`Self::several`], warning when it is true.
+    fn check(&mut self, session: u64, prefix: &str) {
+        if self.several(session) {
+            warn!(
+                prefix,
+                "several hosts are using this prefix: their sessions alternate, and each one resets the other's \
+                 agents; give each host its own prefix"
+            );
+        }
     }
 }
 
@@ -197,54 +211,11 @@ pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) 
     let run = options;
     let mut summary = ServeSummary::default();
     {
-        // Opening the endpoint removes what crashed processes (an earlier
-        // service, a host) left under the prefix.
-        let options = EndpointOptions {
-            capacity: config.capacity,
-            wait: config.wait_mode,
-            hybrid_spin: config.hybrid_spin,
-            force: run.force,
-        };
-        let (mut endpoint, cleaned) = ServiceEndpoint::open(&config.prefix, options)?;
-        if cleaned > 0 {
-            info!(cleaned, "removed stale resources of crashed processes under this prefix");
-        }
-        summary.dead_nodes_cleaned += cleaned;
-        let mut stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
-        let names: Vec<&str> = config.profiles.iter().map(|s| s.name.as_str()).collect();
-        info!(
-            prefix = %config.prefix,
-            capacity = config.capacity,
-            wait_mode = %config.wait_mode,
-            profiles = %names.join(","),
-            seed = config.seed,
-            echo = run.echo,
-            "mrldm serve ready"
-        );
+        let (mut endpoint, mut stepper) = open(config, run, &mut summary)?;
 
         let housekeeping = Housekeeping::start(&config.prefix)?;
-        let mut recorder = match &run.record {
-            Some(path) => {
-                let header = crate::record::RecordHeader {
-                    magic: crate::record::MAGIC,
-                    format_version: crate::record::FORMAT_VERSION,
-                    mrldm_version: env!("CARGO_PKG_VERSION").into(),
-                    iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
-                    config_toml: config.to_toml()?,
-                    seed: config.seed,
-                    echo: run.echo,
-                    lossy: false,
-                };
-                info!(file = %path.display(), mode = ?run.record_mode, "recording every answered step");
-                Some(crate::record::Recorder::start(path, header, config.capacity, run.record_mode)?)
-            }
-            None => None,
-        };
-        let mut compute = crate::latency_histogram();
-        let mut faults = FaultLog::default();
-        let mut last_flush = Instant::now();
-        let mut last_stats = Instant::now();
-        let mut steps_since_stats = 0u64;
+        let mut recorder = start_recording(config, run)?;
+        let mut stats = Statistics::new();
 
         let mut last_signal_check = Instant::now();
         let mut transport_warning = RateLimit::default();
@@ -272,29 +243,9 @@ pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) 
             if let Some(snapshot) = received.snapshot {
                 let started = Instant::now();
                 let input = snapshot.header();
-                if hosts.several(input.session) {
-                    warn!(
-                        prefix = %config.prefix,
-                        "several hosts are using this prefix: their sessions alternate, and each one resets the \
-                         other's agents; give each host its own prefix"
-                    );
-                }
-                // A count past the host's shared memory is refused unread
-                // (and not recorded: there are no agents to record).
-                let (mut header, commands, step_faults) = match snapshot.agents() {
-                    Ok(agents) if run.echo => stepper.echo(input, agents),
-                    Ok(agents) => stepper.step(input, agents),
-                    Err(lie) => {
-                        if length_warning.ready() {
-                            warn!(
-                                session = input.session,
-                                sequence = input.sequence,
-                                "{lie}: refused (INVALID_LENGTH)"
-                            );
-                        }
-                        stepper.refuse(input, SnapshotStatus::INVALID_LENGTH)
-                    }
-                };
+                hosts.check(input.session, &config.prefix);
+                let (mut header, commands, step_faults) =
+                    answer(&mut stepper, run.echo, input, snapshot.agents(), &mut length_warning);
                 header.compute_ns = started.elapsed().as_nanos() as u64;
                 if let Err(e) = endpoint.respond(&header, commands) {
                     if transport_warning.ready() {
@@ -306,39 +257,15 @@ pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) 
                 if let (Some(r), Ok(agents)) = (recorder.as_mut(), snapshot.agents()) {
                     r.record(input, agents, &header, commands, stop);
                 }
-                let _ = compute.record(header.compute_ns.max(1));
                 drop(snapshot);
                 summary.steps += 1;
-                steps_since_stats += 1;
-                faults.add(&step_faults);
+                stats.answered(header.compute_ns, &step_faults);
                 continue;
             }
 
             // Idle: housekeeping, then wait as configured.
-            let now = Instant::now();
-            if now - last_flush >= FAULT_LOG_INTERVAL {
-                last_flush = now;
-                faults.flush(false);
-            }
-            if now - last_stats >= config.log_interval {
-                let recorded = recorder.as_ref().map(|r| r.stats()).unwrap_or_default();
-                info!(
-                    steps = summary.steps,
-                    steps_in_interval = steps_since_stats,
-                    compute_p50_us = compute.value_at_quantile(0.5) as f64 / 1e3,
-                    compute_p99_us = compute.value_at_quantile(0.99) as f64 / 1e3,
-                    compute_max_us = compute.max() as f64 / 1e3,
-                    tracked_agents = stepper.tracked_agents(),
-                    faults = faults.total.agents[1..].iter().sum::<u32>(),
-                    snapshot_faults = faults.total.snapshot,
-                    record_waits = recorded.waits,
-                    record_waited_ms = recorded.waited.as_secs_f64() * 1e3,
-                    record_dropped = recorded.dropped,
-                    "statistics"
-                );
-                last_stats = now;
-                steps_since_stats = 0;
-            }
+            let recorded = || recorder.as_ref().map(|r| r.stats()).unwrap_or_default();
+            stats.idle(config.log_interval, summary.steps, stepper.tracked_agents(), recorded);
             // A notification, a signal or the timeout: the loop looks at the
             // stop flags and the snapshots either way.
             if let Err(e) = endpoint.wait(EVENT_WAIT) {
@@ -348,39 +275,10 @@ pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) 
                 std::thread::sleep(EVENT_WAIT);
             }
         }
-        faults.flush(true);
-        info!(
-            steps = summary.steps,
-            skipped = summary.skipped,
-            compute_p99_us = compute.value_at_quantile(0.99) as f64 / 1e3,
-            non_ok_agents = faults.total.agents[1..].iter().sum::<u32>(),
-            fallbacks = faults.total.agents[AgentStatus::Fallback.code() as usize],
-            over_capacity = faults.total.snapshot & SnapshotStatus::OVER_CAPACITY.bits() != 0,
-            "stopping"
-        );
+        stats.stopping(&summary);
         summary.dead_nodes_cleaned += housekeeping.stop();
         if let Some(r) = recorder.take() {
-            match r.finish() {
-                Ok(st) if st.unwritten > 0 => warn!(
-                    written = st.written,
-                    unwritten = st.unwritten,
-                    dropped = st.dropped,
-                    "recording stopped: the writer did not finish within {} s (a stalled disk or pipe); the \
-                     unwritten steps and the end marker are not in the file, replay reads what is there",
-                    crate::record::FINISH_TIMEOUT.as_secs()
-                ),
-                Ok(st) => info!(
-                    written = st.written,
-                    dropped = st.dropped,
-                    waits = st.waits,
-                    waited_ms = st.waited.as_secs_f64() * 1e3,
-                    longest_wait_us = st.longest_wait.as_secs_f64() * 1e6,
-                    buffers = st.buffers,
-                    buffer_mib = st.buffer_bytes as f64 / (1 << 20) as f64,
-                    "recording finished"
-                ),
-                Err(e) => warn!(error = %e, "recording failed"),
-            }
+            finish_recording(r);
         }
         endpoint.cleanup_dead_nodes();
         // Ports, services and the node are dropped here, in that order.
@@ -393,4 +291,184 @@ pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) 
         info!(prefix = %config.prefix, "other processes still use the prefix; left its shared memory to them");
     }
     Ok(summary)
+}
+
+/// The endpoint, opened (which removes what crashed processes, an earlier
+/// service or a host, left under the prefix), and the stepper.
+fn open(
+    config: &ServiceConfig,
+    run: &ServeOptions,
+    summary: &mut ServeSummary,
+) -> Result<(ServiceEndpoint, Stepper), ServeError> {
+    let options = EndpointOptions {
+        capacity: config.capacity,
+        wait: config.wait_mode,
+        hybrid_spin: config.hybrid_spin,
+        force: run.force,
+    };
+    let (endpoint, cleaned) = ServiceEndpoint::open(&config.prefix, options)?;
+    if cleaned > 0 {
+        info!(cleaned, "removed stale resources of crashed processes under this prefix");
+    }
+    summary.dead_nodes_cleaned += cleaned;
+    let stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
+    let names: Vec<&str> = config.profiles.iter().map(|s| s.name.as_str()).collect();
+    info!(
+        prefix = %config.prefix,
+        capacity = config.capacity,
+        wait_mode = %config.wait_mode,
+        profiles = %names.join(","),
+        seed = config.seed,
+        echo = run.echo,
+        "mrldm serve ready"
+    );
+    Ok((endpoint, stepper))
+}
+
+/// The stepper's answer to one snapshot: echoed, stepped, or refused
+/// unread when its agent count lies past the host's shared memory (and then
+/// not recorded: there are no agents to record).
+fn answer<'s>(
+    stepper: &'s mut Stepper,
+    echo: bool,
+    input: &SnapshotHeader,
+    agents: Result<&[AgentState], LengthBeyondMapping>,
+    length_warning: &mut RateLimit,
+) -> (ResponseHeader, &'s [AgentCommand], StepFaults) {
+    match agents {
+        Ok(agents) if echo => stepper.echo(input, agents),
+        Ok(agents) => stepper.step(input, agents),
+        Err(lie) => {
+            if length_warning.ready() {
+                warn!(session = input.session, sequence = input.sequence, "{lie}: refused (INVALID_LENGTH)");
+            }
+            stepper.refuse(input, SnapshotStatus::INVALID_LENGTH)
+        }
+    }
+}
+
+/// The recorder `options` ask for, started.
+fn start_recording(
+    config: &ServiceConfig,
+    options: &ServeOptions,
+) -> Result<Option<crate::record::Recorder>, ServeError> {
+    let Some(path) = &options.record else { return Ok(None) };
+    let header = crate::record::RecordHeader {
+        magic: crate::record::MAGIC,
+        format_version: crate::record::FORMAT_VERSION,
+        mrldm_version: env!("CARGO_PKG_VERSION").into(),
+        iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
+        config_toml: config.to_toml()?,
+        seed: config.seed,
+        echo: options.echo,
+        lossy: false,
+    };
+    info!(file = %path.display(), mode = ?options.record_mode, "recording every answered step");
+    Ok(Some(crate::record::Recorder::start(path, header, config.capacity, options.record_mode)?))
+}
+
+/// Stops the recorder and logs what it wrote.
+fn finish_recording(recorder: crate::record::Recorder) {
+    match recorder.finish() {
+        Ok(st) if st.unwritten > 0 => warn!(
+            written = st.written,
+            unwritten = st.unwritten,
+            dropped = st.dropped,
+            "recording stopped: the writer did not finish within {} s (a stalled disk or pipe); the \
+             unwritten steps and the end marker are not in the file, replay reads what is there",
+            crate::record::FINISH_TIMEOUT.as_secs()
+        ),
+        Ok(st) => info!(
+            written = st.written,
+            dropped = st.dropped,
+            waits = st.waits,
+            waited_ms = st.waited.as_secs_f64() * 1e3,
+            longest_wait_us = st.longest_wait.as_secs_f64() * 1e6,
+            buffers = st.buffers,
+            buffer_mib = st.buffer_bytes as f64 / (1 << 20) as f64,
+            "recording finished"
+        ),
+        Err(e) => warn!(error = %e, "recording failed"),
+    }
+}
+
+/// What the server loop counts between its log lines: compute times and
+/// faults.
+struct Statistics {
+    compute: hdrhistogram::Histogram<u64>,
+    faults: FaultLog,
+    last_flush: Instant,
+    last_stats: Instant,
+    steps_since_stats: u64,
+}
+
+impl Statistics {
+    fn new() -> Self {
+        let now = Instant::now();
+        Self {
+            compute: crate::latency_histogram(),
+            faults: FaultLog::default(),
+            last_flush: now,
+            last_stats: now,
+            steps_since_stats: 0,
+        }
+    }
+
+    /// One answered step.
+    fn answered(&mut self, compute_ns: u64, faults: &StepFaults) {
+        let _ = self.compute.record(compute_ns.max(1));
+        self.steps_since_stats += 1;
+        self.faults.add(faults);
+    }
+
+    /// Between snapshots: the faults flushed and the statistics logged when
+    /// their intervals have passed (`recorded` asked only then).
+    fn idle(
+        &mut self,
+        log_interval: Duration,
+        steps: u64,
+        tracked_agents: usize,
+        recorded: impl FnOnce() -> crate::record::RecordStats,
+    ) {
+        let now = Instant::now();
+        if now - self.last_flush >= FAULT_LOG_INTERVAL {
+            self.last_flush = now;
+            self.faults.flush(false);
+        }
+        if now - self.last_stats >= log_interval {
+            let recorded = recorded();
+            let compute = &self.compute;
+            info!(
+                steps,
+                steps_in_interval = self.steps_since_stats,
+                compute_p50_us = compute.value_at_quantile(0.5) as f64 / 1e3,
+                compute_p99_us = compute.value_at_quantile(0.99) as f64 / 1e3,
+                compute_max_us = compute.max() as f64 / 1e3,
+                tracked_agents,
+                faults = self.faults.total.agents[1..].iter().sum::<u32>(),
+                snapshot_faults = self.faults.total.snapshot,
+                record_waits = recorded.waits,
+                record_waited_ms = recorded.waited.as_secs_f64() * 1e3,
+                record_dropped = recorded.dropped,
+                "statistics"
+            );
+            self.last_stats = now;
+            self.steps_since_stats = 0;
+        }
+    }
+
+    /// The last fault line and the summary, as the service stops.
+    fn stopping(&mut self, summary: &ServeSummary) {
+        self.faults.flush(true);
+        let total = &self.faults.total;
+        info!(
+            steps = summary.steps,
+            skipped = summary.skipped,
+            compute_p99_us = self.compute.value_at_quantile(0.99) as f64 / 1e3,
+            non_ok_agents = total.agents[1..].iter().sum::<u32>(),
+            fallbacks = total.agents[AgentStatus::Fallback.code() as usize],
+            over_capacity = total.snapshot & SnapshotStatus::OVER_CAPACITY.bits() != 0,
+            "stopping"
+        );
+    }
 }

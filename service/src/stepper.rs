@@ -495,14 +495,10 @@ impl Stepper {
         }
     }
 
-    /// Phase 3: one command per controlled agent, in snapshot order. Reads
-    /// the remembered state through copies; the new state of each lag goes
-    /// to `updates`, what happens to everyone else's to `change`.
-    fn decide(&mut self, dt_s: f64, advance: bool, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
-        self.change.clear();
-        self.updates.clear();
-        // Car-following of every agent on the road first, in one tight loop:
-        // IDM's square root and divisions of consecutive agents overlap.
+    /// Car-following of every controlled agent on the road, in one tight
+    /// loop before the decisions: IDM's square root and divisions of
+    /// consecutive agents overlap.
+    fn car_following(&mut self, agents: &[AgentState]) {
         self.following.clear();
         for (i, a) in agents.iter().enumerate() {
             let rel = self.scene.relations(i);
@@ -517,6 +513,20 @@ impl Stepper {
             };
             self.following.push(accel);
         }
+    }
+
+    /// Phase 3: one command per controlled agent, in snapshot order. Reads
+    /// the remembered state through copies; the new state of each lag goes
+    /// to `updates`, what happens to everyone else's to `change`.
+    ///
+    /// Longer than 80 lines on purpose: it is the per-agent loop of the hot
+    /// path, and its branches (not on the road, not a lag, a lag) share the
+    /// agent's relations, profile and command; split into functions they
+    /// would pass all of them back and forth.
+    fn decide(&mut self, dt_s: f64, advance: bool, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
+        self.change.clear();
+        self.updates.clear();
+        self.car_following(agents);
         for (i, a) in agents.iter().enumerate() {
             self.change.push(Change::Keep);
             if !a.agent_flags().contains(AgentFlags::CONTROLLED) {

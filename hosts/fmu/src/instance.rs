@@ -383,54 +383,10 @@ impl Instance {
             self.compute_time_s = compute_time_s;
             self.snapshot_status = snapshot_status;
         });
-        let note =
-            match answered {
-                Ok(()) => {
-                    let held = SnapshotStatus::from_bits_truncate(self.snapshot_status).intersects(HELD);
-                    self.step_status = if held { StepStatus::Held } else { StepStatus::Ok };
-                    self.agents_answered = self.out.status[..n]
-                        .iter()
-                        .filter(|&&s| s != STATUS_NOT_SERVED && s != i64::from(AgentStatus::Fallback.code()))
-                        .count() as u32;
-                    self.apply_fallbacks(|s| s == i64::from(AgentStatus::Fallback.code()));
-                    if held {
-                        let status = SnapshotStatus::from_bits_truncate(self.snapshot_status);
-                        StepNote::Held((before != StepStatus::Held).then(|| {
-                            format!(
-                            "step at t = {t} s: the snapshot was held ({}): the decisions in force, nothing advanced",
-                            status.iter_names().map(|(name, _)| name).collect::<Vec<_>>().join(", ")
-                        )
-                        }))
-                    } else if matches!(before, StepStatus::Ok | StepStatus::Held) {
-                        StepNote::Ok
-                    } else {
-                        StepNote::Recovered(self.fallback_steps)
-                    }
-                }
-                Err(e) => {
-                    self.step_status = match e {
-                        StepError::Timeout => StepStatus::Timeout,
-                        StepError::ServiceGone => StepStatus::ServiceGone,
-                        StepError::Transport(_) => StepStatus::TransportError,
-                    };
-                    self.fallback_steps += 1;
-                    self.agents_answered = 0;
-                    self.compute_time_s = 0.0;
-                    self.snapshot_status = 0;
-                    for i in 0..n {
-                        if self.agents[i].agent_flags().contains(AgentFlags::CONTROLLED) {
-                            self.out.fallback(i);
-                        } else {
-                            self.out.not_served(i);
-                        }
-                    }
-                    self.apply_fallbacks(|s| s == i64::from(AgentStatus::Fallback.code()));
-                    let first = before == StepStatus::Ok || before != self.step_status;
-                    StepNote::Fallback(first.then(|| {
-                        format!("step at t = {t} s: {e}; IDM fallback accelerations for the controlled agents")
-                    }))
-                }
-            };
+        let note = match answered {
+            Ok(()) => self.answered(t, before),
+            Err(e) => self.fell_back(&e, t, before),
+        };
         for i in n..self.agents.len() {
             if self.out.status[i] != STATUS_NOT_SERVED {
                 self.out.not_served(i);
@@ -440,6 +396,57 @@ impl Instance {
         self.time_s = t + h;
         self.step_time_s = started.elapsed().as_secs_f64();
         Ok(note)
+    }
+
+    /// After an answer: the step status, the slots answered and the IDM
+    /// accelerations of controlled slots the answer left out.
+    fn answered(&mut self, t: f64, before: StepStatus) -> StepNote {
+        let n = self.agent_count;
+        let status = SnapshotStatus::from_bits_truncate(self.snapshot_status);
+        let held = status.intersects(HELD);
+        self.step_status = if held { StepStatus::Held } else { StepStatus::Ok };
+        self.agents_answered = self.out.status[..n]
+            .iter()
+            .filter(|&&s| s != STATUS_NOT_SERVED && s != i64::from(AgentStatus::Fallback.code()))
+            .count() as u32;
+        self.apply_fallbacks(|s| s == i64::from(AgentStatus::Fallback.code()));
+        if held {
+            StepNote::Held((before != StepStatus::Held).then(|| {
+                format!(
+                    "step at t = {t} s: the snapshot was held ({}): the decisions in force, nothing advanced",
+                    status.iter_names().map(|(name, _)| name).collect::<Vec<_>>().join(", ")
+                )
+            }))
+        } else if matches!(before, StepStatus::Ok | StepStatus::Held) {
+            StepNote::Ok
+        } else {
+            StepNote::Recovered(self.fallback_steps)
+        }
+    }
+
+    /// After a failed step: IDM accelerations for every controlled slot.
+    fn fell_back(&mut self, e: &StepError, t: f64, before: StepStatus) -> StepNote {
+        self.step_status = match e {
+            StepError::Timeout => StepStatus::Timeout,
+            StepError::ServiceGone => StepStatus::ServiceGone,
+            StepError::Transport(_) => StepStatus::TransportError,
+        };
+        self.fallback_steps += 1;
+        self.agents_answered = 0;
+        self.compute_time_s = 0.0;
+        self.snapshot_status = 0;
+        for i in 0..self.agent_count {
+            if self.agents[i].agent_flags().contains(AgentFlags::CONTROLLED) {
+                self.out.fallback(i);
+            } else {
+                self.out.not_served(i);
+            }
+        }
+        self.apply_fallbacks(|s| s == i64::from(AgentStatus::Fallback.code()));
+        let first = before == StepStatus::Ok || before != self.step_status;
+        StepNote::Fallback(
+            first.then(|| format!("step at t = {t} s: {e}; IDM fallback accelerations for the controlled agents")),
+        )
     }
 
     /// IDM accelerations for the slots whose status satisfies `wanted`.

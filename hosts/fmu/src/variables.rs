@@ -454,21 +454,9 @@ fn escape(text: &str) -> String {
     text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// `modelDescription.xml` for `capacity` slots (the default of the
-/// structural parameter: array start values have that many elements).
-pub fn model_description(capacity: usize) -> String {
-    let mut x = String::new();
-    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        x,
-        r#"<fmiModelDescription fmiVersion="3.0" modelName="mrldm" instantiationToken="{}" description="MR-LDM lag-vehicle decisions and MR-IDM accelerations for the cars around a merging vehicle" version="{}" generationTool="mrldm-fmu-pack" variableNamingConvention="flat">"#,
-        INSTANTIATION_TOKEN,
-        env!("CARGO_PKG_VERSION")
-    );
-    let _ = writeln!(
-        x,
-        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" hasEventMode="false" canReturnEarlyAfterIntermediateUpdate="false" providesIntermediateUpdate="false" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false"/>"#
-    );
+/// `UnitDefinitions` and `TypeDefinitions`: the units, their Float64
+/// types and the enumerations.
+fn definitions(x: &mut String) {
     x.push_str("  <UnitDefinitions>\n");
     for (unit, m, s) in [("m", 1, 0), ("m/s", 1, -1), ("m/s2", 1, -2), ("s", 0, 1)] {
         let mut base = String::new();
@@ -492,77 +480,100 @@ pub fn model_description(capacity: usize) -> String {
         x.push_str("    </EnumerationType>\n");
     }
     x.push_str("  </TypeDefinitions>\n");
+}
+
+/// One variable's element of `ModelVariables`.
+fn model_variable(x: &mut String, v: &Variable, capacity: usize) {
+    let element = match v.kind {
+        Kind::Enum(_) => "Enumeration",
+        k => k.api(),
+    };
+    let causality = match v.causality {
+        Causality::Independent => "independent",
+        Causality::StructuralParameter => "structuralParameter",
+        Causality::Parameter => "parameter",
+        Causality::Input => "input",
+        Causality::Output => "output",
+    };
+    let variability = match v.variability {
+        Variability::Fixed => "fixed",
+        Variability::Discrete => "discrete",
+        Variability::Continuous => "continuous",
+    };
+    let _ = write!(
+        x,
+        r#"    <{element} name="{}" valueReference="{}" causality="{causality}" variability="{variability}" description="{}""#,
+        v.name,
+        v.vr,
+        escape(v.description)
+    );
+    if let Kind::Enum(t) = v.kind {
+        let _ = write!(x, r#" declaredType="{}""#, t.name());
+    }
+    // Units through declared types (every importer reads those; some
+    // do not accept a unit attribute on the variable itself).
+    if let Some(u) = v.unit {
+        let _ = write!(x, r#" declaredType="{}""#, unit_type(u));
+    }
+    if v.vr == vr::CAPACITY {
+        let _ = write!(x, r#" min="1" max="{MAX_CAPACITY}""#);
+    }
+    match v.causality {
+        Causality::Independent => {}
+        Causality::Output => x.push_str(r#" initial="exact""#),
+        _ => {}
+    }
+    let n = v.len(capacity);
+    let starts = if v.causality == Causality::Independent {
+        String::new()
+    } else if v.vr == vr::CAPACITY {
+        capacity.to_string()
+    } else {
+        vec![v.start; n].join(" ")
+    };
+    if v.kind == Kind::String {
+        if v.shape == Shape::Scalar {
+            let _ = write!(x, r#"><Start value="{}"/></{element}>"#, escape(&starts));
+            x.push('\n');
+            return;
+        }
+    } else if v.causality != Causality::Independent {
+        let _ = write!(x, r#" start="{starts}""#);
+    }
+    match v.shape {
+        Shape::Scalar => x.push_str("/>\n"),
+        Shape::Lanes => {
+            let _ = writeln!(x, r#"><Dimension start="{MAX_LANES}"/></{element}>"#);
+        }
+        Shape::Slots => {
+            let _ = writeln!(x, r#"><Dimension valueReference="{}"/></{element}>"#, vr::CAPACITY);
+        }
+    }
+}
+
+/// `modelDescription.xml` for `capacity` slots (the default of the
+/// structural parameter: array start values have that many elements).
+pub fn model_description(capacity: usize) -> String {
+    let mut x = String::new();
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="3.0" modelName="mrldm" instantiationToken="{}" description="MR-LDM lag-vehicle decisions and MR-IDM accelerations for the cars around a merging vehicle" version="{}" generationTool="mrldm-fmu-pack" variableNamingConvention="flat">"#,
+        INSTANTIATION_TOKEN,
+        env!("CARGO_PKG_VERSION")
+    );
+    let _ = writeln!(
+        x,
+        r#"  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="false" canSerializeFMUState="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" hasEventMode="false" canReturnEarlyAfterIntermediateUpdate="false" providesIntermediateUpdate="false" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false"/>"#
+    );
+    definitions(&mut x);
     x.push_str(
         "  <LogCategories>\n    <Category name=\"logStatusError\" description=\"Refused calls and failures.\"/>\n    <Category name=\"logStatusWarning\" description=\"Steps that fell back to IDM, and why.\"/>\n    <Category name=\"logEvents\" description=\"Connection and configuration.\"/>\n  </LogCategories>\n",
     );
     let _ = writeln!(x, r#"  <DefaultExperiment startTime="0" stopTime="60" stepSize="0.05"/>"#);
     x.push_str("  <ModelVariables>\n");
     for v in VARIABLES {
-        let element = match v.kind {
-            Kind::Enum(_) => "Enumeration",
-            k => k.api(),
-        };
-        let causality = match v.causality {
-            Causality::Independent => "independent",
-            Causality::StructuralParameter => "structuralParameter",
-            Causality::Parameter => "parameter",
-            Causality::Input => "input",
-            Causality::Output => "output",
-        };
-        let variability = match v.variability {
-            Variability::Fixed => "fixed",
-            Variability::Discrete => "discrete",
-            Variability::Continuous => "continuous",
-        };
-        let _ = write!(
-            x,
-            r#"    <{element} name="{}" valueReference="{}" causality="{causality}" variability="{variability}" description="{}""#,
-            v.name,
-            v.vr,
-            escape(v.description)
-        );
-        if let Kind::Enum(t) = v.kind {
-            let _ = write!(x, r#" declaredType="{}""#, t.name());
-        }
-        // Units through declared types (every importer reads those; some
-        // do not accept a unit attribute on the variable itself).
-        if let Some(u) = v.unit {
-            let _ = write!(x, r#" declaredType="{}""#, unit_type(u));
-        }
-        if v.vr == vr::CAPACITY {
-            let _ = write!(x, r#" min="1" max="{MAX_CAPACITY}""#);
-        }
-        match v.causality {
-            Causality::Independent => {}
-            Causality::Output => x.push_str(r#" initial="exact""#),
-            _ => {}
-        }
-        let n = v.len(capacity);
-        let starts = if v.causality == Causality::Independent {
-            String::new()
-        } else if v.vr == vr::CAPACITY {
-            capacity.to_string()
-        } else {
-            vec![v.start; n].join(" ")
-        };
-        if v.kind == Kind::String {
-            if v.shape == Shape::Scalar {
-                let _ = write!(x, r#"><Start value="{}"/></{element}>"#, escape(&starts));
-                x.push('\n');
-                continue;
-            }
-        } else if v.causality != Causality::Independent {
-            let _ = write!(x, r#" start="{starts}""#);
-        }
-        match v.shape {
-            Shape::Scalar => x.push_str("/>\n"),
-            Shape::Lanes => {
-                let _ = writeln!(x, r#"><Dimension start="{MAX_LANES}"/></{element}>"#);
-            }
-            Shape::Slots => {
-                let _ = writeln!(x, r#"><Dimension valueReference="{}"/></{element}>"#, vr::CAPACITY);
-            }
-        }
+        model_variable(&mut x, v, capacity);
     }
     x.push_str("  </ModelVariables>\n  <ModelStructure>\n");
     for v in VARIABLES.iter().filter(|v| v.causality == Causality::Output) {
