@@ -72,6 +72,48 @@ fn us(ns: u64) -> String {
     format!("{:.1}", ns as f64 / 1e3)
 }
 
+/// The table's header.
+fn print_header() {
+    println!(
+        "{:>6} {:>6} | {:>9} {:>9} {:>9} {:>9} {:>9} {:>5} | {:>9} {:>9} {:>9} {:>5} | {:>6} {:>8}",
+        "agents",
+        "mode",
+        "p50 us",
+        "p90",
+        "p99",
+        "p99.9",
+        "max",
+        "miss",
+        "raw p50",
+        "raw p99",
+        "raw p99.9",
+        "miss",
+        "ratio",
+        "compute"
+    );
+}
+
+/// One row of the table: the service beside the raw ping-pong.
+fn print_row(r: &BenchRun) {
+    println!(
+        "{:>6} {:>6} | {:>9} {:>9} {:>9} {:>9} {:>9} {:>5} | {:>9} {:>9} {:>9} {:>5} | {:>6.2} {:>8}",
+        r.agents,
+        r.mode,
+        us(r.service.p50_ns),
+        us(r.service.p90_ns),
+        us(r.service.p99_ns),
+        us(r.service.p999_ns),
+        us(r.service.max_ns),
+        r.service.deadline_misses,
+        us(r.raw.p50_ns),
+        us(r.raw.p99_ns),
+        us(r.raw.p999_ns),
+        r.raw.deadline_misses,
+        r.service.p50_ns as f64 / r.raw.p50_ns.max(1) as f64,
+        us(r.compute_p50_ns),
+    )
+}
+
 pub fn run(args: BenchArgs) -> Result<()> {
     super::init_logging();
     let agents = args.agents.clone();
@@ -98,23 +140,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let bar = ProgressBar::new(total);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} steps {msg} ({eta})").expect("valid template"));
     let mut runs = Vec::new();
-    println!(
-        "{:>6} {:>6} | {:>9} {:>9} {:>9} {:>9} {:>9} {:>5} | {:>9} {:>9} {:>9} {:>5} | {:>6} {:>8}",
-        "agents",
-        "mode",
-        "p50 us",
-        "p90",
-        "p99",
-        "p99.9",
-        "max",
-        "miss",
-        "raw p50",
-        "raw p99",
-        "raw p99.9",
-        "miss",
-        "ratio",
-        "compute"
-    );
+    print_header();
     for &n in &agents {
         bar.set_message(format!("{n} agents, service"));
         let server = serve(&service_prefix, false)?;
@@ -125,25 +151,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let raw = measure(&raw_prefix, n, warmup, args.steps, mode, deadline, |k| bar.inc(k))?;
         drop(server);
         let r = BenchRun::new(n, mode, args.steps, &service, &raw);
-        bar.suspend(|| {
-            println!(
-                "{:>6} {:>6} | {:>9} {:>9} {:>9} {:>9} {:>9} {:>5} | {:>9} {:>9} {:>9} {:>5} | {:>6.2} {:>8}",
-                r.agents,
-                r.mode,
-                us(r.service.p50_ns),
-                us(r.service.p90_ns),
-                us(r.service.p99_ns),
-                us(r.service.p999_ns),
-                us(r.service.max_ns),
-                r.service.deadline_misses,
-                us(r.raw.p50_ns),
-                us(r.raw.p99_ns),
-                us(r.raw.p999_ns),
-                r.raw.deadline_misses,
-                r.service.p50_ns as f64 / r.raw.p50_ns.max(1) as f64,
-                us(r.compute_p50_ns),
-            )
-        });
+        bar.suspend(|| print_row(&r));
         runs.push(r);
     }
     bar.finish_and_clear();

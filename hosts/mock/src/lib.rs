@@ -28,8 +28,8 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use mrldm_ipc::{
-    AgentFlags, AgentState, AgentStatus, Answer, ClientOptions, Decision, HostClient, SnapshotHeader, SnapshotStatus,
-    StepError, Transport, WaitMode,
+    AgentCommand, AgentFlags, AgentState, AgentStatus, Answer, ClientOptions, Decision, HostClient, ResponseHeader,
+    SnapshotHeader, SnapshotStatus, StepError, Transport, WaitMode,
 };
 
 use faults::{Expected, Fault};
@@ -331,16 +331,9 @@ pub(crate) fn drive<C: Transport>(
     let mut csv = options.csv.as_deref().map(trajectory::TrajectoryWriter::create).transpose()?;
 
     let (lanes, lane_count) = layout.lanes();
-    let mut summary = Summary { mergers: traffic.mergers_spawned, ..Summary::default() };
-    let mut round_trip = mrldm_service::latency_histogram();
-    let mut compute = round_trip.clone();
-    let mut colliding: BTreeSet<(u64, u64)> = BTreeSet::new();
-    let mut candidates: BTreeSet<u64> = BTreeSet::new();
-    let mut decided: BTreeSet<u64> = BTreeSet::new();
+    let mut tally = Tally::new(traffic.mergers_spawned);
     let mut agents: Vec<AgentState> = Vec::with_capacity(options.agents + 1);
-    let mut capacity: Option<u32> = None;
-    let mut last = (0u64, f64::NEG_INFINITY);
-    let mut fault_turn = 0usize;
+    let mut faults = Injector::default();
     let mut last_check: Option<Instant> = None;
     let started = Instant::now();
 
@@ -357,7 +350,7 @@ pub(crate) fn drive<C: Transport>(
         }
         agents.clear();
         traffic.snapshot(&mut agents);
-        candidates.extend(traffic.lag_pairs().into_iter().map(|(_, merger)| merger));
+        tally.candidates.extend(traffic.lag_pairs().into_iter().map(|(_, merger)| merger));
         let mut header = SnapshotHeader {
             lane_count,
             sequence: step + 1,
@@ -366,58 +359,18 @@ pub(crate) fn drive<C: Transport>(
             lanes,
             ..SnapshotHeader::default()
         };
-        let injection = if !options.faults.is_empty() && step >= FAULT_EVERY && step % FAULT_EVERY == 0 {
-            let fault = options.faults[fault_turn % options.faults.len()];
-            let inj = inject(fault, &mut header, &mut agents, last, capacity);
-            if inj.is_some() {
-                fault_turn += 1;
-                summary.faults_injected += 1;
-                summary.faults.entry(fault.name().into()).or_default().injected += 1;
-            }
-            inj
-        } else {
-            None
-        };
-        last = (header.sequence.max(last.0), header.time_s.max(last.1));
+        let injection = faults.next(step, &options.faults, &mut header, &mut agents, &mut tally.summary);
 
-        summary.steps += 1;
-        summary.agents_max = summary.agents_max.max(traffic.vehicles.len());
+        tally.sent(traffic.vehicles.len());
         let sent = Instant::now();
         // The response may borrow the client: it is used up inside this match.
         let failed = match client.step(&header, &agents, sent + options.deadline) {
             Ok(response) => {
-                let elapsed = sent.elapsed();
-                let _ = round_trip.record(elapsed.as_nanos().max(1) as u64);
+                tally.round_trip(sent.elapsed());
                 let h = *response.header();
-                let _ = compute.record(h.compute_ns.max(1));
-                capacity = Some(h.capacity);
-                summary.responses += 1;
-                if h.sequence != header.sequence || h.session != session {
-                    summary.mismatched_responses += 1;
-                }
-                let cmds = response.agents();
-                if h.status != SnapshotStatus::empty().bits() || cmds.iter().any(|c| c.status != AgentStatus::Ok.code())
-                {
-                    summary.faults_reported += 1;
-                }
-                if let Some(inj) = &injection {
-                    let seen = match inj.fault.expected() {
-                        Expected::Snapshot(bit) => h.status_bits().contains(bit),
-                        Expected::Agent(status) => {
-                            inj.command.and_then(|k| cmds.get(k)).is_some_and(|c| c.agent_status() == Some(status))
-                        }
-                    };
-                    if seen {
-                        summary.faults.entry(inj.fault.name().into()).or_default().detected += 1;
-                    }
-                }
-                for c in cmds {
-                    if let Some(name) = decision_name(c.decision) {
-                        *summary.decisions.entry(name.into()).or_default() += 1;
-                        decided.insert(c.merger_id);
-                    }
-                }
-                traffic.advance(t, options.dt_s, Some(cmds));
+                faults.capacity = Some(h.capacity);
+                tally.response(&h, response.agents(), &header, session, injection.as_ref());
+                traffic.advance(t, options.dt_s, Some(response.agents()));
                 None
             }
             Err(e) => Some(e),
@@ -425,7 +378,7 @@ pub(crate) fn drive<C: Transport>(
         match failed {
             None => {}
             Some(StepError::Timeout) => {
-                summary.timeouts += 1;
+                tally.summary.timeouts += 1;
                 // Off the deadline: find out whether the service died.
                 if last_check.is_none_or(|c: Instant| c.elapsed() >= SERVICE_CHECK_INTERVAL) {
                     client.check_service();
@@ -434,31 +387,22 @@ pub(crate) fn drive<C: Transport>(
                 traffic.advance(t, options.dt_s, None);
             }
             Some(StepError::ServiceGone) => {
-                summary.service_gone += 1;
+                tally.summary.service_gone += 1;
                 traffic.advance(t, options.dt_s, None);
             }
             Some(e) => return Err(HostError::Step(e)),
         }
-        summary.mergers = traffic.mergers_spawned;
-        summary.merged = traffic.merged;
-        summary.merger_longest_standing_s = traffic.longest_standing_s;
-        summary.main_lane_changes = traffic.main_lane_changes;
-
-        let now_colliding: BTreeSet<(u64, u64)> = traffic.collisions().into_iter().collect();
-        summary.collisions += now_colliding.difference(&colliding).count() as u64;
-        colliding = now_colliding;
-
+        tally.traffic(&traffic);
         if let Some(w) = csv.as_mut() {
             for v in &traffic.vehicles {
                 w.write(&trajectory::TrajectoryRow::of(step, t + options.dt_s, v))?;
             }
         }
         if (step + 1) % 100 == 0 {
-            finish(&mut summary, &round_trip, &compute, &candidates, &decided);
-            progress(&summary);
+            progress(tally.finish());
         }
     }
-    finish(&mut summary, &round_trip, &compute, &candidates, &decided);
+    let summary = tally.finish().clone();
     if let Some(mut w) = csv {
         w.flush()?;
     }
@@ -470,19 +414,140 @@ pub(crate) fn drive<C: Transport>(
     Ok(summary)
 }
 
-fn finish(
-    s: &mut Summary,
-    rt: &Histogram<u64>,
-    compute: &Histogram<u64>,
-    candidates: &BTreeSet<u64>,
-    decided: &BTreeSet<u64>,
-) {
-    s.round_trip_us = LatencyUs::of(rt);
-    s.service_compute_us = LatencyUs::of(compute);
-    s.mergers_with_lag_candidate = candidates.len() as u64;
-    s.mergers_with_lag_decision = candidates.intersection(decided).count() as u64;
-    s.mergers_without_lag_decision = candidates.difference(decided).copied().collect();
-    for d in [Decision::YieldBehind, Decision::YieldAhead, Decision::Block, Decision::DoNothing] {
-        s.decisions.entry(d.name().into()).or_default();
+/// The faults injected in turn, every [`FAULT_EVERY`] steps, and what they
+/// need to know of the run so far.
+#[derive(Default)]
+struct Injector {
+    turn: usize,
+    /// The largest sequence and time sent.
+    last: Option<(u64, f64)>,
+    /// The service's capacity, once a response said it.
+    capacity: Option<u32>,
+}
+
+impl Injector {
+    /// The fault of this step, if it is a fault step and one applies,
+    /// injected into the outgoing snapshot and counted.
+    fn next(
+        &mut self,
+        step: u64,
+        faults: &[Fault],
+        header: &mut SnapshotHeader,
+        agents: &mut Vec<AgentState>,
+        summary: &mut Summary,
+    ) -> Option<Injection> {
+        let last = self.last.unwrap_or((0, f64::NEG_INFINITY));
+        let injection = if !faults.is_empty() && step >= FAULT_EVERY && step % FAULT_EVERY == 0 {
+            let fault = faults[self.turn % faults.len()];
+            let inj = inject(fault, header, agents, last, self.capacity);
+            if inj.is_some() {
+                self.turn += 1;
+                summary.faults_injected += 1;
+                summary.faults.entry(fault.name().into()).or_default().injected += 1;
+            }
+            inj
+        } else {
+            None
+        };
+        self.last = Some((header.sequence.max(last.0), header.time_s.max(last.1)));
+        injection
+    }
+}
+
+/// What a run counts: the summary and the sets and histograms behind it.
+struct Tally {
+    summary: Summary,
+    round_trip: Histogram<u64>,
+    compute: Histogram<u64>,
+    colliding: BTreeSet<(u64, u64)>,
+    candidates: BTreeSet<u64>,
+    decided: BTreeSet<u64>,
+}
+
+impl Tally {
+    fn new(mergers: u64) -> Self {
+        let round_trip = mrldm_service::latency_histogram();
+        Self {
+            summary: Summary { mergers, ..Summary::default() },
+            compute: round_trip.clone(),
+            round_trip,
+            colliding: BTreeSet::new(),
+            candidates: BTreeSet::new(),
+            decided: BTreeSet::new(),
+        }
+    }
+
+    /// A snapshot of `vehicles` sent.
+    fn sent(&mut self, vehicles: usize) {
+        self.summary.steps += 1;
+        self.summary.agents_max = self.summary.agents_max.max(vehicles);
+    }
+
+    fn round_trip(&mut self, elapsed: Duration) {
+        let _ = self.round_trip.record(elapsed.as_nanos().max(1) as u64);
+    }
+
+    /// One response to `sent`: its compute time, faults, the injected fault
+    /// seen or not, and the decisions.
+    fn response(
+        &mut self,
+        h: &ResponseHeader,
+        cmds: &[AgentCommand],
+        sent: &SnapshotHeader,
+        session: u64,
+        injection: Option<&Injection>,
+    ) {
+        let summary = &mut self.summary;
+        let _ = self.compute.record(h.compute_ns.max(1));
+        summary.responses += 1;
+        if h.sequence != sent.sequence || h.session != session {
+            summary.mismatched_responses += 1;
+        }
+        if h.status != SnapshotStatus::empty().bits() || cmds.iter().any(|c| c.status != AgentStatus::Ok.code()) {
+            summary.faults_reported += 1;
+        }
+        if let Some(inj) = injection {
+            let seen = match inj.fault.expected() {
+                Expected::Snapshot(bit) => h.status_bits().contains(bit),
+                Expected::Agent(status) => {
+                    inj.command.and_then(|k| cmds.get(k)).is_some_and(|c| c.agent_status() == Some(status))
+                }
+            };
+            if seen {
+                summary.faults.entry(inj.fault.name().into()).or_default().detected += 1;
+            }
+        }
+        for c in cmds {
+            if let Some(name) = decision_name(c.decision) {
+                *summary.decisions.entry(name.into()).or_default() += 1;
+                self.decided.insert(c.merger_id);
+            }
+        }
+    }
+
+    /// The traffic's counts after a step, and collisions by onset.
+    fn traffic(&mut self, traffic: &Traffic) {
+        let summary = &mut self.summary;
+        summary.mergers = traffic.mergers_spawned;
+        summary.merged = traffic.merged;
+        summary.merger_longest_standing_s = traffic.longest_standing_s;
+        summary.main_lane_changes = traffic.main_lane_changes;
+        let now_colliding: BTreeSet<(u64, u64)> = traffic.collisions().into_iter().collect();
+        summary.collisions += now_colliding.difference(&self.colliding).count() as u64;
+        self.colliding = now_colliding;
+    }
+
+    /// The summary with the percentiles and merger sets filled in.
+    fn finish(&mut self) -> &Summary {
+        let s = &mut self.summary;
+        s.round_trip_us = LatencyUs::of(&self.round_trip);
+        s.service_compute_us = LatencyUs::of(&self.compute);
+        s.mergers_with_lag_candidate = self.candidates.len() as u64;
+        s.mergers_with_lag_decision = self.candidates.intersection(&self.decided).count() as u64;
+        s.mergers_without_lag_decision = self.candidates.difference(&self.decided).copied().collect();
+        for d in [Decision::YieldBehind, Decision::YieldAhead, Decision::Block, Decision::DoNothing] {
+            s.decisions.entry(d.name().into()).or_default();
+        }
+        s
     }
 }

@@ -127,6 +127,13 @@ pub struct Sample {
     pub probabilities: Option<[f64; 4]>,
 }
 
+impl Sample {
+    /// `vehicle` at `t`, with no decision.
+    fn of(t: f64, agent: Agent, vehicle: Vehicle, a: f64) -> Self {
+        Sample { t, agent, s: vehicle.s, d: vehicle.d, v: vehicle.v, a, decision: None, probabilities: None }
+    }
+}
+
 /// The outcome of one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Run {
@@ -213,6 +220,41 @@ impl MergeScene {
         Body { s_m: v.s, d_m: v.d, v_mps: v.v, length_m: self.vehicle_length_m, width_m: self.vehicle_width_m }
     }
 
+    /// What the lag follows: the game leader, or the merger once it is in
+    /// the lane ahead and nearer.
+    fn lag_input(&self, lag: Body, merger: Body, leader: Option<Body>, merger_in_lane: bool) -> FollowingInput {
+        let game_leader_gap = leader.map(|l| lag.gap_to(&l));
+        let merger_gap = lag.gap_to(&merger);
+        let merger_ahead = merger.s_m > lag.s_m;
+        let near_leader = match (merger_in_lane && merger_ahead, game_leader_gap) {
+            (true, Some(l)) if l.gap_m < merger_gap.gap_m => Some(l),
+            (true, _) => Some(merger_gap),
+            (false, l) => l,
+        };
+        let view = MergerView::of(&lag, &merger, self.ramp_end_s, leader.as_ref());
+        FollowingInput { v_mps: lag.v_mps, leader: near_leader, merger: Some(view) }
+    }
+
+    /// What the merger sees of the main lane: the vehicles ahead of and
+    /// behind it there.
+    fn merger_situation(&self, merger: Body, lag: Body, leader: Option<Body>) -> MergerSituation {
+        let main_lane = [Some(lag), leader];
+        let lead = main_lane.iter().flatten().filter(|v| v.s_m > merger.s_m).min_by(|a, b| a.s_m.total_cmp(&b.s_m));
+        let follower =
+            main_lane.iter().flatten().filter(|v| v.s_m <= merger.s_m).max_by(|a, b| a.s_m.total_cmp(&b.s_m));
+        let behind_lead = lead.map(|l| merger.gap_to(l));
+        MergerSituation {
+            v_mps: merger.v_mps,
+            to_ramp_end_m: self.ramp_end_s - merger.s_m,
+            past_gore: merger.s_m >= self.gore_s,
+            main_lead: behind_lead,
+            main_follower: follower.map(|f| LeaderGap::new(f.gap_to(&merger).gap_m, f.v_mps)),
+            // No vehicle on the ramp: it keeps behind the main lane's
+            // vehicle ahead until it has merged.
+            ramp_lead: behind_lead,
+        }
+    }
+
     /// Runs the scene for one lag profile and seed.
     pub fn run(&self, profile: &Profile, seed: u64) -> Result<Run, SceneError> {
         self.validate()?;
@@ -252,34 +294,11 @@ impl MergeScene {
             };
             let step_out = decision.step(&model, &state, &spacing, self.dt_s)?;
             let (lag_b, merger_b, leader_b) = (self.body(lag), self.body(merger), leader.map(|l| self.body(l)));
-            let game_leader_gap = leader_b.map(|l| lag_b.gap_to(&l));
-            let merger_gap = lag_b.gap_to(&merger_b);
-            let merger_ahead = merger.s > lag.s;
-            let near_leader = match (merger_in_lane && merger_ahead, game_leader_gap) {
-                (true, Some(l)) if l.gap_m < merger_gap.gap_m => Some(l),
-                (true, _) => Some(merger_gap),
-                (false, l) => l,
-            };
-            let view = MergerView::of(&lag_b, &merger_b, self.ramp_end_s, leader_b.as_ref());
-            let input = FollowingInput { v_mps: lag.v, leader: near_leader, merger: Some(view) };
+            let input = self.lag_input(lag_b, merger_b, leader_b, merger_in_lane);
             let a_lag = executor.acceleration(&mut exec_state, step_out.action, &input);
 
             // --- the merger: gap acceptance, lateral motion, IDM ---
-            let main_lane = [Some(lag_b), leader_b];
-            let lead = main_lane.iter().flatten().filter(|v| v.s_m > merger.s).min_by(|a, b| a.s_m.total_cmp(&b.s_m));
-            let follower =
-                main_lane.iter().flatten().filter(|v| v.s_m <= merger.s).max_by(|a, b| a.s_m.total_cmp(&b.s_m));
-            let behind_lead = lead.map(|l| merger_b.gap_to(l));
-            let situation = MergerSituation {
-                v_mps: merger.v,
-                to_ramp_end_m: self.ramp_end_s - merger.s,
-                past_gore: merger.s >= self.gore_s,
-                main_lead: behind_lead,
-                main_follower: follower.map(|f| LeaderGap::new(f.gap_to(&merger_b).gap_m, f.v_mps)),
-                // No vehicle on the ramp: it keeps behind the main lane's
-                // vehicle ahead until it has merged.
-                ramp_lead: behind_lead,
-            };
+            let situation = self.merger_situation(merger_b, lag_b, leader_b);
             if lane_change_started.is_none() && driver.takes_gap(&situation) {
                 lane_change_started = Some(t);
             }
@@ -291,36 +310,13 @@ impl MergeScene {
 
             // --- record, check, integrate ---
             run.samples.push(Sample {
-                t,
-                agent: Agent::Lag,
-                s: lag.s,
-                d: lag.d,
-                v: lag.v,
-                a: a_lag,
                 decision: Some(step_out.action),
                 probabilities: Some(step_out.probabilities),
+                ..Sample::of(t, Agent::Lag, lag, a_lag)
             });
-            run.samples.push(Sample {
-                t,
-                agent: Agent::Merger,
-                s: merger.s,
-                d: merger.d,
-                v: merger.v,
-                a: a_merger,
-                decision: None,
-                probabilities: None,
-            });
+            run.samples.push(Sample::of(t, Agent::Merger, merger, a_merger));
             if let Some(l) = leader {
-                run.samples.push(Sample {
-                    t,
-                    agent: Agent::Leader,
-                    s: l.s,
-                    d: l.d,
-                    v: l.v,
-                    a: a_leader,
-                    decision: None,
-                    probabilities: None,
-                });
+                run.samples.push(Sample::of(t, Agent::Leader, l, a_leader));
             }
             let pairs = [Some((lag_b, merger_b)), leader_b.map(|l| (lag_b, l)), leader_b.map(|l| (merger_b, l))];
             run.collisions += pairs.iter().flatten().filter(|(a, b)| a.overlaps(b)).count();
