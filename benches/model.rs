@@ -26,6 +26,9 @@ fn state(k: u32) -> GameState {
     }
 }
 
+/// Every benchmark of the model. Longer than 80 lines: one block per
+/// measured function, read top to bottom as the table they make.
+#[allow(clippy::too_many_lines)]
 fn bench(c: &mut Criterion) {
     let profile = Profile::builtin("default").unwrap();
     let (model, executor) = profile.prepare().unwrap();

@@ -72,6 +72,9 @@ struct Sample {
     agents: usize,
 }
 
+/// The soak from start to report. Longer than 80 lines: it is one script
+/// (start the service, drive, sample the memory, report) read in order.
+#[allow(clippy::too_many_lines)]
 fn main() {
     let args = args();
     std::fs::create_dir_all(&args.out).expect("creating the output directory");

@@ -523,6 +523,7 @@ impl Stepper {
     /// path, and its branches (not on the road, not a lag, a lag) share the
     /// agent's relations, profile and command; split into functions they
     /// would pass all of them back and forth.
+    #[allow(clippy::too_many_lines)]
     fn decide(&mut self, dt_s: f64, advance: bool, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
         self.change.clear();
         self.updates.clear();

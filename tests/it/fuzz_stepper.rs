@@ -43,6 +43,8 @@ fn nasty_f64() -> impl Strategy<Value = f64> {
 
 /// One snapshot: either raw bytes, or a structured one whose fields are
 /// drawn from nasty values (raw bytes almost never reach the model).
+/// Longer than 80 lines: one strategy per field of the wire, listed.
+#[allow(clippy::too_many_lines)]
 fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
     let raw = (prop::collection::vec(any::<u8>(), 0..400), prop::collection::vec(any::<u8>(), 0..72 * 24)).prop_map(
         |(h, a)| {

@@ -21,7 +21,10 @@ fn shared_object() -> std::path::PathBuf {
     so.unwrap_or_else(|| panic!("libmrldm_host_fmu.so not built: looked at {candidates:?}")).clone()
 }
 
+/// Longer than 80 lines: one importer session, call by call, as the FMI
+/// state machine orders them.
 #[test]
+#[allow(clippy::too_many_lines)]
 fn rust_fmi_imports_the_fmu_and_steps_it_like_the_stepper() {
     let dir = tempfile::tempdir().unwrap();
     let fmu = dir.path().join("mrldm.fmu");
