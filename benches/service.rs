@@ -54,17 +54,10 @@ fn bench(c: &mut Criterion) {
         let agents: Vec<AgentState> = (0..total)
             .map(|k| {
                 let merger = k < merging;
-                AgentState {
-                    id: k as u64,
-                    lane: if merger { 10 } else { 0 },
-                    flags: AgentFlags::CONTROLLED.bits() | if merger { AgentFlags::MERGING.bits() } else { 0 },
-                    s_m: 7.0 * k as f64,
-                    d_m: if merger { -1.5 } else { 0.0 }, // half way across: overlaps lane 0
-                    v_mps: 20.0,
-                    length_m: 4.5,
-                    width_m: 1.8,
-                    ..Default::default()
-                }
+                let flags = if merger { AgentFlags::CONTROLLED | AgentFlags::MERGING } else { AgentFlags::CONTROLLED };
+                AgentState::new(k as u64, if merger { 10 } else { 0 }, 7.0 * k as f64, 20.0)
+                    .with_flags(flags)
+                    .with_d(if merger { -1.5 } else { 0.0 }) // half way across: overlaps lane 0
             })
             .collect();
         let mut search = Scene::with_capacity(total);

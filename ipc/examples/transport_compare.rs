@@ -29,7 +29,7 @@ fn percentiles(mut ns: Vec<u64>) -> (f64, f64, f64) {
 }
 
 fn agents(n: usize) -> Vec<AgentState> {
-    (0..n).map(|i| AgentState { id: i as u64 + 1, s_m: 10.0 * i as f64, v_mps: 25.0, ..Default::default() }).collect()
+    (0..n).map(|i| AgentState::new(i as u64 + 1, 0, 10.0 * i as f64, 25.0)).collect()
 }
 
 /// Today's transport: HostClient against a ServiceEndpoint echo.

@@ -319,17 +319,8 @@ mod tests {
     }
 
     fn agent(id: u64, lane: i32, s: f64, d: f64, merging: bool) -> AgentState {
-        AgentState {
-            id,
-            lane,
-            flags: AgentFlags::CONTROLLED.bits() | if merging { AgentFlags::MERGING.bits() } else { 0 },
-            s_m: s,
-            d_m: d,
-            v_mps: 20.0,
-            length_m: 5.0,
-            width_m: 1.9,
-            ..Default::default()
-        }
+        let flags = if merging { AgentFlags::CONTROLLED | AgentFlags::MERGING } else { AgentFlags::CONTROLLED };
+        AgentState::new(id, lane, s, 20.0).with_flags(flags).with_d(d).with_size(5.0, 1.9)
     }
 
     #[test]
@@ -443,16 +434,10 @@ mod tests {
                     1 => 3.5,
                     _ => -3.5 + dd as f64,
                 };
-                AgentState {
-                    lane,
-                    flags: if merging { AgentFlags::MERGING.bits() } else { 0 },
-                    s_m: s as f64 * 5.0,
-                    d_m: d,
-                    length_m: len as f64 * 2.0,
-                    width_m: 1.9,
-                    v_mps: 20.0,
-                    ..Default::default()
-                }
+                AgentState::new(0, lane, s as f64 * 5.0, 20.0)
+                    .with_flags(if merging { AgentFlags::MERGING } else { AgentFlags::empty() })
+                    .with_d(d)
+                    .with_size(len as f64 * 2.0, 1.9)
             })
         }
 

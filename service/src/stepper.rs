@@ -720,18 +720,10 @@ mod tests {
     }
 
     fn agent(id: u64, lane: i32, s: f64, v: f64, flags: u32) -> AgentState {
-        AgentState {
-            id,
-            lane,
-            flags,
-            profile: 0,
-            s_m: s,
-            d_m: if lane == 10 { -3.5 } else { 0.0 },
-            v_mps: v,
-            length_m: 4.8,
-            width_m: 1.9,
-            ..Default::default()
-        }
+        AgentState::new(id, lane, s, v)
+            .with_flags(AgentFlags::from_bits_retain(flags))
+            .with_d(if lane == 10 { -3.5 } else { 0.0 })
+            .with_size(4.8, 1.9)
     }
 
     fn scene() -> Vec<AgentState> {
@@ -1156,10 +1148,7 @@ mod tests {
         let agents = [
             agent(1, 0, 0.0, 25.0, AgentFlags::CONTROLLED.bits()),
             // Changing from main lane 1 into main lane 0, half way across.
-            AgentState {
-                d_m: 1.7,
-                ..agent(2, 1, 30.0, 22.0, AgentFlags::CONTROLLED.bits() | AgentFlags::MERGING.bits())
-            },
+            agent(2, 1, 30.0, 22.0, AgentFlags::CONTROLLED.bits() | AgentFlags::MERGING.bits()).with_d(1.7),
             agent(5, 1, -10.0, 25.0, AgentFlags::CONTROLLED.bits()),
         ];
         let mut st = stepper();

@@ -265,16 +265,8 @@ fn a_step_whose_snapshot_was_held_says_so_and_a_long_step_is_followed() {
     let mut lanes = [Lane::default(); MAX_LANES];
     lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
     let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
-    let car = |id, s_m| AgentState {
-        id,
-        lane: 0,
-        flags: 1,
-        s_m,
-        v_mps: 20.0,
-        length_m: 5.0,
-        width_m: 1.8,
-        ..Default::default()
-    };
+    let car =
+        |id, s_m| AgentState::new(id, 0, s_m, 20.0).with_flags(mrldm_ipc::AgentFlags::CONTROLLED).with_size(5.0, 1.8);
     assert_eq!(fmu.set_snapshot(&header, &[car(1, 100.0), car(2, 140.0)]), fmi3::OK);
     let held = StepStatus::Held as i64;
     let mut snapshot_status = [0u32];
@@ -329,15 +321,8 @@ fn service_mode_falls_back_to_idm_at_the_deadline_and_recovers() {
     let mut lanes = [Lane::default(); MAX_LANES];
     lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
     let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
-    let car = |id, s_m, v_mps| AgentState {
-        id,
-        lane: 0,
-        flags: 1,
-        s_m,
-        v_mps,
-        length_m: 5.0,
-        width_m: 1.8,
-        ..Default::default()
+    let car = |id, s_m, v_mps| {
+        AgentState::new(id, 0, s_m, v_mps).with_flags(mrldm_ipc::AgentFlags::CONTROLLED).with_size(5.0, 1.8)
     };
     let agents = [car(1, 100.0, 20.0), car(2, 130.0, 12.0)];
     assert_eq!(fmu.set_snapshot(&header, &agents), fmi3::OK);

@@ -198,16 +198,11 @@ fn road_snapshot(sequence: u64) -> (SnapshotHeader, Vec<AgentState>) {
         SnapshotHeader { lane_count: 2, sequence, time_s: sequence as f64 * 0.1, dt_s: 0.1, ..Default::default() };
     h.lanes[0] = Lane::main(0, 0.0, 3.5);
     h.lanes[1] = Lane::ramp(10, 0, -3.5, 3.5, 400.0);
-    let car = |id, lane, s, flags| AgentState {
-        id,
-        lane,
-        flags,
-        s_m: s,
-        d_m: if lane == 10 { -3.5 } else { 0.0 },
-        v_mps: 25.0,
-        length_m: 4.8,
-        width_m: 1.9,
-        ..Default::default()
+    let car = |id, lane, s, flags| {
+        AgentState::new(id, lane, s, 25.0)
+            .with_flags(AgentFlags::from_bits_retain(flags))
+            .with_d(if lane == 10 { -3.5 } else { 0.0 })
+            .with_size(4.8, 1.9)
     };
     (
         h,
@@ -672,17 +667,8 @@ fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
     let mut client = HostClient::connect(&rig.prefix, options).unwrap();
     client.wait_for_service(Duration::from_secs(20)).unwrap();
     let (road, _) = road_snapshot(1);
-    let mut agents: Vec<AgentState> = (0..1000)
-        .map(|k| AgentState {
-            lane: 0,
-            flags: AgentFlags::CONTROLLED.bits(),
-            s_m: 10.0 * k as f64,
-            v_mps: 20.0,
-            length_m: 4.5,
-            width_m: 1.8,
-            ..Default::default()
-        })
-        .collect();
+    let mut agents: Vec<AgentState> =
+        (0..1000).map(|k| AgentState::new(0, 0, 10.0 * k as f64, 20.0).with_flags(AgentFlags::CONTROLLED)).collect();
     let mut next_id = 0u64;
     let mut send = |client: &mut HostClient, h: &SnapshotHeader| {
         for a in agents.iter_mut() {

@@ -215,7 +215,7 @@ impl Instance {
     }
 
     fn start_agents(capacity: usize) -> Vec<AgentState> {
-        vec![AgentState { length_m: 4.5, width_m: 1.8, ..AgentState::default() }; capacity]
+        vec![AgentState::new(0, 0, 0.0, 0.0); capacity]
     }
 
     /// Its phase.

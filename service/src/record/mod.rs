@@ -294,17 +294,8 @@ mod tests {
         let mut h =
             SnapshotHeader { protocol_version: PROTOCOL_VERSION, lane_count: 1, dt_s: 0.1, ..Default::default() };
         h.lanes[0] = Lane::main(0, 0.0, 3.5);
-        let mut agents: Vec<AgentState> = (0..64)
-            .map(|k| AgentState {
-                id: k,
-                flags: AgentFlags::CONTROLLED.bits(),
-                s_m: 10.0 * k as f64,
-                v_mps: 20.0,
-                length_m: 4.5,
-                width_m: 1.8,
-                ..Default::default()
-            })
-            .collect();
+        let mut agents: Vec<AgentState> =
+            (0..64).map(|k| AgentState::new(k, 0, 10.0 * k as f64, 20.0).with_flags(AgentFlags::CONTROLLED)).collect();
         for k in 0..steps {
             h.sequence = k;
             h.time_s = k as f64 * 0.1;
