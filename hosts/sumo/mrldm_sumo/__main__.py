@@ -13,6 +13,8 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 from . import export, report, scenarios
 from .network import NetworkError
@@ -20,7 +22,7 @@ from .run import RunOptions, run
 from .service import BUILTIN_PROFILES, ServiceError
 
 
-def _common(p):
+def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("sumocfg", help="the scenario's .sumocfg, or its .net.xml with --routes")
     p.add_argument("--routes", default=None, help="route file(s) for a .net.xml scenario")
     p.add_argument("--steps", type=int, default=600, help="SUMO steps to run (default 600)")
@@ -29,23 +31,34 @@ def _common(p):
     p.add_argument("--config", default=None, help="a mrldm serve configuration (its profiles)")
     p.add_argument("--mrldm", dest="mrldm_bin", default=None, help="the mrldm executable")
     p.add_argument("--deadline-ms", type=float, default=5.0, help="per-step deadline for the service's answer")
-    p.add_argument("--wait-mode", default="event", choices=["spin", "hybrid", "event"],
-                   help="wait mode of a service this command starts")
+    p.add_argument(
+        "--wait-mode",
+        default="event",
+        choices=["spin", "hybrid", "event"],
+        help="wait mode of a service this command starts",
+    )
     p.add_argument("--traci", action="store_true", help="TraCI to a sumo process instead of libsumo in process")
     p.add_argument("--gui", action="store_true", help="run sumo-gui (implies --traci)")
     p.add_argument("--ramp-lane", default=None, help="the acceleration lane (SUMO lane id) when several exist")
     p.add_argument("--main-lane", default=None, help="the lane the ramp merges into (default: its left neighbour)")
     p.add_argument("--upstream-m", type=float, default=400.0, help="zone before the merge edge, m")
     p.add_argument("--downstream-m", type=float, default=200.0, help="zone after the acceleration lane, m")
-    p.add_argument("--apply", default="lags", choices=["lags", "all"],
-                   help="apply answers to the lags only (default) or to every controlled vehicle")
-    p.add_argument("--speed-mode", type=_speed_mode, default=None,
-                   help="SUMO speed mode of the commanded vehicles (0-127; default SUMO's 31; "
-                        "30 drops the safe-speed check)")
+    p.add_argument(
+        "--apply",
+        default="lags",
+        choices=["lags", "all"],
+        help="apply answers to the lags only (default) or to every controlled vehicle",
+    )
+    p.add_argument(
+        "--speed-mode",
+        type=_speed_mode,
+        default=None,
+        help="SUMO speed mode of the commanded vehicles (0-127; default SUMO's 31; " "30 drops the safe-speed check)",
+    )
     p.add_argument("--sumo-arg", action="append", default=[], help="an extra SUMO option (repeatable)")
 
 
-def _speed_mode(text):
+def _speed_mode(text: str) -> int:
     try:
         mode = int(text)
     except ValueError:
@@ -55,20 +68,33 @@ def _speed_mode(text):
     return mode
 
 
-def _options(a, **over):
+def _options(a: argparse.Namespace, **over: Any) -> RunOptions:
     o = RunOptions(
-        steps=a.steps, seed=a.seed, prefix=a.prefix or f"mrldm-sumo-{os.getpid()}", config=a.config,
-        mrldm_bin=a.mrldm_bin, deadline_ms=a.deadline_ms, wait_mode=a.wait_mode, traci=a.traci or a.gui, gui=a.gui,
-        ramp_lane=a.ramp_lane, main_lane=a.main_lane, upstream_m=a.upstream_m, downstream_m=a.downstream_m,
-        apply=a.apply, speed_mode=a.speed_mode, sumo_args=[x for arg in a.sumo_arg for x in arg.split()], routes=a.routes,
+        steps=a.steps,
+        seed=a.seed,
+        prefix=a.prefix or f"mrldm-sumo-{os.getpid()}",
+        config=a.config,
+        mrldm_bin=a.mrldm_bin,
+        deadline_ms=a.deadline_ms,
+        wait_mode=a.wait_mode,
+        traci=a.traci or a.gui,
+        gui=a.gui,
+        ramp_lane=a.ramp_lane,
+        main_lane=a.main_lane,
+        upstream_m=a.upstream_m,
+        downstream_m=a.downstream_m,
+        apply=a.apply,
+        speed_mode=a.speed_mode,
+        sumo_args=[x for arg in a.sumo_arg for x in arg.split()],
+        routes=a.routes,
     )
     for k, v in over.items():
         setattr(o, k, v)
     return o
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m mrldm_sumo", description=__doc__.split("\n")[0])
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mrldm_sumo", description=(__doc__ or "").split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     ex = sub.add_parser("example", help="write an example on-ramp scenario")
     ex.add_argument("name", choices=sorted(scenarios.SCENARIOS))
@@ -89,8 +115,9 @@ def main(argv=None):
     e.add_argument("--profile", default="default")
     e.add_argument("--sumo-only", action="store_true", help="export SUMO's own merging")
     e.add_argument("--out", required=True, help="the data file to write")
-    e.add_argument("--decisions", default=None,
-                   help="also write the lags' decisions at every sample (interaction_id,t,decision)")
+    e.add_argument(
+        "--decisions", default=None, help="also write the lags' decisions at every sample (interaction_id,t,decision)"
+    )
     b = sub.add_parser("bench", help="cost per step: SUMO, the host, the service round trip")
     b.add_argument("--vehicles", default="20,100,1000", help="comma list of vehicle counts")
     b.add_argument("--steps", type=int, default=300, help="measured steps per count")
@@ -122,8 +149,18 @@ def main(argv=None):
             rows = export.write(a.out, found)
             if a.decisions:
                 export.write_decisions(a.decisions, found)
-            print(json.dumps({"merges": s["merges"], "interactions": len(found), "merges_without_lag": without_lag,
-                              "rows": rows, "timeouts": s["timeouts"], "out": a.out}))
+            print(
+                json.dumps(
+                    {
+                        "merges": s["merges"],
+                        "interactions": len(found),
+                        "merges_without_lag": without_lag,
+                        "rows": rows,
+                        "timeouts": s["timeouts"],
+                        "out": a.out,
+                    }
+                )
+            )
     except (NetworkError, ServiceError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

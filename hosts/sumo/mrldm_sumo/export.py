@@ -19,20 +19,41 @@ One interaction per merge that had a lag (docs/SUMO.md, "Export"):
 """
 
 import csv
+from collections.abc import Iterable
+from typing import Any
 
+from .host import Row
 from .run import by_time, lag_of
 
-COLUMNS = ["interaction_id", "t", "lag_s", "lag_d", "lag_v", "lag_len", "merger_s", "merger_d", "merger_v",
-           "merger_len", "leader_s", "leader_d", "leader_v", "leader_len", "ramp_end_s"]
+# One interaction: its id, its sample rows (COLUMNS) and its decision rows.
+Interaction = tuple[str, list[list[Any]], list[list[Any]]]
+
+COLUMNS = [
+    "interaction_id",
+    "t",
+    "lag_s",
+    "lag_d",
+    "lag_v",
+    "lag_len",
+    "merger_s",
+    "merger_d",
+    "merger_v",
+    "merger_len",
+    "leader_s",
+    "leader_d",
+    "leader_v",
+    "leader_len",
+    "ramp_end_s",
+]
 
 
-def interactions(rows, merged, end_s):
+def interactions(rows: list[Row], merged: set[str], end_s: float) -> tuple[list[Interaction], int]:
     """(id, [sample rows]) per merge with a lag, and the number of merges
     without one; ``rows`` are a run's zone rows, ``merged`` the SUMO ids
     that completed their merge."""
     steps = by_time(rows)
     # Per merger, the steps it was merging, with its lag and leader.
-    track = {}
+    track: dict[str, list[tuple[float, Row, Row | None, Row | None]]] = {}
     for t, rs in steps:
         for m in (r for r in rs if r[2] == "merging" and r[1] in merged):
             lag = lag_of(rs, m)
@@ -41,19 +62,21 @@ def interactions(rows, merged, end_s):
                 ahead = [r for r in rs if r[2] == "main" and r[3] == lag[3] and r[4] > lag[4] and r[1] != m[1]]
                 leader = min(ahead, key=lambda r: r[4]) if ahead else None
             track.setdefault(m[1], []).append((t, m, lag, leader))
-    out, without_lag = [], 0
+    out: list[Interaction] = []
+    without_lag = 0
     for mid, seq in track.items():
         final = seq[-1][2]
         if final is None:
             without_lag += 1
             continue
-        window = []
+        window: list[tuple[float, Row, Row, Row | None]] = []
         for t, m, lag, leader in reversed(seq):
             if lag is None or lag[1] != final[1]:
                 break
             window.append((t, m, lag, leader))
         window.reverse()
-        def veh(r):
+
+        def veh(r: Row | None) -> list[Any]:
             return [r[4], r[5], r[6], r[7]] if r is not None else ["", "", "", ""]
 
         iid = f"{mid}|{final[1]}"
@@ -64,12 +87,12 @@ def interactions(rows, merged, end_s):
     return out, without_lag
 
 
-def write(path, found):
+def write(path: str, found: list[Interaction]) -> int:
     """Writes ``interactions`` output as a data file; returns the row count."""
     return _write(path, COLUMNS, (samples for _, samples, _ in found))
 
 
-def write_decisions(path, found):
+def write_decisions(path: str, found: list[Interaction]) -> int:
     """Writes the lags' decisions at every sample of ``interactions`` output
     (``interaction_id,t,decision``, the format of ``mrldm data synth
     --decisions``, which ``mrldm data label --decisions`` reads); returns the
@@ -77,7 +100,7 @@ def write_decisions(path, found):
     return _write(path, ["interaction_id", "t", "decision"], (decisions for _, _, decisions in found))
 
 
-def _write(path, header, groups):
+def _write(path: str, header: list[str], groups: Iterable[list[list[Any]]]) -> int:
     n = 0
     with open(path, "w", newline="") as f:
         w = csv.writer(f)

@@ -25,12 +25,22 @@ Each step (docs/SUMO.md, "One step"):
 import ctypes
 import math
 import time
+from types import ModuleType
+from typing import Any, cast
 
 import mrldm_ipc as ipc
 import numpy as np
+from numpy.typing import DTypeLike
 import traci.constants as tc
 
-from .network import RAMP_LANE_ID
+from .network import RAMP_LANE_ID, Merge
+
+# SUMO's Python API (libsumo or traci) ships no types.
+Sim = Any
+# (SUMO id, flags, wire lane, s, d, v, length) of one agent.
+Meta = tuple[str, int, int, float, float, float, float]
+# One vehicle at one step: (t, SUMO id, kind, lane, s, d, v, length, decision).
+Row = tuple[float, str, str, int, float, float, float, float, str]
 
 VARS = [
     tc.VAR_LANE_ID,
@@ -43,26 +53,24 @@ VARS = [
 ]
 
 # The numpy view of ipc.AgentState (same layout; checked at import).
-AGENT_DTYPE = np.dtype(
-    {
-        "names": [f for f, _ in ipc.AgentState._fields_],
-        "formats": ["<u8", "<i4", "<u4", "<u4", "<u4", "<f8", "<f8", "<f8", "<f8", "<f8", "<f8"],
-        "offsets": [getattr(ipc.AgentState, f).offset for f, _ in ipc.AgentState._fields_],
-        "itemsize": ctypes.sizeof(ipc.AgentState),
-    }
-)
+_AGENT_SPEC: dict[str, Any] = {
+    "names": [f[0] for f in ipc.AgentState._fields_],
+    "formats": ["<u8", "<i4", "<u4", "<u4", "<u4", "<f8", "<f8", "<f8", "<f8", "<f8", "<f8"],
+    "offsets": [getattr(ipc.AgentState, f[0]).offset for f in ipc.AgentState._fields_],
+    "itemsize": ctypes.sizeof(ipc.AgentState),
+}
+AGENT_DTYPE: np.dtype[Any] = np.dtype(cast(DTypeLike, _AGENT_SPEC))
 assert AGENT_DTYPE.itemsize == ctypes.sizeof(ipc.AgentState)
 
 # The numpy view of ipc.AgentCommand, and the positions of its fields in a
 # ``tolist()`` tuple.
-COMMAND_DTYPE = np.dtype(
-    {
-        "names": ["id", "accel_mps2", "probabilities", "decision", "status", "merger_id"],
-        "formats": ["<u8", "<f8", ("<f8", (4,)), "<u4", "<u4", "<u8"],
-        "offsets": [getattr(ipc.AgentCommand, f).offset for f, _ in ipc.AgentCommand._fields_],
-        "itemsize": ctypes.sizeof(ipc.AgentCommand),
-    }
-)
+_COMMAND_SPEC: dict[str, Any] = {
+    "names": ["id", "accel_mps2", "probabilities", "decision", "status", "merger_id"],
+    "formats": ["<u8", "<f8", ("<f8", (4,)), "<u4", "<u4", "<u8"],
+    "offsets": [getattr(ipc.AgentCommand, f[0]).offset for f in ipc.AgentCommand._fields_],
+    "itemsize": ctypes.sizeof(ipc.AgentCommand),
+}
+COMMAND_DTYPE: np.dtype[Any] = np.dtype(cast(DTypeLike, _COMMAND_SPEC))
 assert COMMAND_DTYPE.itemsize == ctypes.sizeof(ipc.AgentCommand)
 C_ACCEL, C_PROBS, C_DECISION, C_STATUS, C_MERGER = 1, 2, 3, 4, 5
 # Lag decisions by code ("none" is no lag decision).
@@ -90,19 +98,19 @@ REFUSED_SNAPSHOT = sum(
 LANE_CHANGE_DONE_M = 0.1
 
 
-def sumo_module(traci):
+def sumo_module(traci: bool) -> ModuleType:
     """libsumo (in process) or traci (a socket to sumo or sumo-gui)."""
     if traci:
         import traci as sim
     else:
         import libsumo as sim
-    return sim
+    return cast(ModuleType, sim)
 
 
-class Counters(dict):
+class Counters(dict[str, int]):
     """Named counts, zero by default."""
 
-    def __missing__(self, key):
+    def __missing__(self, key: str) -> int:
         return 0
 
 
@@ -114,17 +122,17 @@ class SumoHost:
 
     def __init__(
         self,
-        sim,
-        merge,
-        client=None,
-        profile=0,
-        deadline_s=0.005,
-        upstream_m=400.0,
-        downstream_m=200.0,
-        apply="lags",
-        record_every=1,
-        speed_mode=None,
-    ):
+        sim: Sim,
+        merge: Merge,
+        client: ipc.Host | None = None,
+        profile: int = 0,
+        deadline_s: float = 0.005,
+        upstream_m: float = 400.0,
+        downstream_m: float = 200.0,
+        apply: str = "lags",
+        record_every: int = 1,
+        speed_mode: int | None = None,
+    ) -> None:
         self.sim = sim
         self.merge = merge
         self.client = client
@@ -135,28 +143,28 @@ class SumoHost:
         # SUMO's speed mode for the vehicles mrldm commands (None: SUMO's
         # default, 31, safe speed included), set once per vehicle.
         self.speed_mode = speed_mode
-        self.speed_mode_set = set()
+        self.speed_mode_set: set[str] = set()
         self.record_every = max(1, record_every)
-        self.dt = sim.simulation.getDeltaT()
+        self.dt: float = sim.simulation.getDeltaT()
         radius = max(upstream_m, merge.end_s + downstream_m) + 50.0
         sim.junction.subscribeContext(merge.junction, tc.CMD_GET_VEHICLE_VARIABLE, radius, VARS)
-        self.ids = {}  # SUMO id -> wire id
-        self.names = {}  # wire id -> SUMO id
-        self.merging = set()  # SUMO ids that entered from the ramp and have not finished
-        self.merged_at = {}  # SUMO id -> (t, s) of the end of its lane change
-        self.ramp_seen = {}  # SUMO id -> first time on the ramp
-        self.decision = {}  # SUMO id -> decision name in force
+        self.ids: dict[str, int] = {}  # SUMO id -> wire id
+        self.names: dict[int, str] = {}  # wire id -> SUMO id
+        self.merging: set[str] = set()  # SUMO ids that entered from the ramp and have not finished
+        self.merged_at: dict[str, tuple[float, float]] = {}  # SUMO id -> (t, s) of the end of its lane change
+        self.ramp_seen: dict[str, float] = {}  # SUMO id -> first time on the ramp
+        self.decision: dict[str, str] = {}  # SUMO id -> decision name in force
         self.counts = Counters()
-        self.timing = {"sumo": [], "host": [], "service": []}
-        self.rows = []  # per step: (t, sumo id, kind, lane, s, d, v, length, decision)
-        self.commands = []  # controlled vehicles' answers: dicts
+        self.timing: dict[str, list[float]] = {"sumo": [], "host": [], "service": []}
+        self.rows: list[Row] = []  # every zone vehicle at every recorded step
+        self.commands: list[dict[str, Any]] = []  # controlled vehicles' answers
         self.lead_header = ipc.SnapshotHeader()
         self.out = np.zeros(256, dtype=COMMAND_DTYPE)
         self._lanes()
         self.step_index = 0
-        self.collisions = set()
+        self.collisions: set[tuple[str, str]] = set()
 
-    def _lanes(self):
+    def _lanes(self) -> None:
         h = self.lead_header
         h.lane_count = len(self.merge.lanes)
         for k, lane in enumerate(self.merge.lanes):
@@ -168,21 +176,22 @@ class SumoHost:
             w.width_m = lane.width
             w.end_s_m = lane.end_s if lane.kind == "ramp" else 0.0
 
-    def wire_id(self, vid):
+    def wire_id(self, vid: str) -> int:
         n = self.ids.get(vid)
         if n is None:
             n = self.ids[vid] = len(self.ids) + 1
             self.names[n] = vid
         return n
 
-    def observe(self):
+    def observe(self) -> tuple[np.ndarray[Any, np.dtype[Any]], list[Meta]]:
         """The agents of this step (a numpy array of AgentState) and, in the
         same order, (SUMO id, flags, wire lane, s, d, v, length) per agent."""
         results = self.sim.junction.getContextSubscriptionResults(self.merge.junction)
         lo, hi = self.zone
         lane_map, lanes = self.merge.lane_map, self.merge.lanes
         now = self.sim.simulation.getTime()
-        meta, rows = [], []
+        meta: list[Meta] = []
+        rows: list[tuple[Any, ...]] = []
         for vid, r in results.items():
             m = lane_map.get(r[tc.VAR_LANE_ID])
             if m is None:
@@ -207,12 +216,25 @@ class SumoHost:
                 flags, lane_id = ipc.CONTROLLED, lane.id
             v, length = r[tc.VAR_SPEED], r[tc.VAR_LENGTH]
             meta.append((vid, flags, lane_id, s, d, v, length))
-            rows.append((self.wire_id(vid), lane_id, flags, self.profile, 0, s, d, v, r[tc.VAR_ACCELERATION], length,
-                         r[tc.VAR_WIDTH]))
+            rows.append(
+                (
+                    self.wire_id(vid),
+                    lane_id,
+                    flags,
+                    self.profile,
+                    0,
+                    s,
+                    d,
+                    v,
+                    r[tc.VAR_ACCELERATION],
+                    length,
+                    r[tc.VAR_WIDTH],
+                )
+            )
         agents = np.array(rows, dtype=AGENT_DTYPE) if rows else np.zeros(0, dtype=AGENT_DTYPE)
         return agents, meta
 
-    def step(self):
+    def step(self) -> None:
         """One SUMO step with its mrldm exchange."""
         t0 = time.perf_counter()
         self.sim.simulationStep()
@@ -249,7 +271,7 @@ class SumoHost:
         self.timing["host"].append(t2 - t1 - service_s)
         self.step_index += 1
 
-    def apply(self, meta, answered, t):
+    def apply(self, meta: list[Meta], answered: int, t: float) -> None:
         """Applies the first ``answered`` commands of ``self.out`` (one per
         controlled agent, in snapshot order) and keeps the records."""
         record = self.step_index % self.record_every == 0
@@ -279,9 +301,20 @@ class SumoHost:
                     if record and lag:
                         p = c[C_PROBS]
                         self.commands.append(
-                            {"t": t, "vehicle": vid, "s": s, "d": d, "v": v, "accel": accel, "decision": decision or "none",
-                             "p_yield_behind": p[0], "p_yield_ahead": p[1], "p_block": p[2], "p_do_nothing": p[3],
-                             "merger": self.names.get(c[C_MERGER], "")}
+                            {
+                                "t": t,
+                                "vehicle": vid,
+                                "s": s,
+                                "d": d,
+                                "v": v,
+                                "accel": accel,
+                                "decision": decision or "none",
+                                "p_yield_behind": p[0],
+                                "p_yield_ahead": p[1],
+                                "p_block": p[2],
+                                "p_do_nothing": p[3],
+                                "merger": self.names.get(c[C_MERGER], ""),
+                            }
                         )
             if decision != self.decision.get(vid, ""):
                 self.decision[vid] = decision
@@ -290,5 +323,6 @@ class SumoHost:
             if decision:
                 self.counts["decision_" + decision] += 1
             if record:
-                self.rows.append((t, vid, "merging" if flags & ipc.MERGING else "main", lane_id, s, d, v, length,
-                                  decision))
+                self.rows.append(
+                    (t, vid, "merging" if flags & ipc.MERGING else "main", lane_id, s, d, v, length, decision)
+                )

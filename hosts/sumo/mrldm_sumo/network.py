@@ -21,8 +21,12 @@ lane**. The frame:
 """
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import sumolib
+
+# sumolib's network objects (edges, lanes, connections) ship no types.
+SumoObject = Any
 
 # Logical lane ids on the wire: the ramp, then the main lanes from the target
 # lane leftwards.
@@ -54,19 +58,19 @@ class Merge:
     ramp_lane: str
     main_lane: str
     end_s: float
-    lanes: list
+    lanes: list[LogicalLane]
     # SUMO lane id -> (logical lane index into ``lanes``, s offset of the lane start)
-    lane_map: dict = field(default_factory=dict)
+    lane_map: dict[str, tuple[int, float]] = field(default_factory=dict)
     # The junction at the start of the merge edge, and its position.
     junction: str = ""
-    junction_xy: tuple = (0.0, 0.0)
+    junction_xy: tuple[float, float] = (0.0, 0.0)
 
-    def logical(self, lane_id):
+    def logical(self, lane_id: str) -> LogicalLane | None:
         """The logical lane of a SUMO lane, or None off the chain."""
         m = self.lane_map.get(lane_id)
         return None if m is None else self.lanes[m[0]]
 
-    def to_frame(self, lane_id, lane_pos, lat_pos):
+    def to_frame(self, lane_id: str, lane_pos: float, lat_pos: float) -> tuple[LogicalLane, float, float] | None:
         """(logical lane, s, d) of a vehicle, or None off the chain."""
         m = self.lane_map.get(lane_id)
         if m is None:
@@ -75,13 +79,13 @@ class Merge:
         return lane, m[1] + lane_pos, lane.center_d + lat_pos
 
 
-def _continues(lane):
+def _continues(lane: SumoObject) -> bool:
     return len(lane.getOutgoing()) > 0
 
 
-def acceleration_lanes(net):
+def acceleration_lanes(net: SumoObject) -> list[tuple[SumoObject, SumoObject]]:
     """(acceleration lane, target main lane) pairs of a network, in edge order."""
-    found = []
+    found: list[tuple[SumoObject, SumoObject]] = []
     for edge in net.getEdges(withInternal=False):
         lanes = edge.getLanes()
         if len(lanes) < 2 or not any(_continues(lane) for lane in lanes):
@@ -93,7 +97,7 @@ def acceleration_lanes(net):
     return found
 
 
-def _via_chain(conn, net):
+def _via_chain(conn: SumoObject, net: SumoObject) -> list[SumoObject]:
     """The internal lanes a connection drives through, in order."""
     out = []
     via = conn.getViaLaneID()
@@ -105,7 +109,13 @@ def _via_chain(conn, net):
     return out
 
 
-def find_merge(net_file, ramp_lane=None, main_lane=None, upstream_m=400.0, downstream_m=200.0):
+def find_merge(
+    net_file: str,
+    ramp_lane: str | None = None,
+    main_lane: str | None = None,
+    upstream_m: float = 400.0,
+    downstream_m: float = 200.0,
+) -> Merge:
     """Reads ``net_file`` and builds the frame around its merge.
 
     With several acceleration lanes, ``ramp_lane`` (a SUMO lane id) picks
@@ -138,6 +148,7 @@ def find_merge(net_file, ramp_lane=None, main_lane=None, upstream_m=400.0, downs
             raise NetworkError(f"--main-lane {main_lane}: no such lane in {net_file}") from None
         if left.getEdge() != ramp.getEdge():
             raise NetworkError(f"--main-lane {main_lane} is not on the ramp lane's edge {ramp.getEdge().getID()}")
+    assert left is not None, "either found beside the ramp lane or given as --main-lane"
     edge = ramp.getEdge()
     lanes_e = edge.getLanes()
     a, t = ramp.getIndex(), left.getIndex()
@@ -145,9 +156,9 @@ def find_merge(net_file, ramp_lane=None, main_lane=None, upstream_m=400.0, downs
         raise NetworkError("the target main lane must be to the left of the ramp lane (right-hand traffic)")
 
     # Logical lanes: the ramp, then the merge edge's lanes from the target lane leftwards.
-    logical = []
+    logical: list[LogicalLane] = []
     center = 0.0
-    by_index = {}
+    by_index: dict[int, int] = {}
     for k, lane in enumerate(lanes_e[t:]):
         if k > 0:
             center += 0.5 * (lanes_e[t + k - 1].getWidth() + lane.getWidth())
@@ -157,9 +168,7 @@ def find_merge(net_file, ramp_lane=None, main_lane=None, upstream_m=400.0, downs
         lanes_e[a].getWidth() + lanes_e[t].getWidth()
     )
     ramp_index = len(logical)
-    logical.append(
-        LogicalLane(RAMP_LANE_ID, "ramp", ramp_center, ramp.getWidth(), ramp.getLength(), MAIN_LANE_ID0)
-    )
+    logical.append(LogicalLane(RAMP_LANE_ID, "ramp", ramp_center, ramp.getWidth(), ramp.getLength(), MAIN_LANE_ID0))
     by_index[a] = ramp_index
     if len(logical) > 8:
         raise NetworkError(f"{edge.getID()}: {len(logical) - 1} main lanes; the wire carries at most 8 lanes in all")

@@ -3,26 +3,28 @@ space-time diagram of the merge zone per run coloured by decision, and
 histograms of merge position and of the lag's minimum time gap."""
 
 import os
+from collections.abc import Callable
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .host import COLOURS  # noqa: E402
+from .host import COLOURS, SumoHost  # noqa: E402
 from .network import MAIN_LANE_ID0  # noqa: E402
 from .run import lag_gaps  # noqa: E402
 
 
-def _rgb(c):
-    return tuple(x / 255.0 for x in c[:3])
+def _rgb(c: tuple[int, int, int, int]) -> tuple[float, float, float]:
+    return c[0] / 255.0, c[1] / 255.0, c[2] / 255.0
 
 
-def space_time(path, host, title):
+def space_time(path: str, host: SumoHost, title: str) -> None:
     """Target main lane and ramp: position over time, lags coloured by
     their decision, mergers black, other vehicles grey."""
     fig, ax = plt.subplots(figsize=(10, 6))
-    groups = {"other": ([], []), "merger": ([], [])}
+    groups: dict[str, tuple[list[float], list[float]]] = {"other": ([], []), "merger": ([], [])}
     for d in COLOURS:
         groups[d] = ([], [])
     for t, _vid, kind, lane, s, _d, _v, _len, decision in host.rows:
@@ -49,7 +51,7 @@ def space_time(path, host, title):
     plt.close(fig)
 
 
-def histograms(path, runs):
+def histograms(path: str, runs: dict[str, tuple[dict[str, Any], SumoHost]]) -> None:
     """Merge position and the lag's minimum time gap, one line per run."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
     for name, (summary, host) in runs.items():
@@ -68,7 +70,7 @@ def histograms(path, runs):
     plt.close(fig)
 
 
-ROWS = [
+ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
     ("ramp vehicles", lambda s: s["ramp_vehicles"]),
     ("merges completed", lambda s: s["merges"]),
     ("merges in the last 10 m", lambda s: s["merges_at_end"]),
@@ -90,7 +92,7 @@ ROWS = [
 ]
 
 
-def _fmt(x):
+def _fmt(x: object) -> str:
     if x is None:
         return "-"
     if isinstance(x, float):
@@ -98,7 +100,7 @@ def _fmt(x):
     return str(x)
 
 
-def write(out_dir, scenario, runs):
+def write(out_dir: str, scenario: str, runs: dict[str, tuple[dict[str, Any], SumoHost]]) -> str:
     """Writes ``report.md`` and its PNGs into ``out_dir``; ``runs`` maps a
     run's name to (summary, host)."""
     os.makedirs(out_dir, exist_ok=True)

@@ -7,11 +7,12 @@ import statistics
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from typing import Any
 
 import mrldm_ipc as ipc
 
 from . import network
-from .host import SumoHost, sumo_module
+from .host import Row, SumoHost, sumo_module
 from .service import Service, ServiceError, profile_index, wait_for
 
 # A merge this close to the end of the acceleration lane counts as "at the
@@ -28,24 +29,24 @@ class RunOptions:
     mrldm: bool = True
     prefix: str = "mrldm-sumo"
     profile: str = "default"
-    config: str = None
-    mrldm_bin: str = None
+    config: str | None = None
+    mrldm_bin: str | None = None
     deadline_ms: float = 5.0
     wait_mode: str = "event"
     traci: bool = False
     gui: bool = False
-    ramp_lane: str = None
-    main_lane: str = None
+    ramp_lane: str | None = None
+    main_lane: str | None = None
     upstream_m: float = 400.0
     downstream_m: float = 200.0
     apply: str = "lags"
-    speed_mode: int = None
-    sumo_args: list = field(default_factory=list)
-    out: str = None
-    routes: str = None
+    speed_mode: int | None = None
+    sumo_args: list[str] = field(default_factory=list)
+    out: str | None = None
+    routes: str | None = None
 
 
-def config_for(scenario, routes=None, out_dir=None):
+def config_for(scenario: str, routes: str | None = None, out_dir: str | None = None) -> str:
     """``scenario`` as a ``.sumocfg``: itself, or for a network file
     (``.net.xml``) with ``routes``, a configuration written beside the
     outputs (0.1 s steps, 3 s lane changes)."""
@@ -60,36 +61,38 @@ def config_for(scenario, routes=None, out_dir=None):
     return write_sumocfg(os.path.join(d, "mrldm_sumo.sumocfg"), os.path.abspath(scenario), os.path.abspath(routes))
 
 
-def net_file(sumocfg):
+def net_file(sumocfg: str) -> str:
     """The network file a ``.sumocfg`` names (relative to it)."""
     root = ET.parse(sumocfg).getroot()
     node = root.find("./input/net-file")
     if node is None:
         node = root.find(".//net-file")
-    if node is None or not node.get("value"):
+    value = None if node is None else node.get("value")
+    if not value:
         raise network.NetworkError(f"{sumocfg}: no <net-file>")
-    return os.path.join(os.path.dirname(os.path.abspath(sumocfg)), node.get("value").split(",")[0])
+    return os.path.join(os.path.dirname(os.path.abspath(sumocfg)), value.split(",")[0])
 
 
-def _percentiles(xs):
+def _percentiles(xs: list[float]) -> dict[str, float | None]:
     if not xs:
         return {"p50": None, "p90": None, "p99": None, "mean": None}
     xs = sorted(xs)
-    def q(p):
+
+    def q(p: float) -> float:
         return xs[min(len(xs) - 1, int(p * (len(xs) - 1) + 0.5))]
 
     return {"p50": q(0.5), "p90": q(0.9), "p99": q(0.99), "mean": statistics.fmean(xs)}
 
 
-def by_time(rows):
+def by_time(rows: list[Row]) -> list[tuple[float, list[Row]]]:
     """The zone rows of each step, in time order."""
-    steps = {}
+    steps: dict[float, list[Row]] = {}
     for r in rows:
         steps.setdefault(r[0], []).append(r)
     return sorted(steps.items())
 
 
-def lag_of(rows_at_t, merger):
+def lag_of(rows_at_t: list[Row], merger: Row) -> Row | None:
     """The lag of ``merger`` among one step's rows: the target-lane vehicle
     whose front is nearest behind (or level with) the merger's front, as the
     service chooses it; None without one."""
@@ -101,7 +104,9 @@ def lag_of(rows_at_t, merger):
 AFTER_MERGE_S = 5.0
 
 
-def lag_gaps(rows, merge, merged_at):
+def lag_gaps(
+    rows: list[Row], merge: network.Merge, merged_at: dict[str, tuple[float, float]]
+) -> tuple[dict[str, float], dict[str, float]]:
     """Per merger: the minimum time gap and time-to-collision of its lag
     from the moment it starts moving over until ``AFTER_MERGE_S`` after its
     lane change (on the ramp, alongside, the two do not interact). The lag
@@ -110,7 +115,8 @@ def lag_gaps(rows, merge, merged_at):
     they overlap); TTC that gap over the closing speed, when closing."""
     ramp = next(lane for lane in merge.lanes if lane.kind == "ramp")
     moving = ramp.center_d + 0.2 * ramp.width
-    gaps, ttcs = {}, {}
+    gaps: dict[str, float] = {}
+    ttcs: dict[str, float] = {}
     for t, rs in by_time(rows):
         for m in rs:
             if m[2] == "merging":
@@ -130,7 +136,7 @@ def lag_gaps(rows, merge, merged_at):
     return gaps, ttcs
 
 
-def run(sumocfg, opts):
+def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     """Runs ``sumocfg`` (or a network with ``opts.routes``) for
     ``opts.steps`` steps; returns the summary dict (and writes summary.json,
     controlled.csv, zone.csv and sumo.log into ``opts.out`` when given)."""
@@ -148,7 +154,8 @@ def run(sumocfg, opts):
         binary = tool(binary)
     args = [binary, "-c", sumocfg, "--seed", str(opts.seed), "--no-step-log", "true", "--log", log]
     args += ["--collision.action", "warn", "--collision.check-junctions", "true"] + list(opts.sumo_args)
-    client = service = None
+    client: ipc.Host | None = None
+    service: Service | None = None
     try:
         if opts.mrldm:
             profile = profile_index(opts.profile, opts.config)
@@ -161,7 +168,14 @@ def run(sumocfg, opts):
             profile = 0
         sim.start(args)
         host = SumoHost(
-            sim, merge, client, profile, opts.deadline_ms / 1e3, opts.upstream_m, opts.downstream_m, opts.apply,
+            sim,
+            merge,
+            client,
+            profile,
+            opts.deadline_ms / 1e3,
+            opts.upstream_m,
+            opts.downstream_m,
+            opts.apply,
             speed_mode=opts.speed_mode,
         )
         started = time.perf_counter()
@@ -183,7 +197,10 @@ def run(sumocfg, opts):
     return summary, host
 
 
-def summarize(host, merge, opts, wall, still_merging, log):
+def summarize(
+    host: SumoHost, merge: network.Merge, opts: RunOptions, wall: float, still_merging: set[str], log: str
+) -> dict[str, Any]:
+    """The run's summary: merges, safety, throughput, decisions and timings."""
     c = host.counts
     merged = host.merged_at
     end_merges = sum(1 for (_, s) in merged.values() if s >= merge.end_s - END_MERGE_M)
@@ -194,7 +211,8 @@ def summarize(host, merge, opts, wall, still_merging, log):
         with open(log, errors="replace") as f:
             emergency = sum(1 for line in f if "emergency braking" in line)
     cross = merge.end_s + 0.5 * opts.downstream_m
-    passed, seen_before = set(), set()
+    passed: set[str] = set()
+    seen_before: set[str] = set()
     for r in host.rows:
         if r[2] == "main":
             if r[4] < cross:
@@ -202,9 +220,10 @@ def summarize(host, merge, opts, wall, still_merging, log):
             elif r[1] in seen_before:
                 passed.add(r[1])
     duration_s = host.step_index * host.dt
-    decisions = {k[len("decision_"):]: v for k, v in c.items() if k.startswith("decision_")}
+    decisions = {k[len("decision_") :]: v for k, v in c.items() if k.startswith("decision_")}
     total_dec = sum(decisions.values())
-    def ms(xs):
+
+    def ms(xs: list[float]) -> dict[str, float | None]:
         return {k: (v * 1e3 if v is not None else None) for k, v in _percentiles(xs).items()}
 
     return {
@@ -237,24 +256,41 @@ def summarize(host, merge, opts, wall, still_merging, log):
         "commands_applied": c["commands_applied"],
         "controlled_agent_steps": c["controlled_agent_steps"],
         "wall_s": wall,
-        "step_ms": {"sumo": ms(host.timing["sumo"]), "host": ms(host.timing["host"]), "service": ms(host.timing["service"])},
+        "step_ms": {
+            "sumo": ms(host.timing["sumo"]),
+            "host": ms(host.timing["host"]),
+            "service": ms(host.timing["service"]),
+        },
     }
 
 
-def write_outputs(out, host, summary):
+def write_outputs(out: str, host: SumoHost, summary: dict[str, Any]) -> None:
+    """summary.json, controlled.csv and zone.csv in ``out``."""
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
         f.write("\n")
-    fields = ["t", "vehicle", "s", "d", "v", "accel", "decision", "p_yield_behind", "p_yield_ahead", "p_block",
-              "p_do_nothing", "merger"]
+    fields = [
+        "t",
+        "vehicle",
+        "s",
+        "d",
+        "v",
+        "accel",
+        "decision",
+        "p_yield_behind",
+        "p_yield_ahead",
+        "p_block",
+        "p_do_nothing",
+        "merger",
+    ]
     with open(os.path.join(out, "controlled.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         w.writerows(host.commands)
     with open(os.path.join(out, "zone.csv"), "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t", "vehicle", "kind", "lane", "s", "d", "v", "length", "decision"])
-        w.writerows(host.rows)
+        z = csv.writer(f)
+        z.writerow(["t", "vehicle", "kind", "lane", "s", "d", "v", "length", "decision"])
+        z.writerows(host.rows)
 
 
 __all__ = ["RunOptions", "run", "net_file", "lag_gaps", "lag_of", "by_time", "ServiceError"]

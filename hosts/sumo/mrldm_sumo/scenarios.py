@@ -13,31 +13,41 @@ import math
 import os
 import shutil
 import subprocess
+from typing import Any
 
 # name: (main lanes, acceleration lane length m, rotation deg, origin, curve m, demand veh/h main, ramp)
-SCENARIOS = {
+SCENARIOS: dict[str, dict[str, Any]] = {
     "ramp2": dict(lanes=2, acc_m=250.0, angle=0.0, origin=(0.0, 0.0), bend_m=0.0, main_vph=2400, ramp_vph=500),
     "ramp3": dict(lanes=3, acc_m=120.0, angle=35.0, origin=(5000.0, -3000.0), bend_m=40.0, main_vph=3600, ramp_vph=600),
 }
 
 # Heterogeneous drivers: car-following and LC2013 cooperation differ.
 VTYPES = [
-    ("calm", 'accel="2.0" decel="4.0" sigma="0.3" tau="1.4" lcCooperative="1.0" lcCooperativeSpeed="1.0" speedFactor="0.95"'),
-    ("typical", 'accel="2.6" decel="4.5" sigma="0.5" tau="1.0" lcCooperative="0.7" lcCooperativeSpeed="0.7" speedFactor="1.0"'),
-    ("hurried", 'accel="3.0" decel="5.0" sigma="0.6" tau="0.8" lcCooperative="0.3" lcCooperativeSpeed="0.2" speedFactor="1.1"'),
+    (
+        "calm",
+        'accel="2.0" decel="4.0" sigma="0.3" tau="1.4" lcCooperative="1.0" lcCooperativeSpeed="1.0" speedFactor="0.95"',
+    ),
+    (
+        "typical",
+        'accel="2.6" decel="4.5" sigma="0.5" tau="1.0" lcCooperative="0.7" lcCooperativeSpeed="0.7" speedFactor="1.0"',
+    ),
+    (
+        "hurried",
+        'accel="3.0" decel="5.0" sigma="0.6" tau="0.8" lcCooperative="0.3" lcCooperativeSpeed="0.2" speedFactor="1.1"',
+    ),
 ]
 
 
-def tool(name):
+def tool(name: str) -> str:
     """A SUMO executable (``netconvert``, ``sumo``, ``sumo-gui``): on the
     PATH, else in the installed ``eclipse-sumo`` package."""
     found = shutil.which(name)
     if found:
         return found
     try:
-        import sumo
+        import sumo  # type: ignore[import-untyped]  # eclipse-sumo ships no types
 
-        path = os.path.join(sumo.SUMO_HOME, "bin", name)
+        path = os.path.join(str(sumo.SUMO_HOME), "bin", name)
         if os.path.exists(path):
             return path
     except ImportError:
@@ -45,12 +55,20 @@ def tool(name):
     raise FileNotFoundError(f"{name}: not on PATH and no eclipse-sumo package (pip install eclipse-sumo==1.28.0)")
 
 
-def _xy(x, y, angle, origin):
+def _xy(x: float, y: float, angle: float, origin: tuple[float, float]) -> tuple[float, float]:
     a = math.radians(angle)
     return origin[0] + x * math.cos(a) - y * math.sin(a), origin[1] + x * math.sin(a) + y * math.cos(a)
 
 
-def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=None, vehicles=None):
+def write(
+    name: str,
+    out_dir: str,
+    netconvert: str | None = None,
+    demand_scale: float = 1.0,
+    end_s: float = 3600,
+    params: dict[str, Any] | None = None,
+    vehicles: list[tuple[str, int | str, float]] | None = None,
+) -> str:
     """Writes scenario ``name`` into ``out_dir`` and builds its network;
     returns the path of its ``.sumocfg``. ``params`` overrides the
     scenario's entries (and ``main_len``, ``out_len``: the main road's
@@ -59,12 +77,18 @@ def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=N
     p = {**SCENARIOS[name], "main_len": 1200.0, "out_len": 1200.0, **(params or {})}
     os.makedirs(out_dir, exist_ok=True)
     ang, org = p["angle"], p["origin"]
-    def pt(x, y):
+
+    def pt(x: float, y: float) -> str:
         return "%.2f,%.2f" % _xy(x, y, ang, org)
 
     L = p["main_len"]
-    nodes = {"A": (-L, 0.0), "J1": (0.0, 0.0), "J2": (p["acc_m"], 0.0), "B": (p["acc_m"] + p["out_len"], 0.0),
-             "R": (-400.0, -60.0)}
+    nodes = {
+        "A": (-L, 0.0),
+        "J1": (0.0, 0.0),
+        "J2": (p["acc_m"], 0.0),
+        "B": (p["acc_m"] + p["out_len"], 0.0),
+        "R": (-400.0, -60.0),
+    }
     with open(os.path.join(out_dir, f"{name}.nod.xml"), "w") as f:
         f.write("<nodes>\n")
         for k, (x, y) in nodes.items():
@@ -90,9 +114,24 @@ def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=N
             f.write(f'  <connection from="merge" to="main_out" fromLane="{i + 1}" toLane="{i}"/>\n')
         f.write("</connections>\n")
     subprocess.run(
-        [netconvert or tool("netconvert"), "-n", f"{name}.nod.xml", "-e", f"{name}.edg.xml", "-x", f"{name}.con.xml", "-o", f"{name}.net.xml",
-         "--no-warnings", "true", "--offset.disable-normalization", "true"],
-        cwd=out_dir, check=True, stdout=subprocess.DEVNULL,
+        [
+            netconvert or tool("netconvert"),
+            "-n",
+            f"{name}.nod.xml",
+            "-e",
+            f"{name}.edg.xml",
+            "-x",
+            f"{name}.con.xml",
+            "-o",
+            f"{name}.net.xml",
+            "--no-warnings",
+            "true",
+            "--offset.disable-normalization",
+            "true",
+        ],
+        cwd=out_dir,
+        check=True,
+        stdout=subprocess.DEVNULL,
     )
     share = 1.0 / len(VTYPES)
     with open(os.path.join(out_dir, f"{name}.rou.xml"), "w") as f:
@@ -101,23 +140,29 @@ def write(name, out_dir, netconvert=None, demand_scale=1.0, end_s=3600, params=N
             f.write(f'  <vType id="{vt}" length="4.8" width="1.9" maxSpeed="36" {attrs}/>\n')
         f.write('  <route id="r_main" edges="main_in merge main_out"/>\n')
         f.write('  <route id="r_ramp" edges="ramp merge main_out"/>\n')
-        for k, (route, lane, pos) in enumerate(vehicles or []):
-            vt = VTYPES[k % len(VTYPES)][0]
-            f.write(f'  <vehicle id="v{k}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
-                    f'departPos="{pos:.1f}" departSpeed="20"/>\n')
+        for i, (route, lane, pos) in enumerate(vehicles or []):
+            vt = VTYPES[i % len(VTYPES)][0]
+            f.write(
+                f'  <vehicle id="v{i}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
+                f'departPos="{pos:.1f}" departSpeed="20"/>\n'
+            )
         for vt, _ in VTYPES if vehicles is None else []:
             mv = p["main_vph"] * share * demand_scale
             rv = p["ramp_vph"] * share * demand_scale
             # Poisson arrivals (exponential headways), so the seed changes the demand too.
-            f.write(f'  <flow id="main_{vt}" type="{vt}" route="r_main" begin="0" end="{end_s}" '
-                    f'period="exp({mv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n')
-            f.write(f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" '
-                    f'period="exp({rv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n')
+            f.write(
+                f'  <flow id="main_{vt}" type="{vt}" route="r_main" begin="0" end="{end_s}" '
+                f'period="exp({mv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n'
+            )
+            f.write(
+                f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" '
+                f'period="exp({rv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n'
+            )
         f.write("</routes>\n")
     return write_sumocfg(os.path.join(out_dir, f"{name}.sumocfg"), f"{name}.net.xml", f"{name}.rou.xml")
 
 
-def write_sumocfg(path, net, routes):
+def write_sumocfg(path: str, net: str, routes: str) -> str:
     """Writes a SUMO configuration of network ``net`` and ``routes`` (paths as
     SUMO should read them, relative to ``path`` or absolute): 0.1 s steps,
     3 s lane changes. Returns ``path``."""

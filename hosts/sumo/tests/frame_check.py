@@ -9,6 +9,7 @@ import json
 import math
 import sys
 import tempfile
+from typing import Any
 
 import libsumo as sim
 import sumolib
@@ -20,7 +21,7 @@ TOL_S = 0.05
 TOL_D = 0.05
 
 
-def centre_offset(net, lane_a, lane_b, pos):
+def centre_offset(net: Any, lane_a: str, lane_b: str, pos: float) -> float:
     """Signed distance (left positive) from lane_a's centre line to
     lane_b's, at ``pos`` along lane_a."""
     la, lb = net.getLane(lane_a), net.getLane(lane_b)
@@ -29,10 +30,10 @@ def centre_offset(net, lane_a, lane_b, pos):
     hx, hy = (x2 - x) / math.hypot(x2 - x, y2 - y), (y2 - y) / math.hypot(x2 - x, y2 - y)
     bp = sumolib.geomhelper.polygonOffsetWithMinimumDistanceToPoint((x, y), lb.getShape())
     bx, by = sumolib.geomhelper.positionAtShapeOffset(lb.getShape(), bp)
-    return -hy * (bx - x) + hx * (by - y)
+    return float(-hy * (bx - x) + hx * (by - y))
 
 
-def main():
+def main() -> int:
     failures = 0
     for name in sorted(scenarios.SCENARIOS):
         d = tempfile.mkdtemp(prefix=f"mrldm-frame-{name}-")
@@ -44,9 +45,15 @@ def main():
         host = SumoHost(sim, merge, None)
         lanes = merge.lanes
         main_lanes = list(net.getEdge("merge").getLanes())
-        probes = [("main_in", 0, 900.0), ("main_in", net.getEdge("main_in").getLaneNumber() - 1, 1000.0),
-                  ("ramp", 0, 200.0), ("merge", 0, 50.0), ("merge", 1, 10.0),
-                  ("merge", net.getEdge("merge").getLaneNumber() - 1, 80.0), ("main_out", 0, 60.0)]
+        probes = [
+            ("main_in", 0, 900.0),
+            ("main_in", net.getEdge("main_in").getLaneNumber() - 1, 1000.0),
+            ("ramp", 0, 200.0),
+            ("merge", 0, 50.0),
+            ("merge", 1, 10.0),
+            ("merge", net.getEdge("merge").getLaneNumber() - 1, 80.0),
+            ("main_out", 0, 60.0),
+        ]
         sim.route.add("probe_main", ["main_in", "merge", "main_out"])
         sim.route.add("probe_ramp", ["ramp", "merge", "main_out"])
         for k, (edge, lane, pos) in enumerate(probes):
@@ -65,7 +72,7 @@ def main():
             vid = f"probe{k}"
             a = by_vid.get(vid)
             lane_id = f"{edge}_{lane}"
-            want_s = None
+            want_s = 0.0
             if edge == "merge":
                 want_s = pos
             elif edge in ("main_in", "ramp"):
@@ -73,10 +80,11 @@ def main():
             elif edge == "main_out":
                 want_s = sim.simulation.getDistanceRoad("merge", 0.0, "main_out", pos, isDriving=True)
             logical = merge.logical(lane_id)
+            assert logical is not None, f"{lane_id} is on the chain"
             want_lane = network.RAMP_LANE_ID if logical.kind == "ramp" else logical.id
             ok = a is not None
-            got = {}
-            if ok:
+            got: dict[str, Any] = {}
+            if a is not None:
                 got = {"s": float(a["s_m"]), "d": float(a["d_m"]), "lane": int(a["lane"])}
                 # d: the lane's centre relative to the target lane, measured on the merge edge's geometry.
                 ref_lane = main_lanes[logical.id + 1].getID() if logical.kind == "main" else main_lanes[0].getID()
