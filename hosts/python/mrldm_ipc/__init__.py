@@ -29,7 +29,8 @@ What a Python host over the ``iceoryx2`` package needs, and ``Host`` does:
 """
 
 from .host import Agents, Host, TooManyPeers, release_prefix
+from .peer import Peer
 from .wire import *  # noqa: F403 (the contract, re-exported)
 from .wire import __all__ as _wire_all
 
-__all__ = ["Agents", "Host", "TooManyPeers", "release_prefix", *_wire_all]
+__all__ = ["Agents", "Host", "Peer", "TooManyPeers", "release_prefix", *_wire_all]

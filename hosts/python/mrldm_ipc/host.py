@@ -9,17 +9,16 @@ import gc
 import importlib.metadata
 import os
 import re
-import time
 import weakref
 from typing import Any
 
 import iceoryx2 as iox2
 
+from .peer import Peer
 from .wire import (
     BUFFER_SIZE,
     MAX_NODES,
     MAX_PORTS,
-    PROTOCOL_VERSION,
     RESPONSE_SERVICE,
     SNAPSHOT_EVENT,
     SNAPSHOT_SERVICE,
@@ -27,7 +26,6 @@ from .wire import (
     AgentState,
     ResponseHeader,
     SnapshotHeader,
-    Timeout,
 )
 
 # What a snapshot's agents may be: a ctypes array of AgentState, a numpy
@@ -83,13 +81,14 @@ def _close_open_hosts() -> None:
         host.close()
 
 
-class Host:
+class Host(Peer):
     """A host's connection to ``mrldm serve`` under ``prefix``.
 
     Use it as a context manager, or call ``close()`` when done.
     """
 
     def __init__(self, prefix: str, max_agents: int = 1024) -> None:
+        super().__init__()
         self.prefix = prefix
         self.node = (
             iox2.NodeBuilder.new()
@@ -141,14 +140,7 @@ class Host:
             ) from e
         self.subscriber = self.response.subscriber_builder().create()
         self.notifier = event(SNAPSHOT_EVENT).notifier_builder().create()
-        self.session = int.from_bytes(os.urandom(8), "little")
         _OPEN_HOSTS.add(self)
-
-    def __enter__(self) -> Host:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def __del__(self) -> None:
         # The finalizer of a Host dropped without close().
@@ -211,8 +203,7 @@ class Host:
     def _exchange(self, header: SnapshotHeader, agents: Agents, deadline_s: float) -> tuple[ResponseHeader, Any]:
         while self.subscriber.receive() is not None:
             pass  # stale responses of earlier, timed-out steps
-        header.protocol_version = PROTOCOL_VERSION
-        header.session = self.session
+        self._stamp(header)
         n = len(agents)
         sample = self.publisher.loan_slice_uninit(n)
         ctypes.memmove(sample.user_header_ptr, ctypes.addressof(header), ctypes.sizeof(SnapshotHeader))
@@ -229,14 +220,13 @@ class Host:
                 ctypes.memmove(sample.payload_ptr + i * size, ctypes.addressof(a), size)
         sample.assume_init().send()
         self.notifier.notify()
-        end = time.monotonic() + deadline_s
         h = ResponseHeader()
-        while True:
+
+        def mine() -> tuple[ResponseHeader, Any] | None:
             got = self.subscriber.receive()
-            if got is not None:
-                ctypes.memmove(ctypes.addressof(h), got.user_header_ptr, ctypes.sizeof(ResponseHeader))
-                if h.session == self.session and h.sequence == header.sequence:
-                    return h, got
-                continue
-            if time.monotonic() >= end:
-                raise Timeout()
+            if got is None:
+                return None
+            ctypes.memmove(ctypes.addressof(h), got.user_header_ptr, ctypes.sizeof(ResponseHeader))
+            return (h, got) if self._answers(h, header) else None
+
+        return self._until(deadline_s, mine)

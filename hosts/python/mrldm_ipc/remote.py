@@ -16,7 +16,6 @@ the ``AgentCommand`` array, on the keys ``mrldm/<prefix>/snapshot`` and
 from __future__ import annotations
 
 import ctypes
-import os
 import time
 import warnings
 from collections.abc import Iterable
@@ -24,7 +23,8 @@ from typing import Any
 
 import zenoh
 
-from .wire import PROTOCOL_VERSION, AgentCommand, ResponseHeader, SnapshotHeader, Timeout
+from .peer import Peer
+from .wire import AgentCommand, ResponseHeader, SnapshotHeader, Timeout
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1000
@@ -62,7 +62,7 @@ def config(listen: Iterable[str] = (), connect: Iterable[str] = ()) -> zenoh.Con
     return c
 
 
-class RemoteHost:
+class RemoteHost(Peer):
     """``Host``'s contract over zenoh: ``step`` returns (ResponseHeader,
     [AgentCommand]) or raises ``Timeout`` at the deadline; stale and foreign
     responses are dropped by session and sequence."""
@@ -70,6 +70,7 @@ class RemoteHost:
     def __init__(
         self, prefix: str, connect: Iterable[str] = (DEFAULT_ENDPOINT,), config_file: str | None = None
     ) -> None:
+        super().__init__()
         snapshot_key, response_key, gateway_key = keys(prefix)
         conf = zenoh.Config.from_file(config_file) if config_file else config(connect=connect)
         self.zenoh: zenoh.Session | None = zenoh.open(conf)
@@ -83,13 +84,6 @@ class RemoteHost:
             self._alive = sample.kind == zenoh.SampleKind.PUT
 
         self.liveliness = self.zenoh.liveliness().declare_subscriber(gateway_key, on_liveliness, history=True)
-        self.session = int.from_bytes(os.urandom(8), "little")
-
-    def __enter__(self) -> RemoteHost:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def close(self) -> None:
         """Undeclares the publisher and subscribers and closes the zenoh
@@ -136,27 +130,26 @@ class RemoteHost:
             pass  # stale responses of earlier, timed-out steps
         if not self._alive:
             raise Timeout()
-        header.protocol_version = PROTOCOL_VERSION
-        header.session = self.session
+        self._stamp(header)
         payload = (
             bytes(header) + b"".join(bytes(a) for a in agents)
             if not isinstance(agents, ctypes.Array)
             else bytes(header) + bytes(agents)
         )
         self.publisher.put(payload)
-        end = time.monotonic() + deadline_s
         hsize, csize = ctypes.sizeof(ResponseHeader), ctypes.sizeof(AgentCommand)
-        while True:
+
+        def mine() -> tuple[ResponseHeader, list[AgentCommand]] | None:
             sample = self.subscriber.try_recv()
-            if sample is not None:
-                data = sample.payload.to_bytes()
-                if len(data) >= hsize and (len(data) - hsize) % csize == 0:
-                    h = ResponseHeader.from_buffer_copy(data[:hsize])
-                    if h.session == self.session and h.sequence == header.sequence:
-                        n = min(h.agent_count, (len(data) - hsize) // csize)
-                        cmds = [AgentCommand.from_buffer_copy(data, hsize + i * csize) for i in range(n)]
-                        return h, cmds
-                continue
-            if time.monotonic() >= end:
-                raise Timeout()
-            time.sleep(0)
+            if sample is None:
+                return None
+            data = sample.payload.to_bytes()
+            if len(data) < hsize or (len(data) - hsize) % csize != 0:
+                return None  # not a response of this contract
+            h = ResponseHeader.from_buffer_copy(data[:hsize])
+            if not self._answers(h, header):
+                return None
+            n = min(h.agent_count, (len(data) - hsize) // csize)
+            return h, [AgentCommand.from_buffer_copy(data, hsize + i * csize) for i in range(n)]
+
+        return self._until(deadline_s, mine, pause=True)

@@ -54,3 +54,42 @@ def test_a_step_without_a_service_times_out_at_its_deadline_and_close_leaves_not
         assert header.session == host.session and header.protocol_version == mrldm_ipc.PROTOCOL_VERSION
     assert _files(prefix) == []
     assert mrldm_ipc.release_prefix(prefix)
+
+
+class _Loopback(mrldm_ipc.Peer):
+    """A peer whose transport is a list of response headers."""
+
+    def __init__(self, queued: list[mrldm_ipc.ResponseHeader]) -> None:
+        super().__init__()
+        self.queued = queued
+
+    def close(self) -> None:
+        self.queued = []
+
+    def step(self, header: SnapshotHeader, deadline_s: float) -> mrldm_ipc.ResponseHeader:
+        self._stamp(header)
+
+        def mine() -> mrldm_ipc.ResponseHeader | None:
+            if not self.queued:
+                return None
+            h = self.queued.pop(0)
+            return h if self._answers(h, header) else None
+
+        return self._until(deadline_s, mine)
+
+
+def test_a_peer_takes_only_the_response_of_its_session_and_sequence() -> None:
+    with _Loopback([]) as peer:
+        header = SnapshotHeader(sequence=7)
+        other_session = mrldm_ipc.ResponseHeader(session=peer.session ^ 1, sequence=7)
+        old_sequence = mrldm_ipc.ResponseHeader(session=peer.session, sequence=6)
+        answer = mrldm_ipc.ResponseHeader(session=peer.session, sequence=7, agent_count=3)
+        peer.queued = [other_session, old_sequence, answer]
+        got = peer.step(header, deadline_s=1.0)
+        assert got is answer and got.agent_count == 3
+        assert header.session == peer.session and header.protocol_version == mrldm_ipc.PROTOCOL_VERSION
+        peer.queued = [other_session]
+        with pytest.raises(Timeout):
+            peer.step(header, deadline_s=0.02)
+    assert peer.queued == []
+    assert _Loopback([]).session != _Loopback([]).session
