@@ -12,7 +12,7 @@ use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::report::GlobalSummary;
 use mrldm::rglc::RglcParams;
 
-use super::{bar, scoring_name, search_for, write_json, CalibrateArgs, ModelKind};
+use super::{bar, scored_with, search_for, write_json, CalibrateArgs, ModelKind};
 
 /// MR-LDM's result: a `[[profile]]` the service loads.
 pub(super) fn profile_toml(setup: &fit::MrLdmSetup) -> Result<String> {
@@ -124,9 +124,7 @@ pub(super) fn global<C: Calibrated>(
         beats_prior: Some(score.beats_prior),
         held_out,
         anneal,
-        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
-        scoring: scoring_name(args),
-        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
+        scored_with: scored_with(args),
     };
     warn_prior(score, report.held_out.as_ref());
     write_json(&args.out, &report)

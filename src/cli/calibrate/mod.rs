@@ -488,9 +488,14 @@ fn bar(len: u64, what: &str) -> Result<(ProgressBar, fit::ProgressSink)> {
     Ok((bar.clone(), std::sync::Arc::new(Bar(bar))))
 }
 
-/// The JSON's `scoring`: absent for the paper's.
-fn scoring_name(args: &CalibrateArgs) -> Option<mrldm::calibrate::objective::Scoring> {
-    (args.scoring != ScoringArg::EachSample).then(|| args.scoring.scoring())
+/// The summary's account of how the labels were scored: each field absent
+/// where it is the paper's.
+fn scored_with(args: &CalibrateArgs) -> mrldm::calibrate::report::ScoredWith {
+    mrldm::calibrate::report::ScoredWith {
+        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
+        scoring: (args.scoring != ScoringArg::EachSample).then(|| args.scoring.scoring()),
+        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
+    }
 }
 
 /// Writes the JSON summary next to `out` and prints it.

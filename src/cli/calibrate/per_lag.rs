@@ -11,7 +11,7 @@ use mrldm::calibrate::fit::{self, Fitting};
 use mrldm::calibrate::labels::Label;
 use mrldm::calibrate::report::PerLagSummary;
 
-use super::{bar, scoring_name, search_for, write_json, CalibrateArgs};
+use super::{bar, scored_with, search_for, write_json, CalibrateArgs};
 
 /// Beside a per-lag CSV, `<out>.population.toml`: a service configuration
 /// with one population profile whose members are the calibrated lags, so
@@ -50,9 +50,7 @@ pub(super) fn per_lag<C: Fitting>(
             let counts = mrldm::calibrate::objective::label_counts(refs);
             mrldm::calibrate::objective::Baselines::of(&counts, &counts)
         }),
-        label_model: args.label_model.as_ref().map(|p| p.display().to_string()),
-        scoring: scoring_name(args),
-        horizon_s: (args.horizon > 0.0).then_some(args.horizon),
+        scored_with: scored_with(args),
     };
     write_json(&args.out, &report)?;
     Ok(fits)

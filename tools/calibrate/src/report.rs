@@ -132,6 +132,15 @@ pub struct GlobalSummary {
     /// With `--anneal`: each stage's beta and MAE.
     #[serde(default)]
     pub anneal: Vec<crate::fit::AnnealStage>,
+    /// How the labels were scored, where not as in the paper.
+    #[serde(flatten)]
+    pub scored_with: ScoredWith,
+}
+
+/// How a calibration scored its labels, where not as the paper does; the
+/// fields of [`GlobalSummary`] and [`PerLagSummary`] in their JSON.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ScoredWith {
     /// With `--label-model FILE`: the file the log-likelihood went
     /// through (`None`: the paper's mapping).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -174,18 +183,9 @@ pub struct PerLagSummary {
     /// The label prior and label frequencies on the same observations.
     #[serde(default)]
     pub baselines: Option<crate::objective::Baselines>,
-    /// With `--label-model FILE`: the file the log-likelihood went
-    /// through (`None`: the paper's mapping).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub label_model: Option<String>,
-    /// With `--scoring held-window`: that scoring (`None`: each sample by
-    /// its own state, the paper's).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub scoring: Option<crate::objective::Scoring>,
-    /// With `--horizon H`: each label was scored from the state `H` s
-    /// earlier (`None`: from its own sample's state).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub horizon_s: Option<f64>,
+    /// How the labels were scored, where not as in the paper.
+    #[serde(flatten)]
+    pub scored_with: ScoredWith,
 }
 
 /// What `mrldm calibrate car-following` reports beside its TOML.
