@@ -113,7 +113,7 @@ def main():
     for xi, yi in zip(x, y):
         by_rate[int(np.searchsorted(eb, xi[6], side="right")) - 1][LABELS[yi]] += 1
     rate_table = [{"leader_rate": [eb[k], eb[k + 1]], "observations": sum(c.values()),
-                   "shares": {l: c[l] / sum(c.values()) for l in LABELS}} for k, c in sorted(by_rate.items())]
+                   "shares": {label: c[label] / sum(c.values()) for label in LABELS}} for k, c in sorted(by_rate.items())]
     rate_majority_error = sum(sum(c.values()) - c.most_common(1)[0][1] for c in by_rate.values()) / n
     # The majority label per bin of merger headway (s) and remaining ramp (s).
     hb = [-np.inf, -1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, np.inf]

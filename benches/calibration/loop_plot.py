@@ -13,7 +13,7 @@ throughout are left out. Prints the shares and the change's quartiles as JSON.
 import csv
 import json
 import sys
-from collections import Counter, defaultdict
+from collections import Counter
 
 import matplotlib
 
@@ -58,7 +58,10 @@ def main():
     a.legend()
     a.set_title("label shares")
     bins = [i * 0.25 - 6.0 for i in range(49)]
-    clip = lambda xs: [min(max(v, -6.0), 6.0) for v in xs]
+
+    def clip(xs):
+        return [min(max(v, -6.0), 6.0) for v in xs]
+
     b.hist(clip(dg), bins=bins, alpha=0.6, density=True, label=f"SUMO's drivers ({len(dg)} lags)")
     b.hist(clip(sg), bins=bins, alpha=0.6, density=True, label=f"population lags ({len(sg)} lags)")
     b.set_xlabel("time-gap change over the interaction, s (clipped to +-6)")

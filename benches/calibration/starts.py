@@ -35,7 +35,10 @@ def main():
     ahead.sort()
     n = len(ahead)
     in_front = sum(1 for x in ahead if x >= 0.0)
-    quartile = lambda q: ahead[min(n - 1, int(q * n))]
+
+    def quartile(q):
+        return ahead[min(n - 1, int(q * n))]
+
     print(f"{n} interactions; the merger's front ahead of the lag's at the start in {in_front} "
           f"({100.0 * in_front / n:.1f} %), {overlapping} of them overlapping the lag")
     print(f"merger front - lag front at the start, m: min {ahead[0]:.2f}, quartiles "

@@ -39,7 +39,7 @@ def write_network(d, main_len):
   <node id="B" x="{main_len}" y="0"/>
   <node id="R" x="600" y="-80"/>
 </nodes>"""
-    edges = f"""<edges>
+    edges = """<edges>
   <edge id="main_in" from="A" to="J" numLanes="3" speed="33.3"/>
   <edge id="ramp" from="R" to="J" numLanes="1" speed="25"/>
   <edge id="main_out" from="J" to="B" numLanes="3" speed="33.3"/>

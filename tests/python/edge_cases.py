@@ -43,10 +43,7 @@ def main():
     agents[n - 1] = m.AgentState(id=500, lane=10, flags=m.MERGING, s_m=700.0, d_m=-3.5, v_mps=22.0, length_m=4.8,
                                  width_m=1.9)
     with m.Host(prefix, max_agents=4) as host:
-        deadline = time.monotonic() + 10
-        while not host.service_connected():
-            assert time.monotonic() < deadline, "no service"
-            time.sleep(0.01)
+        assert host.wait_for_service(10.0), "no service"
         decided = 0
         for k in range(30):
             header.sequence = k

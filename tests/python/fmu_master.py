@@ -89,14 +89,17 @@ def main():
     cap = args.capacity
     lanes = [dict(id=0, kind=MAIN, merges_into=-1, center=0.0, width=3.5, end=float("inf")),
              dict(id=1, kind=RAMP, merges_into=0, center=-3.5, width=3.5, end=260.0)]
-    pad = lambda xs, fill, n: xs + [fill] * (n - len(xs))
+
+    def pad(xs, fill, n):
+        return xs + [fill] * (n - len(xs))
+
     fmu.setUInt32([vr["lane_count"]], [len(lanes)])
     fmu.setInt32([vr["lane_id"], vr["lane_merges_into"]],
-                 pad([l["id"] for l in lanes], 0, 8) + pad([l["merges_into"] for l in lanes], -1, 8))
-    fmu.setInt64([vr["lane_kind"]], pad([l["kind"] for l in lanes], MAIN, 8))
+                 pad([ln["id"] for ln in lanes], 0, 8) + pad([ln["merges_into"] for ln in lanes], -1, 8))
+    fmu.setInt64([vr["lane_kind"]], pad([ln["kind"] for ln in lanes], MAIN, 8))
     fmu.setFloat64([vr["lane_center_d"], vr["lane_width"], vr["lane_end_s"]],
-                   pad([l["center"] for l in lanes], 0.0, 8) + pad([l["width"] for l in lanes], 3.5, 8)
-                   + pad([l["end"] for l in lanes], 0.0, 8))
+                   pad([ln["center"] for ln in lanes], 0.0, 8) + pad([ln["width"] for ln in lanes], 3.5, 8)
+                   + pad([ln["end"] for ln in lanes], 0.0, 8))
 
     agents = scene(args.agents)
     n = len(agents)
@@ -130,7 +133,7 @@ def main():
     fmu.terminate()
     fmu.freeInstance()
     shutil.rmtree(unzipdir, ignore_errors=True)
-    lanes_out = [dict(l, end=None if l["end"] == float("inf") else l["end"]) for l in lanes]
+    lanes_out = [dict(ln, end=None if ln["end"] == float("inf") else ln["end"]) for ln in lanes]
     with open(args.out, "w") as f:
         json.dump(dict(mode=args.mode, lanes=lanes_out, steps=steps, log=log), f)
     decisions = sorted({d for s in steps for d in s["decision"]})

@@ -4,7 +4,6 @@ without close(), a Host still open at exit, and the fifth host.
 Usage: kit_lifecycle.py PREFIX. Prints one line per check; exits non-zero
 on the first failure."""
 
-import os
 import subprocess
 import sys
 

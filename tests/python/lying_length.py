@@ -56,10 +56,7 @@ def main():
     header.lanes[0] = m.Lane(id=0, kind=m.LANE_MAIN, merges_into=-1, center_d_m=0.0, width_m=3.5)
     agent = m.AgentState(id=1, lane=0, flags=m.CONTROLLED, s_m=100.0, v_mps=25.0, length_m=4.8, width_m=1.9)
     with m.Host(prefix, max_agents=1) as host:
-        deadline = time.monotonic() + 10
-        while not host.service_connected():
-            assert time.monotonic() < deadline, "no service"
-            time.sleep(0.01)
+        assert host.wait_for_service(10.0), "no service"
         sequence = 0
         for claim in claims:
             header.sequence, header.time_s = sequence, 0.1 * sequence

@@ -9,6 +9,7 @@ import gc
 import importlib.metadata
 import os
 import re
+import time
 import weakref
 from typing import Any
 
@@ -168,6 +169,13 @@ class Host(Peer):
     def service_connected(self) -> bool:
         """True while a service subscribes to this prefix's snapshots."""
         return bool(self.snapshot.dynamic_config.number_of_subscribers > 0)
+
+    def wait_for_service(self, timeout_s: float) -> bool:
+        """Waits up to ``timeout_s`` for a service; whether one is there."""
+        end = time.monotonic() + timeout_s
+        while not self.service_connected() and time.monotonic() < end:
+            time.sleep(0.01)
+        return self.service_connected()
 
     def step(
         self, header: SnapshotHeader, agents: Agents, deadline_s: float

@@ -93,3 +93,12 @@ def test_a_peer_takes_only_the_response_of_its_session_and_sequence() -> None:
             peer.step(header, deadline_s=0.02)
     assert peer.queued == []
     assert _Loopback([]).session != _Loopback([]).session
+
+
+def test_waiting_for_a_service_that_is_not_there_takes_the_timeout() -> None:
+    prefix = f"mrldmtest_pywait_{os.getpid()}"
+    with Host(prefix, max_agents=1) as host:
+        started = time.monotonic()
+        assert not host.wait_for_service(0.05)
+        assert 0.05 <= time.monotonic() - started < 1.0
+    assert _files(prefix) == []
