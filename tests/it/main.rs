@@ -1,6 +1,6 @@
 //! The integration tests of the `mrldm` package, in one test binary (one
 //! link instead of a dozen): processes over real shared memory, the command
-//! line, the C kit, the FMU, the Python kit, SUMO, calibration, the paper's
+//! line, the C kit, the FMU, the OSMP FMU, the Python kit, SUMO, calibration, the paper's
 //! findings, the allocation proof, the stepper's fuzzing, and the README
 //! against the workspace.
 //!
@@ -16,6 +16,7 @@ mod docs;
 mod fmu;
 mod fuzz_stepper;
 mod no_alloc;
+mod osmp;
 mod paper_findings;
 mod python_host;
 mod service;

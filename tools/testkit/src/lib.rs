@@ -118,8 +118,9 @@ impl Drop for Served {
 }
 
 /// The Python of the tests' venv, with the wire kit (`hosts/python`, pinned
-/// `iceoryx2`, and `eclipse-zenoh` for its remote module), the SUMO host (`hosts/sumo`, pinned SUMO) and FMPy
-/// (`hosts/fmu/requirements.txt`) installed:
+/// `iceoryx2`, and `eclipse-zenoh` for its remote module), the SUMO host
+/// (`hosts/sumo`, pinned SUMO), FMPy (`hosts/fmu/requirements.txt`) and the
+/// OSI bindings (`hosts/osmp/requirements.txt`) installed:
 /// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
 /// once under `target/pyvenv` (needs `python3` and PyPI).
 pub fn python() -> &'static std::path::PathBuf {
@@ -136,7 +137,7 @@ pub fn python() -> &'static std::path::PathBuf {
             assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
         }
         let installed =
-            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy"]).stderr(Stdio::null()));
+            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy, osi3"]).stderr(Stdio::null()));
         if !installed {
             assert!(
                 ok(Command::new(&py)
@@ -145,8 +146,10 @@ pub fn python() -> &'static std::path::PathBuf {
                     .arg(format!("{}[remote]", root.join("hosts/python").display()))
                     .arg(root.join("hosts/sumo"))
                     .arg("-r")
-                    .arg(root.join("hosts/fmu/requirements.txt"))),
-                "pip install -c hosts/constraints.txt ./hosts/python[remote] ./hosts/sumo -r hosts/fmu/requirements.txt (pinned iceoryx2, zenoh, SUMO and FMPy from PyPI) failed"
+                    .arg(root.join("hosts/fmu/requirements.txt"))
+                    .arg("-r")
+                    .arg(root.join("hosts/osmp/requirements.txt"))),
+                "pip install -c hosts/constraints.txt ./hosts/python[remote] ./hosts/sumo -r hosts/fmu/requirements.txt -r hosts/osmp/requirements.txt (pinned iceoryx2, zenoh, SUMO, FMPy and the OSI bindings from PyPI) failed"
             );
         }
         py

@@ -1,0 +1,260 @@
+//! The OSMP traffic-participant FMU (`mrldm_osmp.fmu`): FMPy's validation
+//! and the OSMP annotations; an OSMP master in Python (the official OSI
+//! bindings and FMPy) on a straight 2-lane and a curved, rotated 3-lane
+//! on-ramp, and with bad input; and the same OSI scene through the FMU's
+//! instance and through a running `mrldm serve`, step by step.
+
+use crate::common;
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use mrldm_ipc::{AgentCommand, ClientOptions, HostClient, SnapshotHeader, MAX_LANES};
+use mrldm_osmp::instance::Instance;
+use mrldm_osmp::osi;
+use mrldm_osmp::road::Road;
+use mrldm_osmp::variables::{self, GUID};
+use prost::Message;
+
+/// Packs the FMU from the shared object cargo built for this test binary.
+fn packed() -> &'static PathBuf {
+    static FMU: OnceLock<PathBuf> = OnceLock::new();
+    FMU.get_or_init(|| {
+        let so = common::built_library("mrldm_osmp", "so");
+        let fmu = common::scratch("osmp").join("mrldm_osmp.fmu");
+        mrldm_osmp::pack::pack(&so, &fmu).expect("the FMU packs");
+        fmu
+    })
+}
+
+fn python(args: &[&str]) -> String {
+    let out = Command::new(common::python()).args(args).output().expect("python runs");
+    assert!(out.status.success(), "python failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn fmpy_validates_the_fmu_and_the_osmp_annotations_are_there() {
+    let fmu = packed();
+    let script = r#"
+import json, sys
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+md = read_model_description(sys.argv[1], validate=True)
+print(json.dumps(dict(problems=validate_fmu(sys.argv[1]), version=md.fmiVersion, guid=md.guid,
+    identifier=md.coSimulation.modelIdentifier, step=md.defaultExperiment.stepSize,
+    variables={v.name: [v.valueReference, v.causality, v.variability, v.type] for v in md.modelVariables})))
+"#;
+    let v: serde_json::Value =
+        serde_json::from_str(&python(&["-c", script, fmu.to_str().unwrap()])).expect("JSON from the script");
+    assert_eq!(v["problems"], serde_json::json!([]), "FMPy's validation");
+    assert_eq!(v["version"], "2.0");
+    assert_eq!(v["guid"], GUID);
+    assert_eq!(v["identifier"], variables::MODEL_IDENTIFIER);
+    for (prefix, causality) in [("OSMPSensorViewIn", "input"), ("OSMPTrafficUpdateOut", "output")] {
+        for role in ["base.lo", "base.hi", "size"] {
+            let var = &v["variables"][format!("{prefix}.{role}")];
+            assert_eq!(var[1], causality, "{prefix}.{role}");
+            assert_eq!(var[2], "discrete", "{prefix}.{role}");
+            assert_eq!(var[3], "Integer", "{prefix}.{role}");
+        }
+    }
+    // The annotations, as OSMP 1.5.0 writes them.
+    let md = variables::model_description();
+    let tool = r#"<Tool name="net.pmsf.osmp" xmlns:osmp="http://xsd.pmsf.net/OSISensorModelPackaging">"#;
+    assert!(md.contains(&format!(r#"{tool}<osmp:osmp version="1.5.0" osi-version="3.8.0"/></Tool>"#)), "{md}");
+    for (prefix, message) in [("OSMPSensorViewIn", "SensorView"), ("OSMPTrafficUpdateOut", "TrafficUpdate")] {
+        for role in ["base.lo", "base.hi", "size"] {
+            let annotation = format!(
+                r#"{tool}<osmp:osmp-binary-variable name="{prefix}" role="{role}" mime-type="application/x-open-simulation-interface; type={message}; version=3.8.0"/></Tool>"#
+            );
+            assert_eq!(md.matches(&annotation).count(), 1, "{prefix}.{role}");
+        }
+    }
+}
+
+/// Runs the OSMP master on `scene`; its JSON report.
+fn master(scene: &str, extra: &[&str]) -> serde_json::Value {
+    let out = common::scratch("osmp").join(format!("{scene}{}.json", extra.join("_")));
+    let script = common::root().join("tests/python/osmp_master.py");
+    let mut args = vec![script.to_str().unwrap(), packed().to_str().unwrap(), scene, out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    python(&args);
+    serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap()
+}
+
+#[test]
+fn an_osmp_master_drives_the_lag_for_20_s_on_a_straight_and_a_curved_road() {
+    for scene in ["straight", "curved"] {
+        let r = master(scene, &["--steps", "200"]);
+        let steps = r["steps"].as_array().unwrap();
+        assert_eq!(steps.len(), 200, "{scene}: a TrafficUpdate for the host vehicle at every step");
+        assert!(r["decisions"].as_array().unwrap().iter().any(|d| d == "yield_behind"), "{scene}: {}", r["decisions"]);
+        // The pose follows the acceleration along the lane: to 1 cm, on the lane.
+        assert!(r["worst_s"].as_f64().unwrap() < 0.01, "{scene}: along {}", r["worst_s"]);
+        assert!(r["worst_d"].as_f64().unwrap() < 0.01, "{scene}: across {}", r["worst_d"]);
+        assert!(r["worst_v"].as_f64().unwrap() < 1e-3, "{scene}: speed {}", r["worst_v"]);
+        // The lag reacts: it brakes for the merger, then follows freely.
+        let accel: Vec<f64> = steps.iter().map(|s| s["accel"].as_f64().unwrap()).collect();
+        assert!(accel[..30].iter().any(|&a| a < -0.5), "{scene}: {accel:?}");
+        assert!(steps.last().unwrap()["decision"] == "none", "{scene}: the merger is in, no lag decision");
+    }
+}
+
+#[test]
+fn bad_input_gives_an_empty_update_or_a_fallback_and_the_run_goes_on() {
+    // A buffer that is absent or does not decode: an empty TrafficUpdate,
+    // then the next step as usual. A merger at NaN is left out; no ramp or
+    // a vehicle off every lane: the host vehicle still gets its update.
+    for (bad, updates) in [("empty", 0), ("truncated", 0), ("garbage", 0), ("nan", 1), ("no_ramp", 1), ("off_lane", 1)]
+    {
+        let r = master("straight", &["--steps", "80", "--bad", bad]);
+        assert_eq!(r["bad"]["updates"], updates, "{bad}: {}", r["bad"]);
+        assert_eq!(r["steps"].as_array().unwrap().len(), 80 - (1 - updates), "{bad}: every other step answered");
+        assert!(r["worst_s"].as_f64().unwrap() < 0.01, "{bad}");
+    }
+}
+
+// --- the same scene through the FMU's instance and the service ----------
+
+fn vector(x: f64, y: f64) -> osi::Vector3d {
+    osi::Vector3d { x: Some(x), y: Some(y), z: Some(0.0) }
+}
+
+/// A straight on-ramp: main lanes 1 (target) and 2, the entry lane 100.
+fn road() -> Vec<osi::Lane> {
+    use osi::lane::classification::{Subtype, Type};
+    let lane = |id: u64, y: f64, from: f64, to: f64, subtype: Subtype, left: Option<u64>| osi::Lane {
+        id: Some(osi::Identifier { value: Some(id) }),
+        classification: Some(osi::lane::Classification {
+            r#type: Some(Type::Driving as i32),
+            subtype: Some(subtype as i32),
+            centerline: (0..=((to - from) / 10.0) as usize).map(|k| vector(from + 10.0 * k as f64, y)).collect(),
+            left_adjacent_lane_id: left.map(|l| osi::Identifier { value: Some(l) }).into_iter().collect(),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    vec![
+        lane(1, 0.0, -200.0, 800.0, Subtype::Normal, Some(2)),
+        lane(2, 3.5, -200.0, 800.0, Subtype::Normal, None),
+        lane(100, -3.5, 0.0, 250.0, Subtype::Entry, Some(1)),
+    ]
+}
+
+fn vehicle(id: u64, x_front: f64, y: f64, v: f64) -> osi::MovingObject {
+    osi::MovingObject {
+        id: Some(osi::Identifier { value: Some(id) }),
+        base: Some(osi::BaseMoving {
+            position: Some(vector(x_front - 2.25, y)),
+            velocity: Some(vector(v, 0.0)),
+            dimension: Some(osi::Dimension3d { length: Some(4.5), width: Some(1.8), height: Some(1.5) }),
+            orientation: Some(osi::Orientation3d { roll: Some(0.0), pitch: Some(0.0), yaw: Some(0.0) }),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+fn view(t: f64, lag: (f64, f64), merger: (f64, f64)) -> osi::SensorView {
+    osi::SensorView {
+        host_vehicle_id: Some(osi::Identifier { value: Some(1) }),
+        global_ground_truth: Some(osi::GroundTruth {
+            timestamp: Some(mrldm_osmp::instance::timestamp(t)),
+            lane: road(),
+            moving_object: vec![
+                vehicle(1, lag.0, 0.0, lag.1),
+                vehicle(2, 200.0 + 24.0 * t, 0.0, 24.0),
+                vehicle(3, merger.0, merger.1, 23.0),
+                vehicle(4, 120.0 + 26.0 * t, 3.5, 26.0),
+            ],
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The accel and decision the FMU's TrafficUpdate gives the host vehicle.
+fn from_update(bytes: &[u8]) -> (f64, String, f64, f64) {
+    let update = osi::TrafficUpdate::decode(bytes).expect("the TrafficUpdate decodes");
+    let u = update.update.iter().find(|u| u.id.as_ref().and_then(|i| i.value) == Some(1)).expect("the host's update");
+    let fields: std::collections::HashMap<&str, &str> =
+        u.source_reference[0].identifier.iter().filter_map(|i| i.split_once('=')).collect();
+    let base = u.base.as_ref().unwrap();
+    let p = base.position.as_ref().unwrap();
+    let v = base.velocity.as_ref().unwrap();
+    (fields["accel"].parse().unwrap(), fields["decision"].to_string(), p.x.unwrap() + 2.25, v.x.unwrap())
+}
+
+#[test]
+fn the_fmu_and_the_shared_memory_service_answer_the_same_scene_alike() {
+    let served = common::Served::start("osmp_same");
+    let mut client =
+        HostClient::connect(&served.prefix, ClientOptions { max_agents: 64, ..ClientOptions::default() }).unwrap();
+    client.wait_for_service(Duration::from_secs(10)).expect("the service answers");
+    let resources = common::scratch("osmp-resources");
+    std::fs::write(resources.join("mrldm.toml"), mrldm_service::ServiceConfig::default().to_toml().unwrap()).unwrap();
+    let mut fmu = Instance::new("same", &resources);
+    fmu.initialise().expect("the default profiles load");
+
+    let road = Road::from_lanes(&road(), None).unwrap();
+    let (mut lag, mut merger, dt) = ((90.0, 25.0), (110.0, -3.5), 0.1);
+    let (mut header, mut agents, mut placed, mut skipped) = (SnapshotHeader::default(), vec![], vec![], vec![]);
+    let mut decisions = std::collections::BTreeSet::new();
+    for k in 0..150 {
+        let t = k as f64 * dt;
+        let v = view(t, lag, merger);
+        // The FMU: decode, decide, encode.
+        let bytes = v.encode_to_vec();
+        fmu.step(t, dt, Some(&bytes));
+        let (address, size) = fmu.output();
+        // SAFETY: the instance's output buffer, valid until its next step.
+        let out = unsafe { std::slice::from_raw_parts(address as usize as *const u8, size as usize) };
+        let (accel, decision, x_front, speed) = from_update(out);
+        // The service: the same snapshot over shared memory.
+        mrldm_osmp::scene::observe(&v, &road, &[1], 0, &mut agents, &mut placed, &mut skipped);
+        header.sequence = k + 1;
+        header.session = 1;
+        header.time_s = t;
+        header.dt_s = dt;
+        header.lane_count = road.lanes.len() as u32;
+        header.lanes[..road.lanes.len()].copy_from_slice(&road.lanes);
+        assert!(road.lanes.len() <= MAX_LANES);
+        let response = client.step(&header, &agents, Instant::now() + Duration::from_secs(2)).expect("answered");
+        let c: &AgentCommand = response.agents().iter().find(|c| c.id == 1).expect("the lag's command");
+        assert_eq!(c.accel_mps2.to_bits(), accel.to_bits(), "step {k}: the acceleration, bit for bit");
+        let want = mrldm_ipc::Decision::try_from(c.decision).unwrap().name();
+        assert_eq!(decision, want, "step {k}");
+        decisions.insert(decision);
+        // The host follows the update; the merger moves over from t = 3 s.
+        lag = (x_front, speed);
+        merger.0 += 23.0 * dt;
+        if t >= 3.0 {
+            merger.1 = (merger.1 + 3.5 * dt / 3.0).min(0.0);
+        }
+    }
+    assert!(decisions.contains("yield_behind"), "{decisions:?}");
+}
+
+#[test]
+fn one_instance_drives_the_vehicles_it_is_given_and_writes_no_other() {
+    let resources = common::scratch("osmp-resources-many");
+    std::fs::write(resources.join("mrldm.toml"), mrldm_service::ServiceConfig::default().to_toml().unwrap()).unwrap();
+    let mut fmu = Instance::new("many", &resources);
+    fmu.params.driven_ids = "4, 1".into();
+    fmu.initialise().expect("the ids parse");
+    let bytes = view(0.0, (90.0, 25.0), (110.0, -3.5)).encode_to_vec();
+    assert!(fmu.step(0.0, 0.1, Some(&bytes)).is_empty());
+    let (address, size) = fmu.output();
+    // SAFETY: the instance's output buffer, valid until its next step.
+    let out = unsafe { std::slice::from_raw_parts(address as usize as *const u8, size as usize) };
+    let update = osi::TrafficUpdate::decode(out).unwrap();
+    let ids: Vec<u64> = update.update.iter().filter_map(|u| u.id.and_then(|i| i.value)).collect();
+    assert_eq!(ids, [1, 4], "the driven vehicles, in the view's order; the leader and the merger are not written");
+    assert!(fmu.answered.is_some(), "the scalar outputs show the first id given (4)");
+    let mut bad = Instance::new("bad", &resources);
+    bad.params.driven_ids = "1, x".into();
+    assert!(bad.initialise().unwrap_err().0.contains("\"x\" is not an OSI id"));
+}
