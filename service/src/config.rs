@@ -302,3 +302,25 @@ mod example_file {
         assert_eq!(c.profiles, d.profiles);
     }
 }
+
+/// The largest configuration file read, bytes: profiles and populations
+/// of a few thousand lines fit many times over.
+pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
+
+/// A configuration file's text, if it is a regular file of at most
+/// [`MAX_CONFIG_BYTES`]: a FIFO, a device or a directory is refused before
+/// it is opened, so that reading cannot block on it (the FMUs read it
+/// inside an importer's initialisation).
+pub fn read_text(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(Error::new(ErrorKind::InvalidInput, "not a regular file (a FIFO, device or directory)"));
+    }
+    if meta.len() > MAX_CONFIG_BYTES {
+        return Err(Error::new(ErrorKind::InvalidInput, format!("{} bytes, more than {MAX_CONFIG_BYTES}", meta.len())));
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)?.take(MAX_CONFIG_BYTES).read_to_string(&mut text)?;
+    Ok(text)
+}

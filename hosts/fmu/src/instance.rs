@@ -298,8 +298,8 @@ impl Instance {
     pub fn exit_initialization(&mut self) -> Result<String, Refused> {
         self.allowed_in("fmi3ExitInitializationMode", &[Phase::Initialization])?;
         let path = self.config_path();
-        let text =
-            read_config(&path).map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
+        let text = mrldm_service::config::read_text(&path)
+            .map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
         let config = ServiceConfig::from_toml(&text)
             .map_err(|e| format!("fmi3ExitInitializationMode: config {}: {e}", path.display()))?;
         let idm: Vec<IdmParams> = config.profiles.iter().map(|s| s.profile.mr_idm.idm).collect();
@@ -604,25 +604,4 @@ fn each_mut<'a, T>(
         rest = tail;
         (v, x)
     })
-}
-
-/// The largest configuration file read, bytes: profiles and populations
-/// of a few thousand lines fit many times over.
-pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
-
-/// Reads a configuration file that is a regular file of at most
-/// [`MAX_CONFIG_BYTES`]: a FIFO, a device or a directory is refused before
-/// it is opened, so that initialisation cannot block on it.
-fn read_config(path: &Path) -> std::io::Result<String> {
-    use std::io::{Error, ErrorKind, Read};
-    let meta = std::fs::metadata(path)?;
-    if !meta.is_file() {
-        return Err(Error::new(ErrorKind::InvalidInput, "not a regular file (a FIFO, device or directory)"));
-    }
-    if meta.len() > MAX_CONFIG_BYTES {
-        return Err(Error::new(ErrorKind::InvalidInput, format!("{} bytes, more than {MAX_CONFIG_BYTES}", meta.len())));
-    }
-    let mut text = String::new();
-    std::fs::File::open(path)?.take(MAX_CONFIG_BYTES).read_to_string(&mut text)?;
-    Ok(text)
 }

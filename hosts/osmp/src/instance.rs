@@ -146,7 +146,7 @@ impl Instance {
     /// driven ids parsed.
     pub fn initialise(&mut self) -> Result<String, Refused> {
         let path = self.config_path();
-        let text = std::fs::read_to_string(&path)
+        let text = mrldm_service::config::read_text(&path)
             .map_err(|e| Refused(format!("fmi2ExitInitializationMode: config {}: {e}", path.display())))?;
         let config = ServiceConfig::from_toml(&text)
             .map_err(|e| Refused(format!("fmi2ExitInitializationMode: config {}: {e}", path.display())))?;
