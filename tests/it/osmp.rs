@@ -108,8 +108,9 @@ fn bad_input_gives_an_empty_update_or_a_fallback_and_the_run_goes_on() {
     // A buffer that is absent or does not decode: an empty TrafficUpdate,
     // then the next step as usual. A merger at NaN is left out; no ramp or
     // a vehicle off every lane: the host vehicle still gets its update.
-    for (bad, updates) in [("empty", 0), ("truncated", 0), ("garbage", 0), ("nan", 1), ("no_ramp", 1), ("off_lane", 1)]
-    {
+    let cases =
+        [("empty", 0), ("negative", 0), ("truncated", 0), ("garbage", 0), ("nan", 1), ("no_ramp", 1), ("off_lane", 1)];
+    for (bad, updates) in cases {
         let r = master("straight", &["--steps", "80", "--bad", bad]);
         assert_eq!(r["bad"]["updates"], updates, "{bad}: {}", r["bad"]);
         assert_eq!(r["steps"].as_array().unwrap().len(), 80 - (1 - updates), "{bad}: every other step answered");

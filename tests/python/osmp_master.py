@@ -10,8 +10,9 @@ the merger and the others are scripted.
 
 SCENE: ``straight`` (2 main lanes along x) or ``curved`` (3 main lanes on
 an arc of radius 600 m, rotated 35 degrees and offset from the origin).
---bad feeds one bad input at step 50 (``empty``, ``truncated``,
-``garbage``, ``nan``, ``no_ramp``, ``off_lane``) and goes on.
+--bad feeds one bad input at step 50 (``empty``, ``negative`` size,
+``truncated``, ``garbage``, ``nan``, ``no_ramp``, ``off_lane``) and goes
+on.
 """
 
 import argparse
@@ -190,6 +191,8 @@ def main():
         size = len(data)
         if bad == "empty":
             lo, hi, size = 0, 0, 0
+        if bad == "negative":
+            size = -len(data)
         fmu.setInteger([vr["OSMPSensorViewIn.base.lo"], vr["OSMPSensorViewIn.base.hi"],
                         vr["OSMPSensorViewIn.size"]], [lo, hi, size])
         status = fmu.doStep(currentCommunicationPoint=t, communicationStepSize=DT)
