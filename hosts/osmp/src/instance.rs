@@ -277,7 +277,10 @@ impl Instance {
         self.header.lane_count = road.lanes.len() as u32;
         self.header.lanes = [mrldm_ipc::Lane::default(); MAX_LANES];
         self.header.lanes[..road.lanes.len()].copy_from_slice(&road.lanes);
-        let engine = self.engine.as_mut().expect("initialised before stepping");
+        let Some(engine) = self.engine.as_mut() else {
+            notes.push(Note::Warning(format!("step at t = {t} s: not initialised (no configuration loaded)")));
+            return;
+        };
         let deadline = Instant::now() + std::time::Duration::from_secs(1);
         let Ok(response) = engine.step(&self.header, &self.agents, deadline) else {
             notes.push(Note::Warning(format!("step at t = {t} s: the stepper did not answer")));

@@ -127,18 +127,21 @@ impl Polyline {
     /// grid falls back to every segment.
     pub fn project(&self, p: [f64; 2]) -> FramePoint {
         let last = self.segments.len() - 1;
-        let mut best = (f64::INFINITY, 0usize, 0.0f64);
         let consider = |i: usize, best: &mut (f64, usize, f64)| {
             let (dist, t) = self.to_segment(i, p);
             if dist < best.0 || (dist == best.0 && i < best.1) {
                 *best = (dist, i, t);
             }
         };
-        consider(0, &mut best);
+        let (dist, t) = self.to_segment(0, p);
+        let mut best = (dist, 0usize, t);
         consider(last, &mut best);
-        let (cx, cy) = ((p[0] / self.cell).floor() as i64, (p[1] / self.cell).floor() as i64);
+        let (fx, fy) = ((p[0] / self.cell).floor(), (p[1] / self.cell).floor());
+        // A point absurdly far away (or not finite) is left to the full scan.
+        let near = fx.abs() < 1e12 && fy.abs() < 1e12;
+        let (cx, cy) = if near { (fx as i64, fy as i64) } else { (0, 0) };
         let mut searched = false;
-        for ring in 0..GRID_RINGS {
+        for ring in (0..GRID_RINGS).take_while(|_| near) {
             for gx in cx - ring..=cx + ring {
                 for gy in cy - ring..=cy + ring {
                     if (gx - cx).abs() != ring && (gy - cy).abs() != ring {
@@ -563,8 +566,12 @@ mod tests {
             pts.push([x + 1.0 + 30.0 * next(), y + 20.0 * (next() - 0.5)]);
         }
         let line = Polyline::new(pts).unwrap();
-        for _ in 0..2000 {
-            let p = [-500.0 + 6000.0 * next(), -300.0 + 600.0 * next()];
+        for k in 0..2000 {
+            let p = match k {
+                0 => [1e300, -1e300],
+                1 => [-1e13, 5.0],
+                _ => [-500.0 + 6000.0 * next(), -300.0 + 600.0 * next()],
+            };
             let brute = (0..line.segments.len())
                 .map(|i| (line.to_segment(i, p), i))
                 .min_by(|a, b| a.0 .0.total_cmp(&b.0 .0).then(a.1.cmp(&b.1)))
