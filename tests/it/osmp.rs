@@ -75,6 +75,47 @@ print(json.dumps(dict(problems=validate_fmu(sys.argv[1]), version=md.fmiVersion,
     }
 }
 
+#[test]
+fn the_shared_object_exports_the_fmi2_co_simulation_functions_and_nothing_else() {
+    let header = python(&[
+        "-c",
+        "import fmpy, os; print(open(os.path.join(os.path.dirname(fmpy.__file__), 'c-code', 'fmi2Functions.h')).read())",
+    ]);
+    // Model exchange's functions: a co-simulation FMU does not have them.
+    let model_exchange = [
+        "EnterEventMode",
+        "NewDiscreteStates",
+        "EnterContinuousTimeMode",
+        "CompletedIntegratorStep",
+        "SetTime",
+        "SetContinuousStates",
+        "GetDerivatives",
+        "GetEventIndicators",
+        "GetContinuousStates",
+        "GetNominalsOfContinuousStates",
+    ];
+    let mut want: Vec<String> = header
+        .lines()
+        .filter_map(|l| l.strip_prefix("#define fmi2"))
+        .filter(|l| l.contains("fmi2FullName(fmi2"))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|n| !model_exchange.contains(n))
+        .map(|n| format!("fmi2{n}"))
+        .collect();
+    assert!(want.len() > 30, "{} functions in the header", want.len());
+    // iceoryx2's logger hook: a Rust-ABI symbol every cdylib linking it exports.
+    want.push("__internal_default_logger".into());
+    want.sort();
+    let so = common::built_library("mrldm_osmp", "so");
+    let nm = Command::new("nm").args(["-D", "--defined-only"]).arg(&so).output().expect("nm (binutils) is installed");
+    let mut exported: Vec<String> = String::from_utf8_lossy(&nm.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(2).map(str::to_string))
+        .collect();
+    exported.sort();
+    assert_eq!(exported, want);
+}
+
 /// Runs the OSMP master on `scene`; its JSON report.
 fn master(scene: &str, extra: &[&str]) -> serde_json::Value {
     let out = common::scratch("osmp").join(format!("{scene}{}.json", extra.join("_")));
