@@ -19,7 +19,7 @@ from typing import Any
 from . import export, report, scenarios
 from .network import NetworkError
 from .run import RunOptions, run
-from .service import BUILTIN_PROFILES, ServiceError
+from mrldm_ipc.service import BUILTIN_PROFILES, ServiceError
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -13,7 +13,7 @@ import mrldm_ipc as ipc
 
 from . import network
 from .host import Row, SumoHost, sumo_module
-from .service import Service, ServiceError, profile_index, wait_for
+from mrldm_ipc.service import Service, ServiceError, profile_index, wait_for
 
 # A merge this close to the end of the acceleration lane counts as "at the
 # very end", m.

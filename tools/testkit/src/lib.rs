@@ -119,8 +119,9 @@ impl Drop for Served {
 
 /// The Python of the tests' venv, with the wire kit (`hosts/python`, pinned
 /// `iceoryx2`, and `eclipse-zenoh` for its remote module), the SUMO host
-/// (`hosts/sumo`, pinned SUMO), FMPy (`hosts/fmu/requirements.txt`) and the
-/// OSI bindings (`hosts/osmp/requirements.txt`) installed:
+/// (`hosts/sumo`, pinned SUMO), the highway-env integration
+/// (`hosts/highway`), FMPy (`hosts/fmu/requirements.txt`) and the OSI
+/// bindings (`hosts/osmp/requirements.txt`) installed:
 /// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
 /// once under `target/pyvenv` (needs `python3` and PyPI).
 pub fn python() -> &'static std::path::PathBuf {
@@ -137,7 +138,7 @@ pub fn python() -> &'static std::path::PathBuf {
             assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
         }
         let installed =
-            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy, osi3"]).stderr(Stdio::null()));
+            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy, osi3, mrldm_highway"]).stderr(Stdio::null()));
         if !installed {
             assert!(
                 ok(Command::new(&py)
@@ -145,11 +146,12 @@ pub fn python() -> &'static std::path::PathBuf {
                     .arg(root.join("hosts/constraints.txt"))
                     .arg(format!("{}[remote]", root.join("hosts/python").display()))
                     .arg(root.join("hosts/sumo"))
+                    .arg(root.join("hosts/highway"))
                     .arg("-r")
                     .arg(root.join("hosts/fmu/requirements.txt"))
                     .arg("-r")
                     .arg(root.join("hosts/osmp/requirements.txt"))),
-                "pip install -c hosts/constraints.txt ./hosts/python[remote] ./hosts/sumo -r hosts/fmu/requirements.txt -r hosts/osmp/requirements.txt (pinned iceoryx2, zenoh, SUMO, FMPy and the OSI bindings from PyPI) failed"
+                "pip install -c hosts/constraints.txt ./hosts/python[remote] ./hosts/sumo ./hosts/highway -r hosts/fmu/requirements.txt -r hosts/osmp/requirements.txt (pinned iceoryx2, zenoh, SUMO, highway-env, FMPy and the OSI bindings from PyPI) failed"
             );
         }
         py

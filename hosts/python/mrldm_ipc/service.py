@@ -1,5 +1,5 @@
-"""Finding or starting ``mrldm serve`` for a SUMO run, and the service's
-profile names."""
+"""Finding or starting ``mrldm serve`` for a host (the SUMO host, the
+highway-env integration), and the service's profile names."""
 
 import os
 import shutil
@@ -9,7 +9,7 @@ import time
 import tomllib
 from typing import IO
 
-import mrldm_ipc as ipc
+from .host import Host
 
 # The built-in profiles, in the service's order (mrldm_model::profile::BUILTIN).
 BUILTIN_PROFILES = ["default", "polite", "cooperative", "aggressive", "passive"]
@@ -101,7 +101,7 @@ class Service:
             self.log.close()
 
 
-def wait_for(host: ipc.Host, service: Service | None = None, timeout_s: float = 20.0) -> None:
+def wait_for(host: Host, service: Service | None = None, timeout_s: float = 20.0) -> None:
     """Waits until ``host`` sees a service under its prefix."""
     end = time.monotonic() + timeout_s
     while not host.service_connected():

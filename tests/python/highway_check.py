@@ -1,0 +1,131 @@
+"""Checks of the highway-env integration (mrldm_highway), run by
+tests/it/highway.rs against a real `mrldm serve`:
+
+    python highway_check.py frame OUT.json
+    python highway_check.py episodes OUT.json PREFIX PROFILE EPISODES
+    python highway_check.py frozen OUT.json PREFIX SERVICE_PID
+
+``frame``: every lane of the merge road, sampled along its length and
+across it, against the frame: main lanes at their wire centre, the ramp's
+segments from the straight part through the sine to the acceleration lane.
+``episodes``: closed-loop episodes with highway-env's IDM/MOBIL ego on the
+ramp; collisions, decisions and the service's counts. ``frozen``: the
+service stopped (SIGSTOP) for part of an episode: every frame without an
+answer falls back to highway-env's IDM, and the answers come back after.
+"""
+
+import collections
+import json
+import os
+import signal
+import sys
+
+import gymnasium
+import numpy as np
+
+import mrldm_highway
+from mrldm_highway.frame import RAMP_LANE_ID, Frame
+
+
+def frame(out):
+    # highway-env's own merge-v0 builds the road; the frame reads it.
+    env = gymnasium.make("merge-v0")
+    env.reset(seed=0)
+    net = env.unwrapped
+    f = Frame.of(net.road.network)
+    header = f.header()
+    centres = {header.lanes[k].id: header.lanes[k].center_d_m for k in range(header.lane_count)}
+    worst, sine_d, rows = 0.0, [], 0
+    for start, ends in net.road.network.graph.items():
+        for end, lanes in ends.items():
+            for k, lane in enumerate(lanes):
+                index = (start, end, k)
+                wire = f.wire_lane(index)
+                assert wire is not None, index
+                for lon in np.linspace(0.0, lane.length, 17):
+                    for lat in (-1.0, 0.0, 1.5):
+                        s, d = f.to_frame(lane.position(lon, lat))
+                        x = lane.position(lon, lat)[0]
+                        rows += 1
+                        worst = max(worst, abs(s - x))
+                        if index == ("k", "b", 0):
+                            if lat == 0.0:
+                                sine_d.append(d)
+                        elif index == ("j", "k", 0):
+                            # Straight, parallel to the main road, 10.5 m to its right.
+                            worst = max(worst, abs(d - (-(lane.start[1] - 4.0) - lat)))
+                        else:
+                            worst = max(worst, abs(d - (centres[wire] - lat)))
+    # The sine segment runs from the straight ramp's offset to the
+    # acceleration lane's, monotonically.
+    monotone = all(b >= a - 1e-9 for a, b in zip(sine_d, sine_d[1:]))
+    out_json = {
+        "rows": rows,
+        "worst": worst,
+        "sine_from": sine_d[0],
+        "sine_to": sine_d[-1],
+        "monotone": monotone,
+        "ramp_end_s": f.ramp_end_s,
+        "ramp_centre": centres[RAMP_LANE_ID],
+    }
+    env.close()
+    json.dump(out_json, open(out, "w"))
+
+
+def episodes(out, prefix, profile, n):
+    env = gymnasium.make(
+        "mrldm-merge-v0",
+        profile=profile,
+        prefix=prefix,
+        ego="idm",
+        # A deadline no loaded test machine misses: this check is about the
+        # closed loop; the fallback has its own.
+        config={"mrldm_start_service": False, "mrldm_deadline_s": 1.0},
+    )
+    decisions, crashes, counts, merged = collections.Counter(), 0, collections.Counter(), 0
+    for seed in range(n):
+        env.reset(seed=seed)
+        for _ in range(30):
+            _, _, terminated, truncated, info = env.step(1)
+            if terminated or truncated:
+                break
+        for v in info["mrldm"]["decisions"].values():
+            decisions[v] += 1
+        crashes += len(info["mrldm"]["crashed"])
+        counts.update(info["mrldm"]["counts"])
+        ego = env.unwrapped.vehicle
+        merged += int(ego.lane_index[2] != 2 and ego.lane_index[0] in ("b", "c"))
+    env.close()
+    json.dump({"decisions": decisions, "crashes": crashes, "counts": counts, "merged": merged}, open(out, "w"))
+
+
+def frozen(out, prefix, pid):
+    config = {"mrldm_start_service": False, "mrldm_deadline_s": 0.1}
+    env = gymnasium.make("mrldm-merge-v0", prefix=prefix, ego="idm", config=config)
+    env.reset(seed=3)
+    phases = []
+    for phase in ("before", "frozen", "after"):
+        if phase == "frozen":
+            os.kill(pid, signal.SIGSTOP)
+        if phase == "after":
+            os.kill(pid, signal.SIGCONT)
+        start = dict(env.unwrapped.road.counts)
+        for _ in range(3):
+            _, _, terminated, truncated, info = env.step(1)
+            if terminated or truncated:
+                break
+        now = info["mrldm"]["counts"]
+        phases.append({k: now[k] - start[k] for k in now})
+    env.close()
+    json.dump(phases, open(out, "w"))
+
+
+if __name__ == "__main__":
+    mode, out = sys.argv[1], sys.argv[2]
+    if mode == "frame":
+        frame(out)
+    elif mode == "episodes":
+        episodes(out, sys.argv[3], sys.argv[4], int(sys.argv[5]))
+    else:
+        frozen(out, sys.argv[3], int(sys.argv[4]))
+    assert mrldm_highway.MrldmMergeEnv is not None
