@@ -152,6 +152,16 @@ bitflags::bitflags! {
     }
 }
 
+impl SnapshotStatus {
+    /// The statuses of a held snapshot: the decisions in force were
+    /// answered, nothing advanced (a host may treat the answer as refused).
+    pub const HELD: SnapshotStatus = SnapshotStatus::TIME_BACKWARDS
+        .union(SnapshotStatus::REPEATED_SEQUENCE)
+        .union(SnapshotStatus::INVALID_HEADER)
+        .union(SnapshotStatus::PROTOCOL_MISMATCH)
+        .union(SnapshotStatus::INVALID_LENGTH);
+}
+
 /// The wire value of a code, and the code of a wire value.
 macro_rules! wire_code {
     ($t:ty) => {

@@ -67,6 +67,8 @@ fn python_codes_are_the_rust_codes() {
     );
     rust.insert("agent_flags".into(), table(AgentFlags::all().iter_names().map(|(n, b)| (b.bits(), n)).collect()));
     assert_eq!(py, rust);
+    let held: u32 = kit("HELD_SNAPSHOT");
+    assert_eq!(held, SnapshotStatus::HELD.bits(), "the held set");
 }
 
 #[test]

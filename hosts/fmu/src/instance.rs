@@ -157,13 +157,6 @@ pub struct Instance {
     fallback: Fallback,
 }
 
-/// The snapshot statuses of a held snapshot (nothing advanced).
-const HELD: SnapshotStatus = SnapshotStatus::TIME_BACKWARDS
-    .union(SnapshotStatus::REPEATED_SEQUENCE)
-    .union(SnapshotStatus::INVALID_HEADER)
-    .union(SnapshotStatus::PROTOCOL_MISMATCH)
-    .union(SnapshotStatus::INVALID_LENGTH);
-
 /// What [`Instance::do_step`] reports beside the outputs: a message when
 /// the step fell back (the first of a run of fallback steps) or recovered.
 #[derive(Debug, Clone, PartialEq)]
@@ -403,7 +396,7 @@ impl Instance {
     fn answered(&mut self, t: f64, before: StepStatus) -> StepNote {
         let n = self.agent_count;
         let status = SnapshotStatus::from_bits_truncate(self.snapshot_status);
-        let held = status.intersects(HELD);
+        let held = status.intersects(SnapshotStatus::HELD);
         self.step_status = if held { StepStatus::Held } else { StepStatus::Ok };
         self.agents_answered = self.out.status[..n]
             .iter()

@@ -35,12 +35,6 @@ COLOURS = {
     "do_nothing": (230, 159, 0),
 }
 DECISIONS = {code: name for code, name in ipc.DECISIONS.items() if name != "none"}
-# Snapshot status bits that refuse or hold the whole snapshot.
-REFUSED = sum(
-    bit
-    for bit, name in ipc.SNAPSHOT_STATUS_BITS.items()
-    if name in ("TIME_BACKWARDS", "REPEATED_SEQUENCE", "INVALID_HEADER", "PROTOCOL_MISMATCH")
-)
 
 
 class Link:
@@ -130,7 +124,7 @@ class MrldmRoad(Road):  # type: ignore[misc]
         except ipc.Timeout:
             self.counts["timeouts"] += 1
             return
-        if h.status & REFUSED:
+        if h.status & ipc.HELD_SNAPSHOT:
             self.counts["refused"] += 1
             return
         self.answers = {c.id: c for c in commands}

@@ -23,6 +23,7 @@ __all__ = [
     "DECISIONS",
     "AGENT_STATUSES",
     "SNAPSHOT_STATUS_BITS",
+    "HELD_SNAPSHOT",
     "AGENT_FLAG_BITS",
     "LANE_KINDS",
     "RESERVED_ID",
@@ -90,6 +91,15 @@ SNAPSHOT_STATUS_BITS = {
 # Agent flag bits (AgentState.flags) and lane kinds, by name.
 AGENT_FLAG_BITS = {CONTROLLED: "CONTROLLED", MERGING: "MERGING"}
 LANE_KINDS = {LANE_MAIN: "main", LANE_RAMP: "ramp"}
+
+
+# The snapshot statuses of a held snapshot: nothing advanced, the answer
+# is the decisions in force (ipc/src/wire.rs, SnapshotStatus::HELD).
+HELD_SNAPSHOT = sum(
+    bit
+    for bit, name in SNAPSHOT_STATUS_BITS.items()
+    if name in ("TIME_BACKWARDS", "REPEATED_SEQUENCE", "INVALID_HEADER", "PROTOCOL_MISMATCH", "INVALID_LENGTH")
+)
 
 
 def codes() -> dict[str, dict[int, str]]:

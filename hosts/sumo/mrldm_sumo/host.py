@@ -85,14 +85,6 @@ COLOURS = {
     "do_nothing": (230, 159, 0, 255),
 }
 NEUTRAL = (200, 200, 200, 255)
-# Snapshot status bits that refuse or hold the whole snapshot (the agent
-# faults and over-capacity bits leave the other agents' answers valid; each
-# agent's own status says which).
-REFUSED_SNAPSHOT = sum(
-    bit
-    for bit, name in ipc.SNAPSHOT_STATUS_BITS.items()
-    if name in ("TIME_BACKWARDS", "REPEATED_SEQUENCE", "INVALID_HEADER", "PROTOCOL_MISMATCH")
-)
 # A lane change counts as complete when the vehicle is this close to its
 # lane's centre, m.
 LANE_CHANGE_DONE_M = 0.1
@@ -257,7 +249,9 @@ class SumoHost:
             try:
                 header, answered = self.client.step_into(h, agents, self.deadline_s, self.out)
                 service_s = time.perf_counter() - ts
-                if header.status & REFUSED_SNAPSHOT:
+                # Held as a whole (agent faults and over-capacity leave the
+                # other agents' answers valid; each agent's status says which).
+                if header.status & ipc.HELD_SNAPSHOT:
                     # The whole snapshot was refused or held: SUMO drives.
                     self.counts["snapshot_not_ok"] += 1
                     answered = 0
