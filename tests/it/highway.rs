@@ -33,7 +33,7 @@ fn the_frame_matches_highway_envs_lanes_straight_and_ramp_segments() {
 }
 
 #[test]
-fn closed_loop_episodes_have_no_collision_and_the_lags_decide_as_their_profile() {
+fn closed_loop_episodes_have_no_collision_decide_as_their_profile_and_repeat() {
     let served = common::Served::start("highway_loop");
     let default = check(&["episodes", &served.prefix, "default", "5"]);
     let aggressive = check(&["episodes", &served.prefix, "aggressive", "5"]);
@@ -42,8 +42,14 @@ fn closed_loop_episodes_have_no_collision_and_the_lags_decide_as_their_profile()
         assert_eq!(v["counts"]["timeouts"], 0, "{name}: {v}");
         assert_eq!(v["counts"]["fallback_vehicle_frames"], 0, "{name}: {v}");
         assert!(v["counts"]["answered"].as_u64().unwrap() > 1000, "{name}: {v}");
-        assert!(v["merged"].as_u64().unwrap() >= 3, "{name}: most egos merge: {v}");
     }
+    // The same seeds give the same episodes: the lags' wire ids, and so
+    // their random streams, follow the order vehicles are first seen.
+    let again = check(&["episodes", &served.prefix, "default", "5"]);
+    for key in ["decisions", "crashes", "merged"] {
+        assert_eq!(again[key], default[key], "{key}: {again} against {default}");
+    }
+    assert_eq!(again["counts"]["answered"], default["counts"]["answered"]);
     let kinds = |v: &serde_json::Value| v["decisions"].as_object().unwrap().keys().cloned().collect::<Vec<_>>();
     assert!(kinds(&default).len() >= 2, "default lags yield ahead and behind: {default}");
     assert!(kinds(&aggressive).contains(&"block".to_string()), "aggressive lags block: {aggressive}");

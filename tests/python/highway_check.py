@@ -96,7 +96,8 @@ def episodes(out, prefix, profile, n):
         ego = env.unwrapped.vehicle
         merged += int(ego.lane_index[2] != 2 and ego.lane_index[0] in ("b", "c"))
     env.close()
-    json.dump({"decisions": decisions, "crashes": crashes, "counts": counts, "merged": merged}, open(out, "w"))
+    result = {"decisions": dict(sorted(decisions.items())), "crashes": crashes, "counts": counts, "merged": merged}
+    json.dump(result, open(out, "w"))
 
 
 def frozen(out, prefix, pid):

@@ -74,6 +74,14 @@ class MrldmRoad(Road):  # type: ignore[misc]
         self.decisions: dict[int, str] = {}
         # Wall time spent building snapshots and waiting for answers, s.
         self.exchange_s = 0.0
+        # Wire ids, 1, 2, ... in the order vehicles are first seen: the same
+        # episode seed gives the same ids, so the same decisions (the
+        # model's random stream is keyed by seed and agent id).
+        self.wire_ids: dict[int, int] = {}
+
+    def wire_id(self, vehicle: Any) -> int:
+        """The vehicle's wire id in this episode."""
+        return self.wire_ids.setdefault(id(vehicle), len(self.wire_ids) + 1)
 
     def act(self) -> None:
         """One exchange with the service, then every vehicle acts."""
@@ -100,7 +108,7 @@ class MrldmRoad(Road):  # type: ignore[misc]
             a = v.action.get("acceleration", 0.0) if isinstance(v.action, dict) else 0.0
             agents.append(
                 ipc.AgentState(
-                    id=id(v) & 0x7FFF_FFFF_FFFF_FFFF,
+                    id=self.wire_id(v),
                     lane=lane,
                     flags=flags,
                     profile=self.profile if flags & ipc.CONTROLLED else 0,
@@ -131,7 +139,7 @@ class MrldmRoad(Road):  # type: ignore[misc]
 
     def command(self, vehicle: Any) -> ipc.AgentCommand | None:
         """The answer for ``vehicle`` this frame, if it is an ok one."""
-        c = self.answers.get(id(vehicle) & 0x7FFF_FFFF_FFFF_FFFF)
+        c = self.answers.get(self.wire_id(vehicle))
         if c is None or c.status != 0 or not math.isfinite(c.accel_mps2):
             return None
         return c
@@ -155,7 +163,7 @@ class MrldmVehicle(IDMVehicle):  # type: ignore[misc]
         self.action["acceleration"] = float(c.accel_mps2)
         decision = DECISIONS.get(c.decision, "")
         if decision:
-            road.decisions[id(self)] = decision
+            road.decisions[road.wire_id(self)] = decision
         self.color = COLOURS.get(decision)
 
 
@@ -264,7 +272,7 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
             "decisions": {str(k): v for k, v in road.decisions.items()},
             "counts": dict(road.counts),
             "exchange_s": road.exchange_s,
-            "crashed": [str(id(v)) for v in road.vehicles if v.crashed],
+            "crashed": [str(road.wire_id(v)) for v in road.vehicles if v.crashed],
         }
         return obs, reward, terminated, truncated, info
 
