@@ -104,6 +104,10 @@ pub struct Scene {
     candidates: Vec<Candidate>,
     /// Start of each lane slot's run in `candidates`, plus one end marker.
     candidate_start: [usize; MAX_LANES + 1],
+    /// Each agent's entry in its own lane, or `NONE`.
+    own_entry: Vec<u32>,
+    /// The agents that lag a merger this step, each once.
+    lags: Vec<u32>,
 }
 
 /// The road of a snapshot: its valid lanes.
@@ -155,26 +159,44 @@ impl Scene {
             slot: Vec::with_capacity(capacity),
             candidates: Vec::with_capacity(capacity),
             candidate_start: [0; MAX_LANES + 1],
+            own_entry: Vec::with_capacity(capacity),
+            lags: Vec::with_capacity(capacity),
         }
     }
 
     /// Builds the relations of `agents`; `on_road[i]` says whether agent `i`
     /// is valid and takes part (others are invisible to everyone).
     pub fn build(&mut self, road: &Road<'_>, agents: &[AgentState], on_road: impl Fn(usize) -> bool) {
+        self.slot.clear();
+        self.slot.extend(agents.iter().enumerate().map(|(i, a)| match on_road(i) {
+            true => road.slot_of(a.lane).map_or(NONE, |s| s as u32),
+            false => NONE,
+        }));
+        self.build_from_slots(road, agents);
+    }
+
+    /// [`Scene::build`] with each agent's lane slot already known (`NONE`:
+    /// not on the road), as the service's validation finds it.
+    pub fn build_in_lanes(&mut self, road: &Road<'_>, agents: &[AgentState], lane_slots: &[u32]) {
+        self.slot.clear();
+        self.slot.extend_from_slice(&lane_slots[..agents.len()]);
+        self.build_from_slots(road, agents);
+    }
+
+    fn build_from_slots(&mut self, road: &Road<'_>, agents: &[AgentState]) {
         self.keys.clear();
         self.relations.clear();
-        self.slot.clear();
-        self.candidates.clear();
+        self.relations.resize(agents.len(), Relations::default());
         for (i, a) in agents.iter().enumerate() {
-            self.relations.push(Relations::default());
-            let slot = if on_road(i) { road.slot_of(a.lane) } else { None };
-            self.slot.push(slot.map_or(NONE, |s| s as u32));
-            let Some(slot) = slot else { continue };
-            self.keys.push(sort_key(slot, a.s_m, i));
+            let slot = self.slot[i];
+            if slot == NONE {
+                continue;
+            }
+            self.keys.push(sort_key(slot as usize, a.s_m, i));
             if a.agent_flags().contains(AgentFlags::MERGING) {
                 // A merging vehicle also occupies every other lane it overlaps.
                 for other in 0..road.lanes.len() {
-                    if other != slot && road.overlaps(other, a.d_m, a.width_m) {
+                    if other != slot as usize && road.overlaps(other, a.d_m, a.width_m) {
                         self.keys.push(sort_key(other, a.s_m, i));
                     }
                 }
@@ -182,32 +204,60 @@ impl Scene {
         }
         self.sort_entries();
         run_starts(&mut self.lane_start, self.entries.len(), |k| self.entries[k]);
+        self.leaders_and_candidates(agents);
+        self.find_lags(road, agents);
 
-        // Car-following leaders: the next entry ahead in the own lane.
+        // Game leaders: the next vehicle ahead of each lag, its merger
+        // skipped (a lane has one entry per agent, so at most one skip).
+        for &lag in &self.lags {
+            let rel = &mut self.relations[lag as usize];
+            let k = self.own_entry[lag as usize] as usize;
+            let end = self.lane_start[self.slot[lag as usize] as usize + 1];
+            let mut ahead = self.entries[k + 1..end].iter().map(|&n| unpack(n).agent);
+            if let Some(next) = ahead.find(|&n| n != rel.merger) {
+                rel.game_leader = next;
+            }
+        }
+    }
+
+    /// One pass over the sorted entries: each vehicle's car-following leader
+    /// (the next entry of its own lane: a lane has one entry per agent), the
+    /// place of its own entry, and the lag candidates (vehicles in their own
+    /// lane, not merging) by lane in front order.
+    fn leaders_and_candidates(&mut self, agents: &[AgentState]) {
+        self.own_entry.clear();
+        self.own_entry.resize(agents.len(), NONE);
+        self.candidates.clear();
+        let mut lane_of_candidate = 0;
         for (k, &key) in self.entries.iter().enumerate() {
             let e = unpack(key);
             if self.slot[e.agent as usize] != e.lane_slot {
                 continue;
             }
-            let end = self.lane_start[e.lane_slot as usize + 1];
-            if let Some(next) = self.entries[k + 1..end].iter().map(|&n| unpack(n).agent).find(|&n| n != e.agent) {
-                self.relations[e.agent as usize].leader = next;
+            self.own_entry[e.agent as usize] = k as u32;
+            if k + 1 < self.lane_start[e.lane_slot as usize + 1] {
+                self.relations[e.agent as usize].leader = unpack(self.entries[k + 1]).agent;
+            }
+            let a = &agents[e.agent as usize];
+            if !a.agent_flags().contains(AgentFlags::MERGING) {
+                while lane_of_candidate < e.lane_slot as usize {
+                    lane_of_candidate += 1;
+                    self.candidate_start[lane_of_candidate] = self.candidates.len();
+                }
+                self.candidates.push(Candidate { agent: e.agent, min_rear_from_here: a.s_m - a.length_m });
             }
         }
-
-        self.find_lags(road, agents);
-
-        // Game leaders: the next vehicle ahead of each lag, its merger skipped.
-        for k in 0..self.entries.len() {
-            let e = unpack(self.entries[k]);
-            let merger = self.relations[e.agent as usize].merger;
-            if merger == NONE || self.slot[e.agent as usize] != e.lane_slot {
-                continue;
-            }
-            let end = self.lane_start[e.lane_slot as usize + 1];
-            let mut ahead = self.entries[k + 1..end].iter().map(|&n| unpack(n).agent);
-            if let Some(next) = ahead.find(|&n| n != e.agent && n != merger) {
-                self.relations[e.agent as usize].game_leader = next;
+        while lane_of_candidate < MAX_LANES {
+            lane_of_candidate += 1;
+            self.candidate_start[lane_of_candidate] = self.candidates.len();
+        }
+        self.candidate_start[0] = 0;
+        for lane in 0..MAX_LANES {
+            let (start, end) = (self.candidate_start[lane], self.candidate_start[lane + 1]);
+            for k in (start..end.saturating_sub(1)).rev() {
+                let after = self.candidates[k + 1].min_rear_from_here;
+                let c = &mut self.candidates[k];
+                c.min_rear_from_here = c.min_rear_from_here.min(after);
             }
         }
     }
@@ -237,32 +287,7 @@ impl Scene {
     /// suffix minimum of rears is at or behind `x`, one binary search per
     /// merger.
     fn find_lags(&mut self, road: &Road<'_>, agents: &[AgentState]) {
-        self.candidates.clear();
-        let mut lane_of_candidate = 0;
-        for &key in &self.entries {
-            let e = unpack(key);
-            let a = &agents[e.agent as usize];
-            if self.slot[e.agent as usize] == e.lane_slot && !a.agent_flags().contains(AgentFlags::MERGING) {
-                while lane_of_candidate < e.lane_slot as usize {
-                    lane_of_candidate += 1;
-                    self.candidate_start[lane_of_candidate] = self.candidates.len();
-                }
-                self.candidates.push(Candidate { agent: e.agent, min_rear_from_here: a.s_m - a.length_m });
-            }
-        }
-        while lane_of_candidate < MAX_LANES {
-            lane_of_candidate += 1;
-            self.candidate_start[lane_of_candidate] = self.candidates.len();
-        }
-        self.candidate_start[0] = 0;
-        for lane in 0..MAX_LANES {
-            let (start, end) = (self.candidate_start[lane], self.candidate_start[lane + 1]);
-            for k in (start..end.saturating_sub(1)).rev() {
-                let after = self.candidates[k + 1].min_rear_from_here;
-                let c = &mut self.candidates[k];
-                c.min_rear_from_here = c.min_rear_from_here.min(after);
-            }
-        }
+        self.lags.clear();
         for (m, a) in agents.iter().enumerate() {
             let slot = self.slot[m];
             if slot == NONE || !a.agent_flags().contains(AgentFlags::MERGING) {
@@ -280,6 +305,9 @@ impl Scene {
                 let current = &agents[rel.merger as usize];
                 (a.s_m - agents[lag].s_m).abs() < (current.s_m - agents[lag].s_m).abs()
             };
+            if rel.merger == NONE {
+                self.lags.push(lag as u32);
+            }
             if nearer {
                 rel.merger = m as u32;
             }

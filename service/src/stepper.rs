@@ -139,6 +139,8 @@ pub struct Stepper {
     last_slot_of: Vec<u32>,
     /// Whether each agent claims its id (the first occurrence).
     claims: Vec<bool>,
+    /// Each agent's lane slot when the model serves it, else `NONE`.
+    lane_slot: Vec<u32>,
     /// For each slot, the validation that last saw its id (duplicate
     /// detection of remembered ids without hashing them again).
     marks: Vec<u64>,
@@ -238,6 +240,7 @@ impl Stepper {
             slot_of: Vec::with_capacity(capacity),
             last_slot_of: Vec::with_capacity(capacity),
             claims: Vec::with_capacity(capacity),
+            lane_slot: Vec::with_capacity(capacity),
             marks: Vec::with_capacity(capacity),
             validations: 0,
             new_ids: FxHashSet::with_capacity_and_hasher(capacity, Default::default()),
@@ -350,8 +353,7 @@ impl Stepper {
         self.validate_agents(header.session, &road, agents, &mut faults);
 
         // 2. The scene, among the agents the model serves.
-        let status = &self.status;
-        self.scene.build(&road, agents, |i| on_road(status[i]));
+        self.scene.build_in_lanes(&road, agents, &self.lane_slot);
 
         // 3. Decide, from copies of the remembered state.
         self.decide(header.dt_s, check.advance, &road, agents, &mut faults);
@@ -444,13 +446,17 @@ impl Stepper {
         std::mem::swap(&mut self.slot_of, &mut self.last_slot_of);
         self.slot_of.clear();
         self.claims.clear();
+        self.lane_slot.clear();
         if !self.new_ids.is_empty() {
             self.new_ids.clear();
         }
         self.validations += 1;
         let stamp = self.validations;
         for (i, a) in agents.iter().enumerate() {
-            let finite = [a.s_m, a.d_m, a.v_mps, a.a_mps2, a.length_m, a.width_m].iter().all(|x| x.is_finite());
+            // x * 0 is 0 for a finite x and NaN for an infinite or NaN one.
+            let finite =
+                (a.s_m * 0.0 + a.d_m * 0.0 + a.v_mps * 0.0 + a.a_mps2 * 0.0 + a.length_m * 0.0 + a.width_m * 0.0)
+                    == 0.0;
             let reserved = a.id == RESERVED_ID;
             let hint =
                 self.last_slot_of.get(i).copied().filter(|&k| self.slots.get(k as usize).is_some_and(|s| s.id == a.id));
@@ -492,6 +498,10 @@ impl Stepper {
             self.status.push(status);
             self.slot_of.push(slot);
             self.claims.push(claims);
+            self.lane_slot.push(match (on_road(status), lane) {
+                (true, Some(l)) => l as u32,
+                _ => NONE,
+            });
         }
     }
 
