@@ -20,24 +20,30 @@ struct Counting;
 thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
     static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+    /// Bytes allocated minus bytes freed while counting.
+    static NET_BYTES: Cell<isize> = const { Cell::new(0) };
 }
 
-fn count_one() {
+fn count_one(grown: isize) {
     if COUNTING.with(|c| c.get()) {
         ALLOCATIONS.with(|n| n.set(n.get() + 1));
+        NET_BYTES.with(|n| n.set(n.get() + grown));
     }
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count_one();
+        count_one(layout.size() as isize);
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        if COUNTING.with(|c| c.get()) {
+            NET_BYTES.with(|n| n.set(n.get() - layout.size() as isize));
+        }
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count_one();
+        count_one(new_size as isize - layout.size() as isize);
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -93,6 +99,40 @@ fn decision_execution_and_idm_do_not_allocate() {
     // The counter itself works: a Vec allocates.
     let (_, n) = counted(|| std::hint::black_box(vec![1u8; 16]));
     assert!(n >= 1);
+}
+
+/// The stepper's memory per agent of capacity (docs/SERVICE.md quotes it):
+/// what `Stepper::new` and 300 steps of the synthetic scene leave allocated,
+/// the same at every size, and nothing added by the steps.
+#[test]
+fn a_steppers_memory_is_linear_in_its_capacity() {
+    use mrldm::bench::synthetic::SyntheticScene;
+    use mrldm::service::{ServiceConfig, Stepper};
+
+    let config = ServiceConfig::default();
+    let mut per_agent = Vec::new();
+    for n in [1000usize, 4000, 16000] {
+        let mut scene = SyntheticScene::new(n);
+        let before = NET_BYTES.with(|b| b.get());
+        let (stepper, _) = counted(|| Stepper::new(n, &config.profiles, 1).unwrap());
+        let created = NET_BYTES.with(|b| b.get()) - before;
+        let mut stepper = stepper;
+        let (lags, allocations) = counted(|| {
+            let mut lags = 0;
+            for _ in 0..300 {
+                scene.advance();
+                lags += stepper.step(&scene.header, &scene.agents).1.iter().filter(|c| c.decision != 0).count();
+            }
+            lags
+        });
+        assert!(lags > 300 * n / 20, "{n} agents: the scene should have lags ({lags} lag steps)");
+        assert_eq!(allocations, 0, "{n} agents: 300 steps allocated {allocations} times");
+        per_agent.push(created as f64 / n as f64);
+    }
+    println!("stepper memory per agent of capacity at 1000, 4000, 16000: {per_agent:.0?} bytes");
+    for b in &per_agent {
+        assert!((b - per_agent[0]).abs() < 8.0 && *b < 700.0, "bytes per agent: {per_agent:?}");
+    }
 }
 
 #[test]
