@@ -1,7 +1,8 @@
 //! The highway-env integration (`hosts/highway`, `mrldm-merge-v0`): the
 //! frame against highway-env's own lanes, closed-loop episodes against a
 //! real `mrldm serve` with highway-env's IDM/MOBIL ego on the ramp, and the
-//! IDM fallback while the service is frozen.
+//! IDM fallback while the service is frozen, and the planner benchmark on
+//! a few episodes.
 
 use crate::common;
 
@@ -67,4 +68,44 @@ fn a_frozen_service_means_idm_fallbacks_counted_and_answers_after() {
     assert!(phases[1]["fallback_vehicle_frames"].as_u64().unwrap() > 0, "{v}");
     assert_eq!(phases[2]["timeouts"], 0, "answered again after the thaw: {v}");
     assert!(phases[2]["answered"].as_u64().unwrap() > 0, "{v}");
+}
+
+#[test]
+fn the_planner_benchmark_measures_each_pair_on_the_same_seeds_and_repeats() {
+    let served = common::Served::start("highway_planners");
+    let v = check(&["planners", &served.prefix, "2"]);
+    let accepts = &v["accepts"];
+    for (gap, want) in [
+        ("open road", true),
+        ("lead 30 m", true),
+        ("lead 10 m", false),
+        ("lag 40 m, same speed", true),
+        ("lag 40 m, 10 m/s faster", false),
+        ("standing, lag 8 m at 5 m/s", false),
+    ] {
+        assert_eq!(accepts[gap], want, "gap rule, {gap}: {accepts}");
+    }
+    let episodes = v["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 8, "2 planners x 2 traffics x 2 episodes: {v}");
+    for pair in episodes.chunks(2) {
+        let seeds: Vec<_> = pair.iter().map(|e| e["seed"].as_u64().unwrap()).collect();
+        assert_eq!(seeds, [0, 1], "every pair on the same seeds: {v}");
+    }
+    assert_eq!(v["same"], true, "a second run gives the same episodes: {v}");
+    for e in episodes {
+        assert_eq!(e["crashed"], false, "{e}");
+        assert_eq!(e["fallbacks"], 0, "every frame answered: {e}");
+        let merged = e["merged"].as_bool().unwrap();
+        let t = e["time_to_merge_s"].as_f64();
+        assert_eq!(merged, t.is_some_and(|t| t > 3.0 && t < 40.0), "time to merge only when merged: {e}");
+    }
+    let gap_merges = episodes.iter().filter(|e| e["planner"] == "gap" && e["merged"] == true).count();
+    assert_eq!(gap_merges, 4, "the gap-acceptance merger merges in every episode here: {v}");
+    let blocks = episodes
+        .iter()
+        .filter(|e| e["traffic"] == "aggressive")
+        .any(|e| e["lag_decisions"].as_str().unwrap().contains("block"));
+    assert!(blocks, "aggressive lags block in some episode: {v}");
+    assert!(episodes.iter().filter(|e| e["traffic"] == "idm").all(|e| e["lag_decisions"] == ""), "{v}");
+    assert_eq!(v["summaries"].as_array().unwrap().len(), 4, "{v}");
 }

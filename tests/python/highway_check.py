@@ -4,6 +4,7 @@ tests/it/highway.rs against a real `mrldm serve`:
     python highway_check.py frame OUT.json
     python highway_check.py episodes OUT.json PREFIX PROFILE EPISODES
     python highway_check.py frozen OUT.json PREFIX SERVICE_PID
+    python highway_check.py planners OUT.json PREFIX EPISODES
 
 ``frame``: every lane of the merge road, sampled along its length and
 across it, against the frame: main lanes at their wire centre, the ramp's
@@ -12,6 +13,9 @@ segments from the straight part through the sine to the acceleration lane.
 ramp; collisions, decisions and the service's counts. ``frozen``: the
 service stopped (SIGSTOP) for part of an episode: every frame without an
 answer falls back to highway-env's IDM, and the answers come back after.
+``planners``: the planner benchmark (idm and gap egos against IDM and
+aggressive lags) on a few episodes, twice, and its report; the gap rule on
+gaps written out.
 """
 
 import collections
@@ -121,12 +125,51 @@ def frozen(out, prefix, pid):
     json.dump(phases, open(out, "w"))
 
 
+def planners(out, prefix, n):
+    import pathlib
+    import tempfile
+
+    from mrldm_highway import bench, report
+    from mrldm_highway.planners import GapRule
+
+    rule = GapRule()
+    accepts = {
+        "open road": rule.accepts(25.0, None, None),
+        "lead 30 m": rule.accepts(25.0, (30.0, 25.0), None),
+        "lead 10 m": rule.accepts(25.0, (10.0, 25.0), None),
+        "lag 40 m, same speed": rule.accepts(25.0, None, (40.0, 25.0)),
+        "lag 40 m, 10 m/s faster": rule.accepts(25.0, None, (40.0, 35.0)),
+        "standing, lag 8 m at 5 m/s": rule.accepts(0.0, None, (8.0, 5.0)),
+    }
+    def finite(row):
+        # JSON has no NaN or infinity (not merged, no closing vehicle): null.
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in row.items()}
+
+    runs, rows = [], []
+    with tempfile.TemporaryDirectory() as d:
+        for k in range(2):
+            where = pathlib.Path(d) / str(k)
+            episodes = bench.run(
+                ["idm", "gap"], ["idm", "aggressive"], n, where, prefix=prefix, progress=lambda _: None
+            )
+            runs.append([finite(e.row()) for e in episodes])
+            summaries = report.write(episodes, where)
+            rows = [finite(vars(s)) for s in summaries]
+            back = [finite(e.row()) for e in bench.read_episodes(where / "episodes.csv")]
+            assert back == runs[-1], (back, runs[-1])
+            assert (where / "report.md").read_text().count("\n| ") >= 4
+            assert (where / "outcomes.png").stat().st_size > 10_000 and (where / "gaps.png").stat().st_size > 10_000
+    json.dump({"accepts": accepts, "episodes": runs[0], "same": runs[0] == runs[1], "summaries": rows}, open(out, "w"))
+
+
 if __name__ == "__main__":
     mode, out = sys.argv[1], sys.argv[2]
     if mode == "frame":
         frame(out)
     elif mode == "episodes":
         episodes(out, sys.argv[3], sys.argv[4], int(sys.argv[5]))
+    elif mode == "planners":
+        planners(out, sys.argv[3], int(sys.argv[4]))
     else:
         frozen(out, sys.argv[3], int(sys.argv[4]))
     assert mrldm_highway.MrldmMergeEnv is not None

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from typing import Any
 
 import mrldm_ipc as ipc
@@ -25,6 +26,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from mrldm_ipc.service import Service, profile_index, wait_for
 
 from .frame import RAMP_LANES, Frame
+from .planners import GapAcceptanceVehicle
 
 # Decision colours (RGB) for the rendering, colour-blind safe, as the mock
 # host's plots and the SUMO host use them.
@@ -78,6 +80,9 @@ class MrldmRoad(Road):  # type: ignore[misc]
         # episode seed gives the same ids, so the same decisions (the
         # model's random stream is keyed by seed and agent id).
         self.wire_ids: dict[int, int] = {}
+        # Called each frame after the exchange, before the vehicles act
+        # (the planner benchmark's measurements).
+        self.observers: list[Callable[[MrldmRoad], None]] = []
 
     def wire_id(self, vehicle: Any) -> int:
         """The vehicle's wire id in this episode."""
@@ -88,6 +93,8 @@ class MrldmRoad(Road):  # type: ignore[misc]
         started = time.perf_counter()
         self.exchange()
         self.exchange_s += time.perf_counter() - started
+        for observe in self.observers:
+            observe(self)
         super().act()
 
     def exchange(self) -> None:
@@ -172,7 +179,11 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
     the main road. ``profile`` names the lags' driver profile (the service's
     profiles: default, polite, cooperative, aggressive, passive, or those of
     ``mrldm_config``); ``ego="idm"`` makes the ego highway-env's IDM/MOBIL
-    vehicle instead of the action-driven one."""
+    vehicle instead of the action-driven one, ``ego="gap"`` the rule-based
+    gap-acceptance merger of :mod:`mrldm_highway.planners`. An episode ends
+    when the ego crashes or passes x = 370 m (merge-v0's rule), and is
+    truncated after ``duration`` seconds (merge-v0 never truncates: an ego
+    standing at the end of the ramp would wait forever)."""
 
     road: Any
 
@@ -208,8 +219,9 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
                 # "service": mrldm lags over shared memory; "idm": the same
                 # scene with highway-env's IDM for every main-lane vehicle.
                 "mrldm_lags": "service",
-                "ego": "agent",  # or "idm"
+                "ego": "agent",  # or "idm", "gap"
                 "main_vehicles": 6,
+                "duration": 40.0,  # s
             }
         )
         return cfg
@@ -249,9 +261,13 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
     def _make_vehicles(self) -> None:
         road = self.road
         ramp = road.network.get_lane(("j", "k", 0))
-        if self.config["ego"] == "idm":
-            ego = IDMVehicle(road, ramp.position(110, 0), speed=20)
+        kind = self.config["ego"]
+        if kind in ("idm", "gap"):
+            cls = GapAcceptanceVehicle if kind == "gap" else IDMVehicle
+            ego = cls(road, ramp.position(110, 0), speed=20)
             ego.target_speed = 30
+        elif kind != "agent":
+            raise ValueError(f"ego {kind!r}: one of agent, idm, gap")
         else:
             ego = self.action_type.vehicle_class(road, ramp.position(110, 0), speed=20)
         road.vehicles.append(ego)
@@ -264,6 +280,9 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
 
     def _is_terminated(self) -> bool:
         return bool(self.vehicle.crashed or self.vehicle.position[0] > 370)
+
+    def _is_truncated(self) -> bool:
+        return bool(self.time >= float(self.config["duration"]))
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = super().step(action)
