@@ -29,7 +29,7 @@ from mrldm_ipc.service import profile_names
 
 from . import env as _env  # noqa: F401 (registers mrldm-merge-v0)
 from .env import MrldmRoad
-from .planners import PLANNERS, env_config, on_ramp
+from .planners import PLANNERS, env_config, lane_gap, on_ramp
 
 # A vehicle this slow on the ramp has stopped: a forced stop.
 STOP_SPEED_MPS = 1.0
@@ -95,12 +95,10 @@ class Observer:
         # the one it may be changing to.
         lanes = {ego.target_lane_index} if ramp else {ego.lane_index, ego.target_lane_index}
         lane = road.network.get_lane(ego.target_lane_index if ramp else ego.lane_index)
-        s = lane.local_coordinates(ego.position)[0]
         for v in road.vehicles:
             if v is ego or v.lane_index not in lanes:
                 continue
-            ds = lane.local_coordinates(v.position)[0] - s
-            gap = abs(ds) - (v.LENGTH + ego.LENGTH) / 2
+            ds, gap = lane_gap(lane, ego, v)
             if abs(ds) > NEAR_M:
                 continue
             behind_v, ahead_v = (ego, v) if ds >= 0 else (v, ego)

@@ -96,18 +96,24 @@ class GapAcceptanceVehicle(IDMVehicle):  # type: ignore[misc]
     def neighbours(self, lane: Any) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
         """(gap, speed) of the nearest vehicles ahead and behind in the
         target lane, bumper to bumper along it."""
-        s = lane.local_coordinates(self.position)[0]
         lead = lag = None
         for v in self.road.vehicles:
             if v is self or v.lane_index != TARGET_LANE:
                 continue
-            ds = lane.local_coordinates(v.position)[0] - s
-            gap = abs(ds) - (v.LENGTH + self.LENGTH) / 2
+            ds, gap = lane_gap(lane, self, v)
             if ds >= 0 and (lead is None or gap < lead[0]):
                 lead = (gap, float(v.speed))
             elif ds < 0 and (lag is None or gap < lag[0]):
                 lag = (gap, float(v.speed))
         return lead, lag
+
+
+def lane_gap(lane: Any, me: Any, other: Any) -> tuple[float, float]:
+    """Where ``other`` is along ``lane`` from ``me`` (m, positive ahead; the
+    centres' distance) and the bumper-to-bumper gap between them (m,
+    negative when they overlap along the lane)."""
+    ds = float(lane.local_coordinates(other.position)[0] - lane.local_coordinates(me.position)[0])
+    return ds, abs(ds) - (other.LENGTH + me.LENGTH) / 2
 
 
 def on_ramp(vehicle: Any) -> bool:
