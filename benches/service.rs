@@ -6,9 +6,9 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 
 use mrldm::bench::synthetic::SyntheticScene;
-use mrldm::scene::{Road, Scene};
+use mrldm::engine::scene::{Road, Scene};
 use mrldm::service::{ServiceConfig, Stepper};
-use mrldm_ipc::{AgentFlags, AgentState, Lane};
+use mrldm_wire::{AgentFlags, AgentState, Lane};
 
 fn bench(c: &mut Criterion) {
     let config = ServiceConfig::default();

@@ -24,8 +24,9 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use mrldm::bench::synthetic::SyntheticScene;
 use mrldm::process::ChildGuard;
-use mrldm_host_fmu::variables::Mode;
-use mrldm_ipc::{ClientOptions, HostClient, WaitMode};
+use mrldm_fmu::variables::Mode;
+use mrldm_shm::{ClientOptions, HostClient};
+use mrldm_wire::WaitMode;
 
 /// The service, stopped and its prefix released when dropped.
 struct Served(ChildGuard, String);
@@ -33,7 +34,7 @@ struct Served(ChildGuard, String);
 impl Drop for Served {
     fn drop(&mut self) {
         let _ = self.0.stop();
-        let _ = mrldm_ipc::channels::release_prefix(&self.1);
+        let _ = mrldm_shm::channels::release_prefix(&self.1);
     }
 }
 

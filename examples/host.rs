@@ -12,9 +12,8 @@
 
 use std::time::{Duration, Instant};
 
-use mrldm_ipc::{
-    AgentFlags, AgentState, ClientOptions, Decision, HostClient, Lane, SnapshotHeader, StepError, MAX_LANES,
-};
+use mrldm_shm::{ClientOptions, HostClient};
+use mrldm_wire::{AgentFlags, AgentState, Decision, Lane, SnapshotHeader, StepError, MAX_LANES};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let prefix = std::env::args().nth(1).unwrap_or_else(|| "mrldm".into());

@@ -6,8 +6,8 @@
 //! cargo run --release --example merger_waits -- 20     # seeds 1 to 20
 //! ```
 
-use mrldm::host::in_process;
-use mrldm::host::traffic::TrafficConfig;
+use mrldm::mock::in_process;
+use mrldm::mock::traffic::TrafficConfig;
 
 fn main() {
     let seeds: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(20);

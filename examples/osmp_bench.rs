@@ -16,9 +16,9 @@
 use std::time::Instant;
 
 use mrldm::bench::synthetic::SyntheticScene;
-use mrldm_ipc::{AgentFlags, LaneKind};
 use mrldm_osmp::instance::Instance;
 use mrldm_osmp::osi;
+use mrldm_wire::{AgentFlags, LaneKind};
 use prost::Message;
 
 fn vector(x: f64, y: f64) -> osi::Vector3d {
@@ -101,7 +101,7 @@ fn main() {
     }
     let warmup = steps / 10;
     let resources = tempfile::tempdir().unwrap();
-    std::fs::write(resources.path().join("mrldm.toml"), mrldm::service::ServiceConfig::default().to_toml().unwrap())
+    std::fs::write(resources.path().join("mrldm.toml"), mrldm::engine::ServiceConfig::default().to_toml().unwrap())
         .unwrap();
     println!("| agents | path | p50 µs | p99 µs | max µs | steps | TrafficUpdate bytes |");
     println!("| ---: | --- | ---: | ---: | ---: | ---: | ---: |");

@@ -18,8 +18,9 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
-use mrldm_ipc::{ClientOptions, HostClient, SnapshotHeader, StepError};
+use mrldm::mock::traffic::{RoadLayout, Traffic, TrafficConfig};
+use mrldm_shm::{ClientOptions, HostClient};
+use mrldm_wire::{SnapshotHeader, StepError};
 use plotters::prelude::*;
 
 struct Args {

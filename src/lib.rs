@@ -8,10 +8,12 @@
 //! - [`rglc`]: the RGLC baseline (yield or block only), for comparison.
 //! - [`scenario`]: scripted scenes (the paper's Figure 4 merge) that run the
 //!   model and the dynamics together.
-//! - [`scene`], [`service`]: the traffic service (`mrldm-service`).
+//! - [`engine`]: the scene, the stepper and the configuration
+//!   (`mrldm-engine`); [`service`]: `mrldm serve`'s loop, recording and
+//!   replay (`mrldm-service`).
 //! - `calibrate`: calibration on trajectory data (`mrldm-calibrate`), with
 //!   the `calibrate` feature.
-//! - [`host`]: the mock host (`mrldm-host-mock`).
+//! - [`mock`]: the mock host (`mrldm-mock`).
 //! - [`bench`]: the round-trip benchmark (`mrldm-bench`).
 //! - [`process`]: a child process stopped on every path out (the command
 //!   line's services, the tests' and the examples' processes).
@@ -53,12 +55,12 @@
 
 pub mod process;
 
+pub use mrldm_engine as engine;
 pub use mrldm_model::{dynamics, lag, profile, rglc};
 pub use mrldm_service as service;
-pub use mrldm_service::scene;
 
 pub use mrldm_bench as bench;
 #[cfg(feature = "calibrate")]
 pub use mrldm_calibrate as calibrate;
-pub use mrldm_host_mock as host;
+pub use mrldm_mock as mock;
 pub use mrldm_scenario as scenario;

@@ -4,7 +4,7 @@ labels are scored from earlier states (docs/results/CALIBRATION.md,
 
     benches/calibration/horizons.py DATA_DIR OUT_DIR [--horizons 0,1,2,3] [--test-seed 3]
 
-DATA_DIR is what `hosts/sumo/sumo_data.sh` writes (all.csv, interaction
+DATA_DIR is what `integrations/sumo/sumo_data.sh` writes (all.csv, interaction
 ids `run-<net>-<scale>-<seed>:<id>`) with `labels.csv` from `mrldm data
 label`. The interactions of seed --test-seed are held out; the others
 train. For each horizon H: `mrldm calibrate global --horizon H` on the

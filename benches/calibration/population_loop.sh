@@ -9,7 +9,7 @@
 # It runs target/release/mrldm (or $MRLDM_BIN), built with
 # `cargo build --release --features calibrate`.
 #
-# DATA_DIR is the output of hosts/sumo/sumo_data.sh (all.csv, the scenarios,
+# DATA_DIR is the output of integrations/sumo/sumo_data.sh (all.csv, the scenarios,
 # the runs). Needs the venv of docs/SUMO.md and a release build of mrldm.
 # The simulated lags' decisions are kept too: OUT_DIR/sim_label_model.toml
 # is what labels each decision left in the loop (mrldm data label --label-model).

@@ -1,6 +1,6 @@
 """A small Python host for mrldm: a platoon of five cars and one merger.
 
-    python3 -m venv .venv && .venv/bin/pip install ./hosts/python
+    python3 -m venv .venv && .venv/bin/pip install ./kits/python
     ./target/release/mrldm serve --prefix pyhost &      # terminal 1
     .venv/bin/python examples/python-host/host.py pyhost 300
 """

@@ -13,7 +13,7 @@
 //! Everything here is a pure function of a state and parameters: no I/O, no
 //! clock, no global, no allocation per step. The service, the calibration,
 //! the scripted scenes and the benchmarks all call this same code. It is not
-//! for transport (`mrldm-ipc`), scenes of many vehicles (the service), or
+//! for transport (`mrldm-wire`), scenes of many vehicles (the service), or
 //! fitting parameters (the calibration): those depend on it, never the other
 //! way round.
 //!

@@ -4,16 +4,16 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use mrldm_ipc::channels;
-use mrldm_ipc::{
-    AgentCommand, AgentState, AgentStatus, EndpointOptions, LengthBeyondMapping, ResponseHeader, ServiceEndpoint,
-    SnapshotHeader, SnapshotStatus, TransportError,
+use mrldm_shm::channels;
+use mrldm_shm::{EndpointOptions, LengthBeyondMapping, ServiceEndpoint};
+use mrldm_wire::{
+    AgentCommand, AgentState, AgentStatus, ResponseHeader, SnapshotHeader, SnapshotStatus, TransportError,
 };
 use tracing::{info, warn};
 
-use crate::stepper::StepFaults;
 use crate::{RateLimit, ServiceConfig, Stepper};
-use mrldm_ipc::AGENT_STATUS_COUNT;
+use mrldm_engine::StepFaults;
+use mrldm_wire::AGENT_STATUS_COUNT;
 
 /// How often the housekeeping thread looks for dead nodes (crashed peers).
 const CLEANUP_INTERVAL: Duration = Duration::from_millis(250);
@@ -29,7 +29,7 @@ pub(crate) const FAULT_LOG_INTERVAL: Duration = Duration::from_secs(1);
 pub enum ServeError {
     /// Connecting to or using iceoryx2 failed.
     #[error(transparent)]
-    Ipc(#[from] mrldm_ipc::IpcError),
+    Ipc(#[from] mrldm_shm::IpcError),
     /// A port or the housekeeping thread could not be created.
     #[error(transparent)]
     Transport(#[from] TransportError),
@@ -224,7 +224,7 @@ pub fn serve(config: &ServiceConfig, options: &ServeOptions, stop: &AtomicBool) 
         while !stop.load(Ordering::Relaxed) {
             if last_signal_check.elapsed() >= SIGNAL_CHECK_INTERVAL {
                 last_signal_check = Instant::now();
-                if mrldm_ipc::signals::termination_requested() {
+                if mrldm_shm::signals::termination_requested() {
                     info!("termination requested");
                     break;
                 }
@@ -357,7 +357,7 @@ fn start_recording(
         magic: crate::record::MAGIC,
         format_version: crate::record::FORMAT_VERSION,
         mrldm_version: env!("CARGO_PKG_VERSION").into(),
-        iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
+        iceoryx2_version: mrldm_shm::ICEORYX2_VERSION.into(),
         config_toml: config.to_toml()?,
         seed: config.seed,
         echo: options.echo,

@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use mrldm::bench::{measure, BenchRun, Machine};
-use mrldm_ipc::WaitMode;
+use mrldm_wire::WaitMode;
 
 #[derive(Debug, Args)]
 pub struct BenchArgs {
@@ -117,8 +117,8 @@ fn print_row(r: &BenchRun) {
 pub fn run(args: BenchArgs) -> Result<()> {
     super::init_logging();
     let agents = args.agents.clone();
-    if agents.is_empty() || agents.iter().any(|&n| n == 0 || n > mrldm::service::config::MAX_CAPACITY) {
-        bail!("--agents: counts must be in 1..={}", mrldm::service::config::MAX_CAPACITY);
+    if agents.is_empty() || agents.iter().any(|&n| n == 0 || n > mrldm::engine::config::MAX_CAPACITY) {
+        bail!("--agents: counts must be in 1..={}", mrldm::engine::config::MAX_CAPACITY);
     }
     let mode = args.mode;
     let deadline = Duration::from_micros(args.deadline_us);

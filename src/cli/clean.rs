@@ -11,12 +11,12 @@ pub struct CleanArgs {
 }
 
 pub fn run(args: CleanArgs) -> Result<()> {
-    let dead = mrldm_ipc::channels::count_dead_nodes(&args.prefix)?;
+    let dead = mrldm_shm::channels::count_dead_nodes(&args.prefix)?;
     {
-        let node = mrldm_ipc::channels::node(&args.prefix, "mrldm-clean")?;
-        mrldm_ipc::channels::cleanup_dead_nodes(&node);
+        let node = mrldm_shm::channels::node(&args.prefix, "mrldm-clean")?;
+        mrldm_shm::channels::cleanup_dead_nodes(&node);
     }
-    let released = mrldm_ipc::channels::release_prefix(&args.prefix)?;
+    let released = mrldm_shm::channels::release_prefix(&args.prefix)?;
     let state = if released {
         "no iceoryx2 file of the prefix is left"
     } else {

@@ -8,8 +8,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use mrldm::host::{self, MockHostOptions};
-use mrldm_ipc::WaitMode;
+use mrldm::mock::{self, MockHostOptions};
+use mrldm_wire::WaitMode;
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
@@ -56,7 +56,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         wait_mode: WaitMode::Hybrid,
         ..MockHostOptions::default()
     };
-    let summary = host::run(&options, |s| println!("{}", super::mock_host::line(s)))?;
+    let summary = mock::run(&options, |s| println!("{}", super::mock_host::line(s)))?;
     let status = service.stop().context("stopping the service")?;
     if !status.success() {
         bail!("mrldm serve exited with {status} (see {})", log_path.display());

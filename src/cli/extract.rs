@@ -6,9 +6,9 @@ use anyhow::Result;
 use clap::Args;
 
 use mrldm::calibrate::data;
-use mrldm::host::traffic::RoadLayout;
-use mrldm::host::trajectory;
 use mrldm::lag::Kinematics;
+use mrldm::mock::traffic::RoadLayout;
+use mrldm::mock::trajectory;
 
 #[derive(Debug, Args)]
 pub struct ExtractArgs {

@@ -6,8 +6,8 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use mrldm::host::{self, faults, MockHostOptions, Summary};
-use mrldm_ipc::{Decision, WaitMode};
+use mrldm::mock::{self, faults, MockHostOptions, Summary};
+use mrldm_wire::{Decision, WaitMode};
 
 #[derive(Debug, Args)]
 pub struct MockHostArgs {
@@ -96,6 +96,6 @@ pub fn line(s: &Summary) -> String {
 pub fn run(args: MockHostArgs) -> Result<()> {
     super::init_logging();
     let options = args.options()?;
-    let summary = host::run(&options, |s| eprintln!("{}", line(s)))?;
+    let summary = mock::run(&options, |s| eprintln!("{}", line(s)))?;
     super::emit(&(serde_json::to_string_pretty(&summary)? + "\n"))
 }

@@ -131,7 +131,7 @@ pub fn init_logging() {
     let layer =
         tracing_subscriber::fmt::layer().with_ansi(std::io::stderr().is_terminal()).with_writer(std::io::stderr);
     let _ = tracing_subscriber::registry().with(layer).with(filter).try_init();
-    mrldm_ipc::channels::quiet_transport_logs();
+    mrldm_shm::channels::quiet_transport_logs();
 }
 
 /// Runs one parsed command line.

@@ -6,11 +6,11 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use mrldm::service::config::Overrides;
+use mrldm::engine::config::Overrides;
+use mrldm::engine::ServiceConfig;
 use mrldm::service::record::RecordMode;
 use mrldm::service::server::{self, ServeOptions};
-use mrldm::service::ServiceConfig;
-use mrldm_ipc::WaitMode;
+use mrldm_wire::WaitMode;
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -87,7 +87,7 @@ fn serve_options(args: &ServeArgs) -> ServeOptions {
 pub fn run(args: ServeArgs) -> Result<()> {
     super::init_logging();
     let config = load_config(&args)?;
-    mrldm_ipc::signals::install();
+    mrldm_shm::signals::install();
     let stop = AtomicBool::new(false);
     server::serve(&config, &serve_options(&args), &stop)?;
     Ok(())

@@ -33,13 +33,12 @@ fn readme_rows(readme: &str) -> Vec<Row> {
 }
 
 /// The name a crate in `folder` must have: `mrldm` for the command line in
-/// `src`, `mrldm-host-<x>` for `hosts/<x>`, `mrldm-<x>` for any other `<x>`.
+/// `src`, `mrldm-<x>` for a folder whose last part is `<x>`.
 fn expected_name(folder: &str) -> String {
-    match folder.split('/').collect::<Vec<_>>()[..] {
-        ["src"] => "mrldm".into(),
-        ["hosts", x] => format!("mrldm-host-{x}"),
-        [.., x] => format!("mrldm-{x}"),
-        [] => unreachable!("split gives at least one part"),
+    match folder.rsplit('/').next() {
+        Some("src") => "mrldm".into(),
+        Some(x) => format!("mrldm-{x}"),
+        None => unreachable!("rsplit gives at least one part"),
     }
 }
 
@@ -90,4 +89,39 @@ fn the_readme_table_of_layers_is_the_workspace() {
         }
     }
     assert_eq!(row_of.len(), packages.len(), "a row names a crate the workspace lacks");
+}
+
+/// The crates `cargo tree` finds under `package`'s normal dependencies
+/// (default features), each name once.
+fn dependency_graph(package: &str) -> Vec<String> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args(["tree", "--offline", "-p", package, "-e", "normal", "--prefix", "none", "--format", "{p}"])
+        .current_dir(&root)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "cargo tree -p {package}: {}", String::from_utf8_lossy(&out.stderr));
+    let mut names: Vec<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .map(str::to_string)
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+#[test]
+fn the_contract_the_engine_and_the_fmus_link_no_transport() {
+    for package in ["mrldm-wire", "mrldm-model", "mrldm-engine", "mrldm-fmu", "mrldm-osmp"] {
+        let graph = dependency_graph(package);
+        assert!(graph.iter().any(|n| n == package), "{package}: {graph:?}");
+        for transport in ["iceoryx2", "zenoh", "mrldm-shm", "mrldm-zenoh"] {
+            assert!(!graph.iter().any(|n| n == transport), "{package} depends on {transport}");
+        }
+    }
+    // The shared-memory transport is where iceoryx2 is, and the FMU's
+    // service mode brings it in only when asked for.
+    assert!(dependency_graph("mrldm-shm").iter().any(|n| n == "iceoryx2"));
 }

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 /// Compiles `source` with the system C compiler against the C host
 /// library that cargo built for this test binary (the package's
-/// dev-dependency on `mrldm-host-c`, in debug: Rust's precondition checks
+/// dev-dependency on `mrldm-c`, in debug: Rust's precondition checks
 /// are on, so undefined behaviour such as a NULL slice pointer aborts) and
 /// the checked-in header; returns the executable.
 fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBuf {
@@ -22,7 +22,7 @@ fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBu
         .args(["-O1", "-Wall", "-Werror"])
         .args(extra_flags)
         .arg("-I")
-        .arg(root.join("hosts/c/include"))
+        .arg(root.join("kits/c/include"))
         .arg(root.join(source))
         .arg(&lib)
         .args(["-lpthread", "-ldl", "-lm", "-o"])
@@ -37,11 +37,10 @@ fn compile_against_kit(source: &str, name: &str, extra_flags: &[&str]) -> PathBu
 /// that cbindgen was not rerun for fails here.
 #[test]
 fn the_c_header_has_every_code_with_its_rust_value() {
-    use mrldm_ipc::{AgentStatus, Decision, LaneKind};
+    use mrldm_wire::{AgentStatus, Decision, LaneKind};
     use strum::IntoEnumIterator;
-    let header =
-        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("hosts/c/include/mrldm_host.h"))
-            .expect("the C header");
+    let header = std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("kits/c/include/mrldm_host.h"))
+        .expect("the C header");
     let has = |name: String, code: u32| {
         assert!(header.contains(&format!("  {name} = {code},")), "the C header lacks {name} = {code}: regenerate it");
     };
@@ -63,7 +62,7 @@ fn the_c_header_has_every_code_with_its_rust_value() {
 fn null_arrays_of_length_zero_and_bad_pointers_from_c() {
     // The C side under UBSan, the Rust side with its debug precondition checks.
     let exe = compile_against_kit(
-        "hosts/c/tests/edge_cases.c",
+        "kits/c/tests/edge_cases.c",
         "c-edge-cases",
         &["-fsanitize=undefined", "-fno-sanitize-recover=all"],
     );
@@ -94,7 +93,7 @@ fn the_c_example_host_drives_a_real_service() {
         let i = words.iter().position(|w| *w == name).unwrap_or_else(|| panic!("no {name} in {text:?}"));
         words[i + 1].parse().unwrap()
     };
-    assert_eq!(field("protocol"), u64::from(mrldm_ipc::PROTOCOL_VERSION));
+    assert_eq!(field("protocol"), u64::from(mrldm_wire::PROTOCOL_VERSION));
     assert!(field("answered") + field("timeouts") == 200 && field("answered") >= 190, "{text}");
     assert!(field("lag_decisions") > 0, "the lag behind the merger never decided: {text}");
     assert!(started.elapsed() < Duration::from_secs(60));

@@ -5,10 +5,10 @@ use mrldm::calibrate::labels::{self, Label};
 use mrldm::calibrate::objective::{self, Scoring};
 use mrldm::calibrate::synth;
 use mrldm::dynamics::Closing;
+use mrldm::engine::ServiceConfig;
 use mrldm::lag::{MergerSpacing, MrLdm, MrLdmParams};
 use mrldm::profile::Profile;
 use mrldm::rglc::RglcParams;
-use mrldm::service::ServiceConfig;
 
 const SPACING: MergerSpacing = MergerSpacing { s0_m: 2.0, time_headway_s: 1.5 };
 
@@ -432,7 +432,7 @@ fn a_per_lag_calibration_becomes_a_population_the_service_loads() {
         assert_eq!(m.tau, r[col("tau")].parse::<f64>().unwrap());
     }
     // The service starts with it.
-    mrldm::service::Stepper::new(16, &config.profiles, config.seed).unwrap();
+    mrldm::engine::Stepper::new(16, &config.profiles, config.seed).unwrap();
 }
 
 /// Label shares (do nothing, yield behind, gap closing) of labelled data.

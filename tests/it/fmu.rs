@@ -12,10 +12,11 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use common::fmu::{instantiate, resources, Fmu, Outputs};
-use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
-use mrldm_host_fmu::fmi3;
-use mrldm_host_fmu::variables::{self, vr, Mode, StepStatus, INSTANTIATION_TOKEN, STATUS_NOT_SERVED};
-use mrldm_ipc::{AgentState, AgentStatus, ClientOptions, HostClient, Lane, SnapshotHeader, MAX_LANES};
+use mrldm::mock::traffic::{RoadLayout, Traffic, TrafficConfig};
+use mrldm_fmu::fmi3;
+use mrldm_fmu::variables::{self, vr, Mode, StepStatus, INSTANTIATION_TOKEN, STATUS_NOT_SERVED};
+use mrldm_shm::{ClientOptions, HostClient};
+use mrldm_wire::{AgentState, AgentStatus, Lane, SnapshotHeader, MAX_LANES};
 
 const EMBEDDED: i64 = Mode::Embedded as i64;
 const SERVICE: i64 = Mode::Service as i64;
@@ -239,11 +240,11 @@ fn embedded_steps_match_the_stepper_on_mock_traffic() {
         assert_eq!(fmu.set_snapshot(&header, agents), fmi3::OK, "{:?}", fmu.last());
         assert_eq!(fmu.step(k as f64 * 0.05, 0.05), fmi3::OK, "{}", fmu.last());
         fmu.outputs_into(&mut out);
-        let h = SnapshotHeader { session: 1, protocol_version: mrldm_ipc::PROTOCOL_VERSION, ..header };
+        let h = SnapshotHeader { session: 1, protocol_version: mrldm_wire::PROTOCOL_VERSION, ..header };
         let (_, commands, _) = stepper.step(&h, agents);
         let mut c = commands.iter();
         for (i, a) in agents.iter().enumerate() {
-            if a.agent_flags().contains(mrldm_ipc::AgentFlags::CONTROLLED) {
+            if a.agent_flags().contains(mrldm_wire::AgentFlags::CONTROLLED) {
                 let cmd = c.next().unwrap();
                 assert_eq!(out.acceleration[i].to_bits(), cmd.accel_mps2.to_bits(), "step {k} slot {i}");
                 assert_eq!(out.decision[i], i64::from(cmd.decision));
@@ -266,7 +267,7 @@ fn a_step_whose_snapshot_was_held_says_so_and_a_long_step_is_followed() {
     lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
     let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
     let car =
-        |id, s_m| AgentState::new(id, 0, s_m, 20.0).with_flags(mrldm_ipc::AgentFlags::CONTROLLED).with_size(5.0, 1.8);
+        |id, s_m| AgentState::new(id, 0, s_m, 20.0).with_flags(mrldm_wire::AgentFlags::CONTROLLED).with_size(5.0, 1.8);
     assert_eq!(fmu.set_snapshot(&header, &[car(1, 100.0), car(2, 140.0)]), fmi3::OK);
     let held = StepStatus::Held as i64;
     let mut snapshot_status = [0u32];
@@ -282,7 +283,7 @@ fn a_step_whose_snapshot_was_held_says_so_and_a_long_step_is_followed() {
     let ok = (fmi3::OK, StepStatus::Ok as i64, 0);
     assert!(statuses[..6].iter().all(|&s| s == ok), "{statuses:?}");
     // The step after the long one starts 4000 s later: held once, then followed.
-    assert_eq!(statuses[6], (fmi3::WARNING, held, mrldm_ipc::SnapshotStatus::INVALID_HEADER.bits()), "{statuses:?}");
+    assert_eq!(statuses[6], (fmi3::WARNING, held, mrldm_wire::SnapshotStatus::INVALID_HEADER.bits()), "{statuses:?}");
     assert!(statuses[7..].iter().all(|&s| s == ok), "{statuses:?}");
     let warnings: Vec<_> = fmu.log().into_iter().filter(|(s, _)| *s == fmi3::WARNING).collect();
     assert_eq!(warnings.len(), 1, "{warnings:?}");
@@ -300,7 +301,7 @@ fn service_mode_without_a_service_fails_initialisation_in_time() {
     assert!(started.elapsed() < Duration::from_secs(3), "{:?}", started.elapsed());
     assert!(fmu.last().contains("no mrldm service under prefix"), "{}", fmu.last());
     drop(fmu);
-    let _ = mrldm_ipc::channels::release_prefix(&format!("mrldmtest_fmunone_{}", std::process::id()));
+    let _ = mrldm_shm::channels::release_prefix(&format!("mrldmtest_fmunone_{}", std::process::id()));
 }
 
 #[test]
@@ -322,7 +323,7 @@ fn service_mode_falls_back_to_idm_at_the_deadline_and_recovers() {
     lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
     let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
     let car = |id, s_m, v_mps| {
-        AgentState::new(id, 0, s_m, v_mps).with_flags(mrldm_ipc::AgentFlags::CONTROLLED).with_size(5.0, 1.8)
+        AgentState::new(id, 0, s_m, v_mps).with_flags(mrldm_wire::AgentFlags::CONTROLLED).with_size(5.0, 1.8)
     };
     let agents = [car(1, 100.0, 20.0), car(2, 130.0, 12.0)];
     assert_eq!(fmu.set_snapshot(&header, &agents), fmi3::OK);
@@ -398,14 +399,14 @@ fn the_docs_have_the_variables_table_of_this_build() {
 // --- the packed FMU, through FMPy ------------------------------------------
 
 /// Packs the FMU from the shared object cargo built for this test binary
-/// (the package's dev-dependency on `mrldm-host-fmu`): the path of `mrldm.fmu`
+/// (the package's dev-dependency on `mrldm-fmu`): the path of `mrldm.fmu`
 /// and of the shared object.
 fn packed() -> &'static (PathBuf, PathBuf) {
     static FMU: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     FMU.get_or_init(|| {
-        let so = common::built_library("mrldm_host_fmu", "so");
+        let so = common::built_library("mrldm_fmu", "so");
         let fmu = common::scratch("fmu").join("mrldm.fmu");
-        mrldm_host_fmu::pack::pack(&so, &fmu).expect("the FMU packs");
+        mrldm_fmu::pack::pack(&so, &fmu).expect("the FMU packs");
         (fmu, so)
     })
 }

@@ -7,7 +7,7 @@
 //! --release --test fuzz_stepper` runs a longer campaign (docs/SERVICE.md).
 
 use mrldm::service::{ServiceConfig, Stepper};
-use mrldm_ipc::{AgentFlags, AgentState, SnapshotHeader, PROTOCOL_VERSION};
+use mrldm_wire::{AgentFlags, AgentState, SnapshotHeader, PROTOCOL_VERSION};
 use proptest::prelude::*;
 
 const CAPACITY: usize = 16;
@@ -59,7 +59,7 @@ fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
     );
     let lane =
         (0..4i32, 0..3u32, -1..4i32, nasty_f64(), nasty_f64(), nasty_f64()).prop_map(|(id, kind, into, c, w, e)| {
-            mrldm_ipc::Lane { id, kind, merges_into: into, reserved: 0, center_d_m: c, width_m: w, end_s_m: e }
+            mrldm_wire::Lane { id, kind, merges_into: into, reserved: 0, center_d_m: c, width_m: w, end_s_m: e }
         });
     let agent = (0..24u64, 0..4i32, 0..8u32, 0..3u32, prop::array::uniform6(nasty_f64())).prop_map(
         |(id, lane, flags, profile, [s, d, v, a, l, w])| AgentState {
@@ -138,9 +138,9 @@ fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
                 dt_s: 0.1,
                 ..Default::default()
             };
-            header.lanes[0] = mrldm_ipc::Lane::main(0, 0.0, 3.5);
-            header.lanes[1] = mrldm_ipc::Lane::main(1, 3.5, 3.5);
-            header.lanes[2] = mrldm_ipc::Lane::ramp(9, 0, -3.5, 3.5, 150.0);
+            header.lanes[0] = mrldm_wire::Lane::main(0, 0.0, 3.5);
+            header.lanes[1] = mrldm_wire::Lane::main(1, 3.5, 3.5);
+            header.lanes[2] = mrldm_wire::Lane::ramp(9, 0, -3.5, 3.5, 150.0);
             match poison {
                 0 => header.dt_s = nasty,
                 1 => header.lanes[2].end_s_m = nasty,
@@ -173,7 +173,7 @@ proptest! {
             }
             let (response, commands, _) = stepper.step(&header, agents);
             let served = &agents[..agents.len().min(CAPACITY)];
-            if response.status & mrldm_ipc::SnapshotStatus::PROTOCOL_MISMATCH.bits() == 0 {
+            if response.status & mrldm_wire::SnapshotStatus::PROTOCOL_MISMATCH.bits() == 0 {
                 let controlled = served.iter().filter(|a| a.agent_flags().contains(AgentFlags::CONTROLLED)).count();
                 prop_assert_eq!(commands.len(), controlled);
             }

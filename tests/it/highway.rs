@@ -1,4 +1,4 @@
-//! The highway-env integration (`hosts/highway`, `mrldm-merge-v0`): the
+//! The highway-env integration (`integrations/highway`, `mrldm-merge-v0`): the
 //! frame against highway-env's own lanes, closed-loop episodes against a
 //! real `mrldm serve` with highway-env's IDM/MOBIL ego on the ramp, and the
 //! IDM fallback while the service is frozen, and the planner benchmark on

@@ -137,9 +137,9 @@ fn a_steppers_memory_is_linear_in_its_capacity() {
 
 #[test]
 fn a_service_step_does_not_allocate_after_warm_up() {
-    use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
+    use mrldm::mock::traffic::{RoadLayout, Traffic, TrafficConfig};
     use mrldm::service::{ServiceConfig, Stepper};
-    use mrldm_ipc::{SnapshotHeader, PROTOCOL_VERSION};
+    use mrldm_wire::{SnapshotHeader, PROTOCOL_VERSION};
 
     let config = ServiceConfig::default();
     let mut stepper = Stepper::new(256, &config.profiles, 1).unwrap();
@@ -177,8 +177,8 @@ fn a_service_step_does_not_allocate_after_warm_up() {
     assert_eq!(allocations, 0, "250 service steps allocated {allocations} times");
 
     // The same steps through the in-process transport.
-    use mrldm::service::in_process::InProcess;
-    use mrldm_ipc::{Answer, Transport};
+    use mrldm::engine::in_process::InProcess;
+    use mrldm_wire::{Answer, Transport};
     let mut transport = InProcess::new(256, &config.profiles, 1, 1).unwrap();
     for (h, a) in &snapshots[..50] {
         transport.step(h, a, std::time::Instant::now()).unwrap();
@@ -198,7 +198,8 @@ fn a_service_step_does_not_allocate_after_warm_up() {
 fn the_service_endpoint_answers_without_allocating_after_warm_up() {
     use mrldm::bench::synthetic::SyntheticScene;
     use mrldm::service::{ServiceConfig, Stepper};
-    use mrldm_ipc::{ClientOptions, EndpointOptions, HostClient, ServiceEndpoint, WaitMode};
+    use mrldm_shm::{ClientOptions, EndpointOptions, HostClient, ServiceEndpoint};
+    use mrldm_wire::WaitMode;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     use std::time::{Duration, Instant};
@@ -246,7 +247,7 @@ fn the_service_endpoint_answers_without_allocating_after_warm_up() {
     stop.store(true, Ordering::Relaxed);
     host.join().unwrap();
     drop(endpoint);
-    let _ = mrldm_ipc::channels::release_prefix(&prefix);
+    let _ = mrldm_shm::channels::release_prefix(&prefix);
     if let Err(e) = result {
         std::panic::resume_unwind(e);
     }
@@ -255,7 +256,8 @@ fn the_service_endpoint_answers_without_allocating_after_warm_up() {
 #[test]
 fn a_host_client_step_does_not_allocate_after_warm_up() {
     use mrldm::bench::synthetic::SyntheticScene;
-    use mrldm_ipc::{ClientOptions, HostClient, WaitMode};
+    use mrldm_shm::{ClientOptions, HostClient};
+    use mrldm_wire::WaitMode;
     use std::time::{Duration, Instant};
 
     let service = common::Served::start("alloc");
@@ -290,10 +292,10 @@ fn a_host_client_step_does_not_allocate_after_warm_up() {
 
 #[test]
 fn an_embedded_fmu_step_does_not_allocate_after_warm_up() {
-    use mrldm::host::traffic::{RoadLayout, Traffic, TrafficConfig};
-    use mrldm_host_fmu::fmi3;
-    use mrldm_host_fmu::variables::Mode;
-    use mrldm_ipc::SnapshotHeader;
+    use mrldm::mock::traffic::{RoadLayout, Traffic, TrafficConfig};
+    use mrldm_fmu::fmi3;
+    use mrldm_fmu::variables::Mode;
+    use mrldm_wire::SnapshotHeader;
 
     let layout = RoadLayout::default();
     let mut traffic = Traffic::new(layout, TrafficConfig { max_agents: 40, ..Default::default() });
@@ -313,7 +315,7 @@ fn an_embedded_fmu_step_does_not_allocate_after_warm_up() {
     let mut fmu = common::fmu::Fmu::initialised(64, Mode::Embedded as i64, "unused", 0.001);
     let mut out = common::fmu::Outputs::default();
     let mut t = 0.0;
-    let mut step = |fmu: &mut common::fmu::Fmu, (h, a): &(SnapshotHeader, Vec<mrldm_ipc::AgentState>)| {
+    let mut step = |fmu: &mut common::fmu::Fmu, (h, a): &(SnapshotHeader, Vec<mrldm_wire::AgentState>)| {
         assert_eq!(fmu.set_snapshot(h, a), fmi3::OK);
         assert_eq!(fmu.step(t, 0.05), fmi3::OK);
         t += 0.05;

@@ -11,11 +11,12 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use mrldm_ipc::{AgentCommand, ClientOptions, HostClient, SnapshotHeader, MAX_LANES};
 use mrldm_osmp::instance::Instance;
 use mrldm_osmp::osi;
 use mrldm_osmp::road::Road;
 use mrldm_osmp::variables::{self, GUID};
+use mrldm_shm::{ClientOptions, HostClient};
+use mrldm_wire::{AgentCommand, SnapshotHeader, MAX_LANES};
 use prost::Message;
 
 /// Packs the FMU from the shared object cargo built for this test binary.
@@ -103,8 +104,8 @@ fn the_shared_object_exports_the_fmi2_co_simulation_functions_and_nothing_else()
         .map(|n| format!("fmi2{n}"))
         .collect();
     assert!(want.len() > 30, "{} functions in the header", want.len());
-    // iceoryx2's logger hook: a Rust-ABI symbol every cdylib linking it exports.
-    want.push("__internal_default_logger".into());
+    // Nothing else: the FMU links no transport (iceoryx2 would add its
+    // logger hook, a Rust-ABI symbol every cdylib linking it exports).
     want.sort();
     let so = common::built_library("mrldm_osmp", "so");
     let nm = Command::new("nm").args(["-D", "--defined-only"]).arg(&so).output().expect("nm (binutils) is installed");
@@ -237,7 +238,7 @@ fn the_fmu_and_the_shared_memory_service_answer_the_same_scene_alike() {
         HostClient::connect(&served.prefix, ClientOptions { max_agents: 64, ..ClientOptions::default() }).unwrap();
     client.wait_for_service(Duration::from_secs(10)).expect("the service answers");
     let resources = common::scratch("osmp-resources");
-    std::fs::write(resources.join("mrldm.toml"), mrldm_service::ServiceConfig::default().to_toml().unwrap()).unwrap();
+    std::fs::write(resources.join("mrldm.toml"), mrldm_engine::ServiceConfig::default().to_toml().unwrap()).unwrap();
     let mut fmu = Instance::new("same", &resources);
     fmu.initialise().expect("the default profiles load");
 
@@ -267,7 +268,7 @@ fn the_fmu_and_the_shared_memory_service_answer_the_same_scene_alike() {
         let response = client.step(&header, &agents, Instant::now() + Duration::from_secs(2)).expect("answered");
         let c: &AgentCommand = response.agents().iter().find(|c| c.id == 1).expect("the lag's command");
         assert_eq!(c.accel_mps2.to_bits(), accel.to_bits(), "step {k}: the acceleration, bit for bit");
-        let want = mrldm_ipc::Decision::try_from(c.decision).unwrap().name();
+        let want = mrldm_wire::Decision::try_from(c.decision).unwrap().name();
         assert_eq!(decision, want, "step {k}");
         decisions.insert(decision);
         // The host follows the update; the merger moves over from t = 3 s.
@@ -283,7 +284,7 @@ fn the_fmu_and_the_shared_memory_service_answer_the_same_scene_alike() {
 #[test]
 fn one_instance_drives_the_vehicles_it_is_given_and_writes_no_other() {
     let resources = common::scratch("osmp-resources-many");
-    std::fs::write(resources.join("mrldm.toml"), mrldm_service::ServiceConfig::default().to_toml().unwrap()).unwrap();
+    std::fs::write(resources.join("mrldm.toml"), mrldm_engine::ServiceConfig::default().to_toml().unwrap()).unwrap();
     let mut fmu = Instance::new("many", &resources);
     fmu.params.driven_ids = "4, 1".into();
     fmu.initialise().expect("the ids parse");

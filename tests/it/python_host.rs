@@ -29,14 +29,14 @@ fn kit<T: serde::de::DeserializeOwned>(call: &str) -> T {
 fn python_structures_have_the_rust_layout() {
     let py: Vec<(String, usize, usize)> = kit("layout()");
     let rust: Vec<(String, usize, usize)> =
-        mrldm_ipc::wire::layout().into_iter().map(|(n, o, s)| (n.to_string(), o, s)).collect();
+        mrldm_wire::layout().into_iter().map(|(n, o, s)| (n.to_string(), o, s)).collect();
     assert_eq!(py, rust);
-    assert_eq!(kit::<u32>("PROTOCOL_VERSION"), mrldm_ipc::PROTOCOL_VERSION);
+    assert_eq!(kit::<u32>("PROTOCOL_VERSION"), mrldm_wire::PROTOCOL_VERSION);
 }
 
 #[test]
 fn python_limits_are_the_rust_limits() {
-    use mrldm_ipc::channels;
+    use mrldm_shm::channels;
     let py: serde_json::Value = kit("limits()");
     let rust = serde_json::json!({
         "snapshot_service": channels::SNAPSHOT_SERVICE,
@@ -52,7 +52,7 @@ fn python_limits_are_the_rust_limits() {
 
 #[test]
 fn python_codes_are_the_rust_codes() {
-    use mrldm_ipc::{AgentFlags, AgentStatus, Decision, LaneKind, SnapshotStatus};
+    use mrldm_wire::{AgentFlags, AgentStatus, Decision, LaneKind, SnapshotStatus};
     use std::collections::BTreeMap;
     use strum::IntoEnumIterator;
     let py: BTreeMap<String, BTreeMap<String, String>> = kit("codes()");
@@ -113,7 +113,7 @@ fn the_python_kit_releases_only_its_prefix_on_close_drop_and_exit_and_names_the_
     assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.contains("kit lifecycle: all checks passed"), "{text}");
     for p in [prefix.clone(), format!("{prefix}_b")] {
-        let _ = mrldm_ipc::channels::release_prefix(&p);
+        let _ = mrldm_shm::channels::release_prefix(&p);
     }
 }
 

@@ -9,7 +9,8 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use mrldm::process::ChildGuard;
-use mrldm_ipc::{AgentFlags, AgentState, ClientOptions, HostClient, Lane, SnapshotHeader, StepError, WaitMode};
+use mrldm_shm::{ClientOptions, HostClient};
+use mrldm_wire::{AgentFlags, AgentState, Lane, SnapshotHeader, StepError, WaitMode};
 use nix::sys::signal::Signal;
 
 use crate::common::MRLDM as BIN;
@@ -134,10 +135,10 @@ impl Drop for Rig {
             let _ = c.kill();
         }
         // Whatever the killed processes left: their nodes, then the prefix.
-        if let Ok(node) = mrldm_ipc::channels::node(&self.prefix, "mrldm-test-cleanup") {
-            mrldm_ipc::channels::cleanup_dead_nodes(&node);
+        if let Ok(node) = mrldm_shm::channels::node(&self.prefix, "mrldm-test-cleanup") {
+            mrldm_shm::channels::cleanup_dead_nodes(&node);
         }
-        let _ = mrldm_ipc::channels::release_prefix(&self.prefix);
+        let _ = mrldm_shm::channels::release_prefix(&self.prefix);
         for f in self.shm_files() {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
         }
@@ -651,10 +652,10 @@ fn a_host_numbering_its_steps_from_zero_gets_decisions() {
     for seq in 0..40 {
         let (h, a) = road_snapshot(seq);
         let r = client.step(&h, &a, Instant::now() + Duration::from_secs(2)).unwrap();
-        assert_eq!(r.header().status, mrldm_ipc::SnapshotStatus::empty().bits(), "sequence {seq}");
+        assert_eq!(r.header().status, mrldm_wire::SnapshotStatus::empty().bits(), "sequence {seq}");
         let lag = r.agents()[0];
         assert_eq!(lag.merger_id, 3);
-        assert_ne!(lag.decision, mrldm_ipc::Decision::None.code(), "sequence {seq}: the lag never decides");
+        assert_ne!(lag.decision, mrldm_wire::Decision::None.code(), "sequence {seq}: the lag never decides");
     }
 }
 
@@ -690,12 +691,12 @@ fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
     h.dt_s = 0.0;
     for k in 0..200 {
         h.sequence = 100 + k;
-        assert_eq!(send(&mut client, &h), mrldm_ipc::SnapshotStatus::INVALID_HEADER.bits());
+        assert_eq!(send(&mut client, &h), mrldm_wire::SnapshotStatus::INVALID_HEADER.bits());
     }
     h.dt_s = 0.1;
     h.sequence = 19;
     for _ in 0..200 {
-        assert_eq!(send(&mut client, &h), mrldm_ipc::SnapshotStatus::REPEATED_SEQUENCE.bits());
+        assert_eq!(send(&mut client, &h), mrldm_wire::SnapshotStatus::REPEATED_SEQUENCE.bits());
     }
     let after = rss_kb(pid);
     assert!(after < before + 20_000, "the service grew from {before} kB to {after} kB");
@@ -703,7 +704,7 @@ fn memory_stays_bounded_whatever_ids_held_snapshots_carry() {
     h.sequence = 1000;
     h.time_s = 100.0;
     let started = Instant::now();
-    assert_eq!(send(&mut client, &h), mrldm_ipc::SnapshotStatus::empty().bits());
+    assert_eq!(send(&mut client, &h), mrldm_wire::SnapshotStatus::empty().bits());
     assert!(started.elapsed() < Duration::from_secs(1));
 }
 

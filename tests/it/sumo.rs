@@ -1,4 +1,4 @@
-//! The SUMO host (hosts/sumo) against a real `mrldm serve`, on two example
+//! The SUMO host (integrations/sumo) against a real `mrldm serve`, on two example
 //! networks of different geometry: closed loop, the frame mapping against
 //! SUMO's own geometry, and the export into calibration data.
 //!
@@ -24,7 +24,7 @@ fn python_cmd() -> Command {
     let bin = py.parent().expect("venv bin");
     let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
     // The repository's sources, not an installed copy that may be older.
-    let pythonpath = format!("{}:{}", root().join("hosts/sumo").display(), root().join("hosts/python").display());
+    let pythonpath = format!("{}:{}", root().join("integrations/sumo").display(), root().join("kits/python").display());
     let mut c = Command::new(py);
     c.env("PATH", path).env("PYTHONPATH", pythonpath).env("MRLDM_BIN", env!("CARGO_BIN_EXE_mrldm")).current_dir(root());
     c
@@ -85,7 +85,7 @@ fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
 
 #[test]
 fn the_frame_mapping_matches_sumo_geometry() {
-    let o = python_cmd().arg(root().join("hosts/sumo/tests/frame_check.py")).output().unwrap();
+    let o = python_cmd().arg(root().join("integrations/sumo/tests/frame_check.py")).output().unwrap();
     let text = ok(&o);
     let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(rows.len(), 14, "{text}");
@@ -212,7 +212,7 @@ fn without_an_answer_sumo_drives_and_the_host_counts_it() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp2", dir.path(), "30");
     let mut service = common::Served::start("sumo_late");
-    let mut probe = mrldm_ipc::HostClient::connect(&service.prefix, Default::default()).unwrap();
+    let mut probe = mrldm_shm::HostClient::connect(&service.prefix, Default::default()).unwrap();
     probe.wait_for_service(std::time::Duration::from_secs(20)).expect("the service comes up");
     drop(probe);
     service.freeze();

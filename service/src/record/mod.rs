@@ -36,7 +36,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use mrldm_ipc::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
+use mrldm_wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
 
 /// Identifies a recording.
 pub const MAGIC: [u8; 8] = *b"MRLDMREC";
@@ -266,7 +266,7 @@ fn write_frame(
 mod tests {
     use super::*;
     use crate::{ServiceConfig, Stepper};
-    use mrldm_ipc::{AgentFlags, Lane, PROTOCOL_VERSION};
+    use mrldm_wire::{AgentFlags, Lane, PROTOCOL_VERSION};
     use std::fs::File;
     use std::sync::atomic::AtomicBool;
     use std::time::{Duration, Instant};
@@ -276,7 +276,7 @@ mod tests {
             magic: MAGIC,
             format_version: FORMAT_VERSION,
             mrldm_version: "test".into(),
-            iceoryx2_version: mrldm_ipc::ICEORYX2_VERSION.into(),
+            iceoryx2_version: mrldm_shm::ICEORYX2_VERSION.into(),
             config_toml: "capacity = 64".into(),
             seed: 3,
             echo: false,

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use mrldm_ipc::{AgentCommand, ResponseHeader};
+use mrldm_wire::{AgentCommand, ResponseHeader};
 
 use super::*;
 use crate::{ServiceConfig, Stepper};

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{unbounded, Receiver, RecvTimeoutError, Sender};
 use tracing::warn;
 
-use mrldm_ipc::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
+use mrldm_wire::{AgentCommand, AgentState, ResponseHeader, SnapshotHeader};
 
 use super::*;
 use crate::RateLimit;
@@ -205,7 +205,7 @@ impl Recorder {
                 Ok(r) => break Some(r),
                 Err(RecvTimeoutError::Disconnected) => break None,
                 Err(RecvTimeoutError::Timeout) => {
-                    if stop.load(Ordering::Relaxed) || mrldm_ipc::signals::termination_requested() {
+                    if stop.load(Ordering::Relaxed) || mrldm_shm::signals::termination_requested() {
                         break None;
                     }
                 }

@@ -91,7 +91,7 @@ pub fn run(args: ReportArgs) -> Result<()> {
     }
     if let Some(p) = &args.population {
         let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-        let config = mrldm::service::ServiceConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?;
+        let config = mrldm::engine::ServiceConfig::from_toml(&text).with_context(|| format!("in {}", p.display()))?;
         let spec = config
             .profiles
             .iter()

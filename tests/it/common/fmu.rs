@@ -6,9 +6,9 @@ use std::ffi::{c_char, c_void, CStr, CString};
 use std::path::Path;
 use std::sync::Mutex;
 
-use mrldm_host_fmu::fmi3::{self, Status};
-use mrldm_host_fmu::variables::{vr, INSTANTIATION_TOKEN};
-use mrldm_ipc::{AgentState, SnapshotHeader, MAX_LANES};
+use mrldm_fmu::fmi3::{self, Status};
+use mrldm_fmu::variables::{vr, INSTANTIATION_TOKEN};
+use mrldm_wire::{AgentState, SnapshotHeader, MAX_LANES};
 
 /// The messages an instance logged, (status, message).
 #[derive(Default)]
@@ -23,7 +23,7 @@ unsafe extern "C" fn logger(env: *mut c_void, status: Status, _category: *const 
 
 /// Unpacks the FMU's resources (as `mrldm-fmu-pack` writes them) into `dir`.
 pub fn resources(dir: &Path) {
-    for (name, bytes) in mrldm_host_fmu::pack::files().unwrap() {
+    for (name, bytes) in mrldm_fmu::pack::files().unwrap() {
         if let Some(rest) = name.strip_prefix("resources/") {
             std::fs::write(dir.join(rest), bytes).unwrap();
         }

@@ -6,9 +6,9 @@
 use std::path::Path;
 
 use mrldm_bench::BenchRun;
-use mrldm_host_mock::traffic::Kind;
-use mrldm_host_mock::trajectory;
-use mrldm_ipc::Decision;
+use mrldm_mock::traffic::Kind;
+use mrldm_mock::trajectory;
+use mrldm_wire::Decision;
 use plotters::prelude::*;
 
 use crate::PlotError;

@@ -26,7 +26,7 @@ use plotters::prelude::*;
 pub enum PlotError {
     /// Reading the data to draw failed.
     #[error(transparent)]
-    Read(#[from] mrldm_host_mock::trajectory::TrajectoryError),
+    Read(#[from] mrldm_mock::trajectory::TrajectoryError),
     /// Drawing failed (a font missing, say).
     #[error("drawing {}: {source}", path.display())]
     Draw {

@@ -102,10 +102,10 @@ impl Served {
 
     /// Removes what a killed service (or host) left under the prefix.
     fn clean_up(&self) {
-        if let Ok(node) = mrldm_ipc::channels::node(&self.prefix, "mrldm-test-cleanup") {
-            mrldm_ipc::channels::cleanup_dead_nodes(&node);
+        if let Ok(node) = mrldm_shm::channels::node(&self.prefix, "mrldm-test-cleanup") {
+            mrldm_shm::channels::cleanup_dead_nodes(&node);
         }
-        let _ = mrldm_ipc::channels::release_prefix(&self.prefix);
+        let _ = mrldm_shm::channels::release_prefix(&self.prefix);
     }
 }
 
@@ -117,11 +117,11 @@ impl Drop for Served {
     }
 }
 
-/// The Python of the tests' venv, with the wire kit (`hosts/python`, pinned
+/// The Python of the tests' venv, with the wire kit (`kits/python`, pinned
 /// `iceoryx2`, and `eclipse-zenoh` for its remote module), the SUMO host
-/// (`hosts/sumo`, pinned SUMO), the highway-env integration
-/// (`hosts/highway`), FMPy (`hosts/fmu/requirements.txt`) and the OSI
-/// bindings (`hosts/osmp/requirements.txt`) installed:
+/// (`integrations/sumo`, pinned SUMO), the highway-env integration
+/// (`integrations/highway`), FMPy (`integrations/fmu/requirements.txt`) and the OSI
+/// bindings (`integrations/osmp/requirements.txt`) installed:
 /// `$MRLDM_PYTHON` if set (`.ci/run` sets it), else a venv this creates
 /// once under `target/pyvenv` (needs `python3` and PyPI).
 pub fn python() -> &'static std::path::PathBuf {
@@ -143,15 +143,15 @@ pub fn python() -> &'static std::path::PathBuf {
             assert!(
                 ok(Command::new(&py)
                     .args(["-m", "pip", "install", "-q", "-c"])
-                    .arg(root.join("hosts/constraints.txt"))
-                    .arg(format!("{}[remote]", root.join("hosts/python").display()))
-                    .arg(root.join("hosts/sumo"))
-                    .arg(root.join("hosts/highway"))
+                    .arg(root.join("constraints.txt"))
+                    .arg(format!("{}[remote]", root.join("kits/python").display()))
+                    .arg(root.join("integrations/sumo"))
+                    .arg(root.join("integrations/highway"))
                     .arg("-r")
-                    .arg(root.join("hosts/fmu/requirements.txt"))
+                    .arg(root.join("integrations/fmu/requirements.txt"))
                     .arg("-r")
-                    .arg(root.join("hosts/osmp/requirements.txt"))),
-                "pip install -c hosts/constraints.txt ./hosts/python[remote] ./hosts/sumo ./hosts/highway -r hosts/fmu/requirements.txt -r hosts/osmp/requirements.txt (pinned iceoryx2, zenoh, SUMO, highway-env, FMPy and the OSI bindings from PyPI) failed"
+                    .arg(root.join("integrations/osmp/requirements.txt"))),
+                "pip install -c constraints.txt ./kits/python[remote] ./integrations/sumo ./integrations/highway -r integrations/fmu/requirements.txt -r integrations/osmp/requirements.txt (pinned iceoryx2, zenoh, SUMO, highway-env, FMPy and the OSI bindings from PyPI) failed"
             );
         }
         py
@@ -160,11 +160,11 @@ pub fn python() -> &'static std::path::PathBuf {
 
 /// Agents as the Python test scripts write them (`id, lane, flags, profile,
 /// s, d, v, a, length, width`).
-pub fn agents_from_json(v: &serde_json::Value) -> Vec<mrldm_ipc::AgentState> {
+pub fn agents_from_json(v: &serde_json::Value) -> Vec<mrldm_wire::AgentState> {
     v.as_array()
         .expect("an array of agents")
         .iter()
-        .map(|a| mrldm_ipc::AgentState {
+        .map(|a| mrldm_wire::AgentState {
             id: a["id"].as_u64().unwrap(),
             lane: a["lane"].as_i64().unwrap() as i32,
             flags: a["flags"].as_u64().unwrap() as u32,
