@@ -16,7 +16,7 @@
 use std::time::Instant;
 
 use mrldm::bench::synthetic::SyntheticScene;
-use mrldm_osmp::instance::Instance;
+use mrldm_osmp::instance::{Input, Instance};
 use mrldm_osmp::osi;
 use mrldm_wire::{AgentFlags, LaneKind};
 use prost::Message;
@@ -125,7 +125,7 @@ fn main() {
             let t0 = Instant::now();
             let bytes = view(&scene, &road).encode_to_vec();
             let t1 = Instant::now();
-            let notes = fmu.step(t, 0.05, Some(&bytes));
+            let notes = fmu.step(t, 0.05, Input::Bytes(&bytes));
             let t2 = Instant::now();
             let (address, len) = fmu.output();
             // SAFETY: the instance's output buffer, valid until its next step.

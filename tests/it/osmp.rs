@@ -11,7 +11,7 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use mrldm_osmp::instance::Instance;
+use mrldm_osmp::instance::{Input, Instance};
 use mrldm_osmp::osi;
 use mrldm_osmp::road::Road;
 use mrldm_osmp::variables::{self, GUID};
@@ -251,7 +251,7 @@ fn the_fmu_and_the_shared_memory_service_answer_the_same_scene_alike() {
         let v = view(t, lag, merger);
         // The FMU: decode, decide, encode.
         let bytes = v.encode_to_vec();
-        fmu.step(t, dt, Some(&bytes));
+        fmu.step(t, dt, Input::Bytes(&bytes));
         let (address, size) = fmu.output();
         // SAFETY: the instance's output buffer, valid until its next step.
         let out = unsafe { std::slice::from_raw_parts(address as usize as *const u8, size as usize) };
@@ -289,7 +289,7 @@ fn one_instance_drives_the_vehicles_it_is_given_and_writes_no_other() {
     fmu.params.driven_ids = "4, 1".into();
     fmu.initialise().expect("the ids parse");
     let bytes = view(0.0, (90.0, 25.0), (110.0, -3.5)).encode_to_vec();
-    assert!(fmu.step(0.0, 0.1, Some(&bytes)).is_empty());
+    assert!(fmu.step(0.0, 0.1, Input::Bytes(&bytes)).is_empty());
     let (address, size) = fmu.output();
     // SAFETY: the instance's output buffer, valid until its next step.
     let out = unsafe { std::slice::from_raw_parts(address as usize as *const u8, size as usize) };
@@ -300,4 +300,153 @@ fn one_instance_drives_the_vehicles_it_is_given_and_writes_no_other() {
     let mut bad = Instance::new("bad", &resources);
     bad.params.driven_ids = "1, x".into();
     assert!(bad.initialise().unwrap_err().0.contains("\"x\" is not an OSI id"));
+}
+
+// --- a hostile importer ----------------------------------------------------
+
+/// Runs tests/python/osmp_hostile.py for each case, in its own process and
+/// all at once; the report of each. A crash of the FMU is a crash of its
+/// importer: the test fails with the signal.
+fn hostile(cases: &[&str]) -> Vec<serde_json::Value> {
+    let script = common::root().join("tests/python/osmp_hostile.py");
+    let children: Vec<_> = cases
+        .iter()
+        .map(|case| {
+            Command::new(common::python())
+                .args([script.to_str().unwrap(), packed().to_str().unwrap(), case])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("python starts")
+        })
+        .collect();
+    children
+        .into_iter()
+        .zip(cases)
+        .map(|(child, case)| {
+            let out = child.wait_with_output().unwrap();
+            assert!(
+                out.status.success(),
+                "{case}: the importer died ({:?}):\n{}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let text = String::from_utf8(out.stdout).unwrap();
+            serde_json::from_str(text.lines().last().unwrap_or_default()).expect("JSON from the script")
+        })
+        .collect()
+}
+
+const FMI2_OK: i64 = 0;
+const FMI2_WARNING: i64 = 1;
+const FMI2_ERROR: i64 = 3;
+
+/// The steps after the bad one are answered as usual.
+fn recovers(case: &str, steps: &[serde_json::Value]) {
+    for s in &steps[21..] {
+        assert_eq!(s["ids"], serde_json::json!([1]), "{case}: step {} after the bad one: {s}", s["k"]);
+    }
+}
+
+#[test]
+fn pointers_that_lie_give_a_warning_and_an_empty_update_never_a_crash() {
+    let cases = ["prot_none", "address_1", "address_4096", "deadbeef", "stale_lo", "negative", "huge_size"];
+    for (case, r) in cases.iter().zip(hostile(&cases)) {
+        let steps = r["steps"].as_array().unwrap();
+        assert_eq!(steps.len(), 30, "{case}");
+        assert_eq!(steps[19]["status"], FMI2_OK, "{case}: a good step before");
+        assert_eq!(steps[20]["status"], FMI2_WARNING, "{case}: {}", steps[20]);
+        assert_eq!(steps[20]["updates"], 0, "{case}: an empty TrafficUpdate");
+        recovers(case, steps);
+    }
+}
+
+#[test]
+fn impossible_poses_and_geometry_give_finite_poses_from_the_last_good_state() {
+    let cases = ["nan_pose", "nan_speed", "lane_1e308", "self_intersecting", "duplicate_ids"];
+    for (case, r) in cases.iter().zip(hostile(&cases)) {
+        let steps = r["steps"].as_array().unwrap();
+        let (before, bad) = (&steps[19], &steps[20]);
+        assert_eq!(bad["ids"], serde_json::json!([1]), "{case}: one update for the driven vehicle: {bad}");
+        let pose: Vec<f64> = bad["pose"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let prev: Vec<f64> = before["pose"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        assert!(pose.iter().all(|x| x.is_finite()), "{case}: {bad}");
+        // Never teleported: about one step's travel on from the last pose,
+        // facing forwards, the speed kept.
+        let moved = (pose[0] - prev[0]).hypot(pose[1] - prev[1]);
+        let speed = before["speed"].as_f64().unwrap();
+        assert!((moved - speed * 0.1).abs() < 0.5, "{case}: moved {moved} m at {speed} m/s");
+        assert!(pose[2].cos() > 0.99, "{case}: yaw {}", pose[2]);
+        if case != &"duplicate_ids" {
+            assert_eq!(bad["status"], FMI2_WARNING, "{case}: {bad}");
+            assert!(bad["reference"].as_array().unwrap().iter().any(|i| i == "status=fallback"), "{case}: {bad}");
+            assert!((bad["speed"].as_f64().unwrap() - speed).abs() < 1e-9, "{case}: the speed kept");
+        }
+        recovers(case, steps);
+    }
+}
+
+#[test]
+fn timestamps_are_checked_against_the_communication_point() {
+    let cases = ["time_backwards", "nanos_out_of_range", "far_future"];
+    let r = hostile(&cases);
+    for (case, r) in cases.iter().zip(&r) {
+        let bad = &r["steps"][20];
+        assert_eq!(bad["status"], FMI2_WARNING, "{case}: {bad}");
+        let answered = if case == &"far_future" { 1 } else { 0 };
+        assert_eq!(bad["updates"], answered, "{case}: {bad}");
+        recovers(case, r["steps"].as_array().unwrap());
+    }
+}
+
+#[test]
+fn what_fmi_forbids_is_refused() {
+    let r = hostile(&["null_callbacks", "debug_logging_null"]);
+    assert_eq!(r[0]["instance"], 0, "fmi2Instantiate with NULL callbacks gives no instance");
+    assert_eq!(r[1]["status"], FMI2_ERROR, "nCategories 5 with NULL categories");
+    assert_eq!(r[1]["unknown_category"], FMI2_ERROR);
+    assert_eq!(r[1]["known_category"], FMI2_OK);
+}
+
+/// A view whose target lane has `points` centre-line points over 800 m.
+fn dense_view(points: usize) -> Vec<u8> {
+    let mut v = view(0.0, (90.0, 25.0), (110.0, -3.5));
+    let truth = v.global_ground_truth.as_mut().unwrap();
+    let line = &mut truth.lane[0].classification.as_mut().unwrap().centerline;
+    *line = (0..points).map(|k| vector(-200.0 + 1000.0 * k as f64 / (points - 1) as f64, 0.0)).collect();
+    v.encode_to_vec()
+}
+
+#[test]
+fn a_lanes_cost_follows_its_points_linearly() {
+    let resources = common::scratch("osmp-resources-dense");
+    std::fs::write(resources.join("mrldm.toml"), mrldm_engine::ServiceConfig::default().to_toml().unwrap()).unwrap();
+    // The first step of a fresh instance (the road built), the median of
+    // five, for 10,000 and 100,000 points: linear is 10 times, the
+    // quadratic cost this replaced was 100 times and more.
+    let first_step = |bytes: &[u8]| {
+        let mut times: Vec<f64> = (0..5)
+            .map(|_| {
+                let mut fmu = Instance::new("dense", &resources);
+                fmu.initialise().unwrap();
+                let started = Instant::now();
+                let notes = fmu.step(0.0, 0.1, Input::Bytes(bytes));
+                let took = started.elapsed().as_secs_f64();
+                assert!(notes.is_empty(), "{notes:?}");
+                assert!(fmu.answered.is_some());
+                took
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[2]
+    };
+    let (small, large) = (dense_view(10_000), dense_view(100_000));
+    let (mut t_small, mut t_large) = (0.0, 0.0);
+    for _ in 0..2 {
+        t_small = first_step(&small);
+        t_large = first_step(&large);
+    }
+    let ratio = t_large / t_small;
+    eprintln!("first step: 10k points {:.2} ms, 100k points {:.2} ms, ratio {ratio:.1}", t_small * 1e3, t_large * 1e3);
+    assert!(ratio < 30.0, "10x the points cost {ratio:.1}x the time");
 }

@@ -419,6 +419,21 @@ impl ResponseHeader {
     }
 }
 
+impl Decision {
+    /// The colour every mrldm picture gives this decision (the plots,
+    /// sumo-gui, highway-env's rendering): the Okabe-Ito palette, which
+    /// colour-blind readers can tell apart; grey for no decision.
+    pub const fn rgb(self) -> [u8; 3] {
+        match self {
+            Decision::YieldBehind => [0, 114, 178],
+            Decision::YieldAhead => [0, 158, 115],
+            Decision::Block => [213, 94, 0],
+            Decision::DoNothing => [230, 159, 0],
+            Decision::None => [190, 190, 190],
+        }
+    }
+}
+
 impl AgentCommand {
     /// Its decision, if `decision` is a known code.
     pub fn decision_kind(&self) -> Option<Decision> {

@@ -10,16 +10,18 @@
 //! standard describes: a component returned by [`fmi2Instantiate`] and not
 //! yet freed, and arrays of the lengths passed beside them. A NULL
 //! component or a NULL array of non-zero length is refused, not
-//! dereferenced. The SensorView's address and size are the importer's
-//! word, as OSMP defines them: a zero address or size, or a negative size,
-//! is "no valid buffer" and is not read.
+//! dereferenced. The SensorView's address and size are checked before a
+//! byte is read ([`crate::memory`]): a zero address or size is OSMP's "no
+//! valid buffer"; a negative size, an address outside user space or bytes
+//! that are not readable memory give `fmi2Warning` and an empty
+//! TrafficUpdate, and the next step goes on.
 #![allow(clippy::missing_safety_doc, non_snake_case)]
 
 use std::ffi::{c_char, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
-use crate::instance::{Instance, Note};
+use crate::instance::{Input, Instance, Note};
 use crate::variables::{vr, GUID};
 
 /// `fmi2Status`.
@@ -73,6 +75,8 @@ pub struct Handle {
     strings: [CString; 3],
     /// The input's lo, hi and size as set.
     input: [i32; 3],
+    /// The SensorView's bytes, copied from the importer's buffer.
+    bytes: Vec<u8>,
 }
 
 impl Handle {
@@ -212,7 +216,17 @@ pub unsafe extern "C" fn fmi2Instantiate(
         logging_on: logging_on != 0,
         strings: [CString::default(), CString::default(), CString::default()],
         input: [0; 3],
+        bytes: Vec::new(),
     });
+    if functions.is_null() || logger.is_none() {
+        // FMI 2.0: the callback functions, the logger among them, are
+        // required; there is no one to tell.
+        return std::ptr::null_mut();
+    }
+    if instance_name.is_null() {
+        handle.refuse("fmi2Instantiate: instanceName is NULL (FMI 2.0 requires a name)");
+        return std::ptr::null_mut();
+    }
     if fmu_type != 1 {
         handle.refuse("fmi2Instantiate: this FMU is for co-simulation only (fmi2CoSimulation)");
         return std::ptr::null_mut();
@@ -233,16 +247,36 @@ pub unsafe extern "C" fn fmi2FreeInstance(c: *mut c_void) {
     }
 }
 
-/// `fmi2SetDebugLogging`: on or off for every category.
+/// The log categories of the model description.
+pub const LOG_CATEGORIES: [&str; 3] = ["logEvents", "logStatusWarning", "logStatusError"];
+
+/// `fmi2SetDebugLogging`: on or off; `n` categories named (0: all), each
+/// one of [`LOG_CATEGORIES`]. The FMU logs by severity, so naming any
+/// category switches logging as a whole.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetDebugLogging(
     c: *mut c_void,
     on: i32,
-    _n: usize,
-    _categories: *const *const c_char,
+    n: usize,
+    categories: *const *const c_char,
 ) -> Status {
     unsafe {
         with(c, |h| {
+            let Some(names) = slice(categories, n) else {
+                return h.refuse(&format!("fmi2SetDebugLogging: nCategories is {n} but categories is NULL"));
+            };
+            for &name in names {
+                if name.is_null() {
+                    return h.refuse("fmi2SetDebugLogging: a NULL category name");
+                }
+                // SAFETY: NUL-terminated strings from the importer.
+                let name = CStr::from_ptr(name).to_string_lossy();
+                if !LOG_CATEGORIES.contains(&name.as_ref()) {
+                    return h.refuse(&format!(
+                        "fmi2SetDebugLogging: {name:?} is not a log category of this FMU ({LOG_CATEGORIES:?})"
+                    ));
+                }
+            }
             h.logging_on = on != 0;
             OK
         })
@@ -357,12 +391,21 @@ pub unsafe extern "C" fn fmi2DoStep(c: *mut c_void, t: f64, dt: f64, _no_set_pri
             }
             let [lo, hi, size] = h.input;
             let address = (u64::from(hi as u32) << 32) | u64::from(lo as u32);
-            let view = (address != 0 && size > 0).then(|| {
-                // SAFETY: OSMP: the importer keeps `size` bytes at `address`
-                // valid from fmi2SetInteger to the end of this step.
-                std::slice::from_raw_parts(address as usize as *const u8, size as usize)
-            });
+            let mut bytes = std::mem::take(&mut h.bytes);
+            let why;
+            let view = if address == 0 || size == 0 {
+                Input::Absent
+            } else {
+                match crate::memory::copy_in(address, i64::from(size), &mut bytes) {
+                    Ok(()) => Input::Bytes(&bytes),
+                    Err(e) => {
+                        why = format!("base.hi {hi:#x}, base.lo {lo:#x}, size {size}: {e}");
+                        Input::Bad(&why)
+                    }
+                }
+            };
             let notes = h.instance.step(t, dt, view);
+            h.bytes = bytes;
             h.time_s = t + dt;
             let mut status = OK;
             for Note::Warning(n) in notes {

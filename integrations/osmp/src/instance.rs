@@ -3,6 +3,7 @@
 //! the double-buffered output. The C functions of [`crate::fmi2`] convert
 //! pointers and call in here.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -43,6 +44,30 @@ pub struct Parameters {
     pub ramp_lane_id: u64,
 }
 
+/// What the importer's input variables hold at a step.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'a> {
+    /// Address or size 0: OSMP's "no valid buffer".
+    Absent,
+    /// A pair that cannot be read: why.
+    Bad(&'a str),
+    /// The bytes, copied from the importer's buffer.
+    Bytes(&'a [u8]),
+}
+
+/// A driven vehicle's last good state, for its fallback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Good {
+    /// Where it was, m.
+    position: [f64; 3],
+    /// Its heading, rad.
+    heading: f64,
+    /// Its speed along the heading, m/s.
+    speed: f64,
+    /// When, s.
+    t: f64,
+}
+
 /// What a step says beside its output, for the log.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Note {
@@ -70,7 +95,7 @@ pub struct Instance {
     /// The parameters.
     pub params: Parameters,
     engine: Option<InProcess>,
-    road: Option<(Vec<u64>, Road)>,
+    road: Option<(u64, Road)>,
     /// The last SensorView decoded (its buffers reused by the next).
     view: osi::SensorView,
     header: SnapshotHeader,
@@ -93,6 +118,17 @@ pub struct Instance {
     pub step_time_s: f64,
     /// The last road error, so it is logged once per change.
     last_road_error: Option<RoadError>,
+    /// Each driven vehicle's last good state (pose written or read).
+    good: HashMap<u64, Good>,
+    /// The driven ids written in this step, so a duplicate id gets one
+    /// update.
+    written: Vec<u64>,
+    /// The last SensorView timestamp within a step of its communication
+    /// point, s, so time cannot run backwards.
+    last_stamp: Option<f64>,
+    /// The timestamp's offset from the communication point last warned
+    /// about, s, so a steady offset is logged once.
+    warned_offset: Option<f64>,
 }
 
 /// The configuration file in the FMU's resources used when `config` is empty.
@@ -120,6 +156,10 @@ impl Instance {
             answered: None,
             step_time_s: 0.0,
             last_road_error: None,
+            good: HashMap::new(),
+            written: Vec::new(),
+            last_stamp: None,
+            warned_offset: None,
         }
     }
 
@@ -194,9 +234,9 @@ impl Instance {
         }
     }
 
-    /// One step from `t` over `h`, with `view` the SensorView at `t` (None:
-    /// no valid input). Writes the TrafficUpdate for `t + h`.
-    pub fn step(&mut self, t: f64, h: f64, view: Option<&[u8]>) -> Vec<Note> {
+    /// One step from `t` over `h`, with `view` the SensorView at `t`.
+    /// Writes the TrafficUpdate for `t + h`.
+    pub fn step(&mut self, t: f64, h: f64, view: Input<'_>) -> Vec<Note> {
         let started = Instant::now();
         let mut notes = Vec::new();
         let mut update =
@@ -205,14 +245,22 @@ impl Instance {
         // Decoded into last step's message: its vectors keep their capacity.
         let mut decoded = std::mem::take(&mut self.view);
         decoded.clear();
-        match view.map(|bytes| decoded.merge(bytes)) {
-            None => notes.push(Note::Warning(format!(
-                "step at t = {t} s: no SensorView (OSMPSensorViewIn is 0): an empty TrafficUpdate"
+        match view {
+            Input::Absent => notes.push(Note::Warning(format!(
+                "step at t = {t} s: no SensorView (OSMPSensorViewIn's address or size is 0): an empty TrafficUpdate"
             ))),
-            Some(Err(e)) => notes.push(Note::Warning(format!(
-                "step at t = {t} s: the SensorView does not decode ({e}): an empty TrafficUpdate"
+            Input::Bad(why) => notes.push(Note::Warning(format!(
+                "step at t = {t} s: OSMPSensorViewIn not read: {why}: an empty TrafficUpdate"
             ))),
-            Some(Ok(())) => self.answer(&decoded, t, h, &mut update, &mut notes),
+            Input::Bytes(bytes) => match decoded.merge(bytes) {
+                Err(e) => notes.push(Note::Warning(format!(
+                    "step at t = {t} s: the SensorView does not decode ({e}): an empty TrafficUpdate"
+                ))),
+                Ok(()) => match self.check_time(&decoded, t, h, &mut notes) {
+                    Err(why) => notes.push(Note::Warning(format!("step at t = {t} s: {why}: an empty TrafficUpdate"))),
+                    Ok(()) => self.answer(&decoded, t, h, &mut update, &mut notes),
+                },
+            },
         }
         self.view = decoded;
         // The buffer before the last stays untouched: the importer may read
@@ -223,6 +271,56 @@ impl Instance {
         update.encode(out).expect("a Vec grows as needed");
         self.step_time_s = started.elapsed().as_secs_f64();
         notes
+    }
+
+    /// The SensorView's timestamp (its own, else its ground truth's)
+    /// against the communication point: a malformed one, or one earlier
+    /// than the last view's that was within a step of its communication
+    /// point, refuses the view; one more than a step away from `t` is
+    /// answered as of `t`, logged once per offset and not remembered.
+    fn check_time(&mut self, view: &osi::SensorView, t: f64, h: f64, notes: &mut Vec<Note>) -> Result<(), String> {
+        let stamp = view.timestamp.or_else(|| view.global_ground_truth.as_ref().and_then(|g| g.timestamp));
+        let Some(stamp) = stamp else { return Ok(()) };
+        let (seconds, nanos) = (stamp.seconds.unwrap_or(0), stamp.nanos.unwrap_or(0));
+        if seconds < 0 || nanos >= 1_000_000_000 {
+            return Err(format!(
+                "the SensorView's timestamp ({seconds} s, {nanos} ns) is not a valid OSI timestamp (seconds >= 0, nanos < 1e9)"
+            ));
+        }
+        let at = seconds as f64 + f64::from(nanos) * 1e-9;
+        if let Some(last) = self.last_stamp.filter(|&last| at < last) {
+            return Err(format!("the SensorView's timestamp {at} s is earlier than the last one's ({last} s)"));
+        }
+        let offset = at - t;
+        if offset.abs() <= h {
+            self.last_stamp = Some(at);
+        }
+        if offset.abs() > h {
+            if self.warned_offset.is_none_or(|w| (w - offset).abs() > h) {
+                notes.push(Note::Warning(format!(
+                    "step at t = {t} s: the SensorView's timestamp {at} s is more than a step from the communication point; answered as of t (logged once while the offset stays)"
+                )));
+                self.warned_offset = Some(offset);
+            }
+        } else {
+            self.warned_offset = None;
+        }
+        Ok(())
+    }
+
+    /// The view's host vehicle (the id the wire reserves when driven_ids
+    /// name the driven vehicles), or why there is nothing to drive.
+    fn host_vehicle(&self, view: &osi::SensorView, truth: &osi::GroundTruth) -> Result<u64, String> {
+        let host = view.host_vehicle_id.as_ref().or(truth.host_vehicle_id.as_ref()).and_then(|i| i.value);
+        match host {
+            _ if !self.driven.is_empty() => Ok(host.unwrap_or(mrldm_wire::NO_MERGER)),
+            None => Err("no host_vehicle_id and no driven_ids: nothing to drive".to_string()),
+            Some(mrldm_wire::NO_MERGER) => Err(format!(
+                "host_vehicle_id {} is the id the wire reserves for no vehicle; name the driven vehicles with driven_ids",
+                mrldm_wire::NO_MERGER
+            )),
+            Some(id) => Ok(id),
+        }
     }
 
     fn answer(
@@ -237,16 +335,15 @@ impl Instance {
             notes.push(Note::Warning(format!("step at t = {t} s: the SensorView has no global_ground_truth")));
             return;
         };
-        let host = view.host_vehicle_id.as_ref().or(truth.host_vehicle_id.as_ref()).and_then(|i| i.value);
-        let host = [host.unwrap_or(mrldm_wire::NO_MERGER)];
+        let host = match self.host_vehicle(view, truth) {
+            Ok(host) => [host],
+            Err(why) => {
+                notes.push(Note::Warning(format!("step at t = {t} s: {why}")));
+                return;
+            }
+        };
         // The driven ids, sorted (driven_ids) or the host vehicle.
         let driven: &[u64] = if self.driven.is_empty() { &host } else { &self.driven };
-        if driven == [mrldm_wire::NO_MERGER] {
-            notes.push(Note::Warning(format!(
-                "step at t = {t} s: no host_vehicle_id and no driven_ids: nothing to drive"
-            )));
-            return;
-        }
         let first = if self.driven.is_empty() { host[0] } else { self.first_driven };
         let is_driven = |id: u64| driven.binary_search(&id).is_ok();
         if let Err(e) = Self::refresh_road(&mut self.road, self.params.ramp_lane_id, &truth.lane) {
@@ -256,8 +353,14 @@ impl Instance {
                 )));
                 self.last_road_error = Some(e);
             }
-            for o in truth.moving_object.iter().filter(|o| o.id.and_then(|i| i.value).is_some_and(is_driven)) {
-                update.update.push(coast(o, h));
+            self.written.clear();
+            for o in &truth.moving_object {
+                let Some(id) = o.id.and_then(|i| i.value).filter(|&i| is_driven(i)) else { continue };
+                if self.written.contains(&id) {
+                    continue;
+                }
+                self.written.push(id);
+                Self::fall_back(&mut self.good, o, id, t, h, update, notes);
             }
             return;
         }
@@ -265,7 +368,7 @@ impl Instance {
         let road = &self.road.as_ref().expect("refreshed").1;
         scene::observe(view, road, driven, self.params.profile, &mut self.agents, &mut self.placed, &mut self.skipped);
         for s in &self.skipped {
-            if let Skipped::NoLane(id) | Skipped::NotFinite(id) = s {
+            if let Skipped::NoLane(id) | Skipped::NotFinite(id) | Skipped::DuplicateId(id) = s {
                 if is_driven(*id) {
                     notes.push(Note::Warning(format!("step at t = {t} s: driven vehicle: {s}")));
                 }
@@ -289,40 +392,83 @@ impl Instance {
         // One walk in the view's order: the placed vehicles are the objects
         // that could be placed, in order, and the commands are the driven
         // (controlled) ones among them, in order.
+        // A duplicate id is placed once (its first object): the later
+        // objects with it are skipped here as in the scene.
         let (mut placed, mut commands) = (self.placed.iter().peekable(), response.agents().iter().peekable());
+        self.written.clear();
         for o in &truth.moving_object {
             let Some(id) = o.id.and_then(|i| i.value) else { continue };
             let here = placed.next_if(|p| p.id == id);
-            if !is_driven(id) {
+            if !is_driven(id) || self.written.contains(&id) {
                 continue;
             }
+            self.written.push(id);
             let Some(p) = here else {
-                update.update.push(coast(o, h));
+                Self::fall_back(&mut self.good, o, id, t, h, update, notes);
                 continue;
             };
             let Some(c) = commands.next_if(|c| c.id == id) else { continue };
-            update.update.push(advanced(road, p, Some(o), c, h));
+            let next = advanced(road, p, Some(o), c, h);
+            if let Some((g, _, _)) = good_of(&next, t + h) {
+                self.good.insert(id, g);
+            }
+            update.update.push(next);
             if id == first {
                 self.answered = Some(Answered { decision: c.decision, status: c.status, accel: c.accel_mps2 });
             }
         }
     }
 
+    /// Writes driven vehicle `o`'s fallback: from its pose in the view
+    /// where that is finite, else from its last good state; nothing (and
+    /// a warning) when neither is known.
+    fn fall_back(
+        good: &mut HashMap<u64, Good>,
+        o: &osi::MovingObject,
+        id: u64,
+        t: f64,
+        h: f64,
+        update: &mut osi::TrafficUpdate,
+        notes: &mut Vec<Note>,
+    ) {
+        let from = match (good_of(o, t), good.get(&id)) {
+            // A finite position with a speed or heading it does not say:
+            // those of the last good state.
+            (Some((now, speed_known, heading_known)), Some(before)) => Good {
+                speed: if speed_known { now.speed } else { before.speed },
+                heading: if heading_known { now.heading } else { before.heading },
+                ..now
+            },
+            (Some((now, _, _)), None) => now,
+            (None, Some(before)) => *before,
+            (None, None) => {
+                notes.push(Note::Warning(format!(
+                    "step at t = {t} s: driven vehicle {id}: no finite pose in the view and none before it: no update written"
+                )));
+                return;
+            }
+        };
+        let next = coast(o, &from, t + h);
+        if let Some((g, _, _)) = good_of(&next, t + h) {
+            good.insert(id, g);
+        }
+        update.update.push(next);
+    }
+
     /// Rebuilds the road when the ground truth's lanes are not the ones it
-    /// was built from (by id).
-    fn refresh_road(road: &mut Option<(Vec<u64>, Road)>, ramp: u64, lanes: &[osi::Lane]) -> Result<(), RoadError> {
+    /// was built from (by [`crate::road::fingerprint`]).
+    fn refresh_road(road: &mut Option<(u64, Road)>, ramp: u64, lanes: &[osi::Lane]) -> Result<(), RoadError> {
         if lanes.is_empty() {
             // Lanes sent once: keep the road of the last view that had them.
             return if road.is_some() { Ok(()) } else { Err(RoadError::NoRamp) };
         }
-        let same = road.as_ref().is_some_and(|(known, _)| {
-            known.len() == lanes.len() && known.iter().zip(lanes).all(|(k, l)| l.id.and_then(|i| i.value) == Some(*k))
-        });
-        if same {
+        let print = crate::road::fingerprint(lanes);
+        if road.as_ref().is_some_and(|(known, _)| *known == print) {
             return Ok(());
         }
-        let ids = lanes.iter().filter_map(|l| l.id.and_then(|i| i.value)).collect();
-        *road = Some((ids, Road::from_lanes(lanes, (ramp != 0).then_some(ramp))?));
+        // A road that cannot be built is forgotten: the next view maps again.
+        *road = None;
+        *road = Some((print, Road::from_lanes(lanes, (ramp != 0).then_some(ramp))?));
         Ok(())
     }
 }
@@ -394,21 +540,54 @@ fn advanced(road: &Road, p: &Placed, o: Option<&osi::MovingObject>, c: &AgentCom
     }
 }
 
-/// A driven vehicle the merge does not hold (no merge, off its lanes):
-/// its current velocity kept over `h`, along its heading.
-fn coast(o: &osi::MovingObject, h: f64) -> osi::MovingObject {
+/// The speed `o`'s velocity gives, if it is finite.
+fn speed_of(o: &osi::MovingObject) -> Option<f64> {
+    let v = o.base.as_ref()?.velocity.as_ref()?;
+    let (vx, vy) = (v.x.unwrap_or(0.0), v.y.unwrap_or(0.0));
+    let speed = vx.hypot(vy);
+    speed.is_finite().then_some(speed)
+}
+
+/// `o`'s state at `t`, if its position is finite: heading from its yaw,
+/// else its velocity's direction, else 0; speed from its velocity, else 0;
+/// and whether the speed and the heading were known.
+fn good_of(o: &osi::MovingObject, t: f64) -> Option<(Good, bool, bool)> {
+    let base = o.base.as_ref()?;
+    let p = base.position.as_ref()?;
+    let (x, y) = (p.x?, p.y?);
+    let z = p.z.filter(|z| z.is_finite()).unwrap_or(0.0);
+    if !(x.is_finite() && y.is_finite()) {
+        return None;
+    }
+    let v = base.velocity.as_ref();
+    let (vx, vy) = v.map_or((0.0, 0.0), |v| (v.x.unwrap_or(0.0), v.y.unwrap_or(0.0)));
+    let yaw = base.orientation.as_ref().and_then(|o| o.yaw).filter(|y| y.is_finite());
+    let moving = vx.is_finite() && vy.is_finite() && vx.hypot(vy) > 0.0;
+    let heading = yaw.or(moving.then(|| vy.atan2(vx)));
+    let speed = speed_of(o);
+    let good = Good { position: [x, y, z], heading: heading.unwrap_or(0.0), speed: speed.unwrap_or(0.0), t };
+    Some((good, speed.is_some(), heading.is_some()))
+}
+
+/// A driven vehicle the merge does not hold (no merge, off its lanes, a
+/// pose it cannot use) at `until`: from the state `from`, its speed kept
+/// along its heading for the time since.
+fn coast(o: &osi::MovingObject, from: &Good, until: f64) -> osi::MovingObject {
     let base = o.base.clone().unwrap_or_default();
-    let p = base.position.unwrap_or_default();
-    let v = base.velocity.unwrap_or_default();
-    let ok = |x: Option<f64>| x.filter(|x| x.is_finite()).unwrap_or(0.0);
-    let (vx, vy) = (ok(v.x), ok(v.y));
+    let (ux, uy) = (from.heading.cos(), from.heading.sin());
+    let travelled = from.speed * (until - from.t).max(0.0);
+    let [x, y, z] = from.position;
     osi::MovingObject {
         id: o.id,
         base: Some(osi::BaseMoving {
-            position: Some(vector(ok(p.x) + vx * h, ok(p.y) + vy * h, ok(p.z))),
-            velocity: Some(vector(vx, vy, 0.0)),
+            position: Some(vector(x + ux * travelled, y + uy * travelled, z)),
+            orientation: Some(osi::Orientation3d { roll: Some(0.0), pitch: Some(0.0), yaw: Some(from.heading) }),
+            velocity: Some(vector(from.speed * ux, from.speed * uy, 0.0)),
             acceleration: Some(vector(0.0, 0.0, 0.0)),
-            ..base
+            dimension: base
+                .dimension
+                .filter(|d| [d.length, d.width, d.height].iter().all(|x| x.is_none_or(|x| x.is_finite() && x >= 0.0))),
+            ..Default::default()
         }),
         source_reference: vec![osi::ExternalReference {
             reference: Some("mrldm".into()),

@@ -19,6 +19,7 @@
 
 pub mod fmi2;
 pub mod instance;
+pub mod memory;
 pub mod pack;
 pub mod road;
 pub mod scene;

@@ -32,6 +32,36 @@ const GRID_CELL_M: f64 = 20.0;
 /// How many rings of cells a projection searches before it looks at every
 /// segment (a point that far from the line is off the road anyway).
 const GRID_RINGS: i64 = 4;
+/// The shortest distance between two kept points of a centre line, m: a
+/// denser line is thinned to it (a chord of 0.25 m on a 100 m radius is
+/// 0.08 mm from its arc), so the cost of a lane follows its length, not
+/// how finely it is sampled.
+pub const MIN_SPACING_M: f64 = 0.25;
+/// The most points a centre line may have; a longer one is refused.
+pub const MAX_POINTS: usize = 1_000_000;
+/// The largest coordinate a centre line point may have, m: beyond it a
+/// point is refused as absurd (UTM northings stay below 1e7 m).
+pub const MAX_COORDINATE_M: f64 = 1e8;
+/// How many points of a lane its mean offset from the frame is taken
+/// over, at most (evenly spaced along its points).
+const MEAN_SAMPLES: usize = 256;
+
+/// Why a centre line cannot be used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum LineError {
+    /// Fewer than two distinct points.
+    #[error("fewer than two distinct points")]
+    TooFewPoints,
+    /// A point is NaN or infinite (or a coordinate is missing).
+    #[error("point {0} is missing a coordinate or not finite")]
+    NotFinite(usize),
+    /// A point lies beyond [`MAX_COORDINATE_M`].
+    #[error("point {0} lies more than {MAX_COORDINATE_M} m from the origin")]
+    OutOfRange(usize),
+    /// More than [`MAX_POINTS`] points.
+    #[error("{0} points, more than the {MAX_POINTS} a centre line may have")]
+    TooManyPoints(usize),
+}
 
 /// A centre line: points with their arc length.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,21 +89,45 @@ pub struct FramePoint {
 }
 
 impl Polyline {
-    /// The polyline through `points`, repeated points dropped; `None` with
-    /// fewer than two distinct finite points.
-    pub fn new(points: impl IntoIterator<Item = [f64; 2]>) -> Option<Self> {
+    /// The polyline through `points`, thinned to [`MIN_SPACING_M`] (the
+    /// first and last points kept), or why not.
+    pub fn new(points: impl IntoIterator<Item = [f64; 2]>) -> Result<Self, LineError> {
         let mut pts: Vec<[f64; 2]> = Vec::new();
-        for p in points {
-            if !(p[0].is_finite() && p[1].is_finite()) {
-                return None;
+        let mut last_dropped = None;
+        for (i, p) in points.into_iter().enumerate() {
+            if i >= MAX_POINTS {
+                return Err(LineError::TooManyPoints(i + 1));
             }
-            if pts.last().is_none_or(|q| (p[0] - q[0]).hypot(p[1] - q[1]) > 1e-9) {
+            if !(p[0].is_finite() && p[1].is_finite()) {
+                return Err(LineError::NotFinite(i));
+            }
+            if p[0].abs() > MAX_COORDINATE_M || p[1].abs() > MAX_COORDINATE_M {
+                return Err(LineError::OutOfRange(i));
+            }
+            match pts.last() {
+                Some(q) if (p[0] - q[0]).hypot(p[1] - q[1]) < MIN_SPACING_M => last_dropped = Some(p),
+                _ => {
+                    pts.push(p);
+                    last_dropped = None;
+                }
+            }
+        }
+        // The line ends where it ends: its last point replaces the last kept
+        // one when that one is nearer than the spacing.
+        if let Some(p) = last_dropped {
+            if pts.len() >= 2 {
+                *pts.last_mut().expect("two points") = p;
+            } else if pts.last().is_some_and(|q| (p[0] - q[0]).hypot(p[1] - q[1]) > 1e-9) {
                 pts.push(p);
             }
         }
         if pts.len() < 2 {
-            return None;
+            return Err(LineError::TooFewPoints);
         }
+        Self::through(pts)
+    }
+
+    fn through(pts: Vec<[f64; 2]>) -> Result<Self, LineError> {
         let mut s = vec![0.0];
         let mut segments = Vec::with_capacity(pts.len() - 1);
         for w in pts.windows(2) {
@@ -94,7 +148,7 @@ impl Polyline {
                 }
             }
         }
-        Some(Self { points: pts, s, segments, grid, cell })
+        Ok(Self { points: pts, s, segments, grid, cell })
     }
 
     /// Its length, m.
@@ -170,14 +224,27 @@ impl Polyline {
         FramePoint { s: self.s[i] + t, d, heading: uy.atan2(ux) }
     }
 
+    /// How far its heading sweeps, rad: the largest difference between two
+    /// of its segments' headings, turning counted continuously along it. A
+    /// line that crosses itself sweeps more than pi (the loop between the
+    /// two passes turns by more than half a turn).
+    pub fn sweep(&self) -> f64 {
+        let (mut turned, mut lo, mut hi) = (0.0f64, 0.0f64, 0.0f64);
+        for w in self.segments.windows(2) {
+            let ([ax, ay], _) = w[0];
+            let ([bx, by], _) = w[1];
+            turned += (ax * by - ay * bx).atan2(ax * bx + ay * by);
+            lo = lo.min(turned);
+            hi = hi.max(turned);
+        }
+        hi - lo
+    }
+
     /// The world point at `s` along and `d` across (left positive), and
     /// the heading there; beyond the ends along the end segments.
     pub fn at(&self, s: f64, d: f64) -> ([f64; 2], f64) {
-        let i = match self.s.iter().position(|&x| x > s) {
-            Some(0) => 0,
-            Some(k) => (k - 1).min(self.points.len() - 2),
-            None => self.points.len() - 2,
-        };
+        // The last point at or before `s` (the first segment before the line).
+        let i = self.s.partition_point(|&x| x <= s).saturating_sub(1).min(self.points.len() - 2);
         let ([ux, uy], _) = self.segments[i];
         let heading = uy.atan2(ux);
         let t = s - self.s[i];
@@ -202,11 +269,50 @@ pub enum RoadError {
     #[error("ramp lane {0}: no driving lane beside it to its left")]
     NoTargetLane(u64),
     /// A lane the merge needs has no usable centre line.
-    #[error("lane {0}: its centre line has fewer than two finite points")]
-    NoCentreLine(u64),
+    #[error("lane {0}: its centre line cannot be used: {1}")]
+    BadCentreLine(u64, LineError),
+    /// The frame (the target lane and its continuations) sweeps more than
+    /// half a turn: it crosses itself, or bends back as no freeway does.
+    #[error("lane {0}: the target lane's centre line and its continuations turn by {1:.0} degrees, more than 180 (a loop or a line that crosses itself)")]
+    Winds(u64, f64),
     /// More lanes than the wire carries.
     #[error("{0} lanes in the merge; the wire carries at most {MAX_LANES}")]
     TooManyLanes(usize),
+}
+
+/// A fingerprint of everything [`Road::from_lanes`] reads of `lanes`
+/// (ids, type, subtype, centre lines, neighbours, pairings): equal
+/// fingerprints, the same road. Linear in the points, a few multiplies
+/// per coordinate.
+pub fn fingerprint(lanes: &[osi::Lane]) -> u64 {
+    let mut h = 0x9e37_79b9_7f4a_7c15u64;
+    let mut mix = |x: u64| h = (h ^ x).wrapping_mul(0x1000_0000_01b3).rotate_left(29);
+    let ids = |v: &[osi::Identifier], mix: &mut dyn FnMut(u64)| {
+        mix(v.len() as u64);
+        v.iter().for_each(|i| mix(i.value.unwrap_or(u64::MAX)));
+    };
+    mix(lanes.len() as u64);
+    for lane in lanes {
+        mix(id(&lane.id).unwrap_or(u64::MAX));
+        let Some(c) = &lane.classification else {
+            mix(1);
+            continue;
+        };
+        mix(u64::from(c.r#type.unwrap_or(-1) as u32) << 32 | u64::from(c.subtype.unwrap_or(-1) as u32));
+        mix(c.centerline.len() as u64);
+        for p in &c.centerline {
+            mix(p.x.unwrap_or(f64::NAN).to_bits());
+            mix(p.y.unwrap_or(f64::NAN).to_bits());
+        }
+        ids(&c.left_adjacent_lane_id, &mut mix);
+        ids(&c.right_adjacent_lane_id, &mut mix);
+        mix(c.lane_pairing.len() as u64);
+        for p in &c.lane_pairing {
+            mix(id(&p.antecessor_lane_id).unwrap_or(u64::MAX));
+            mix(id(&p.successor_lane_id).unwrap_or(u64::MAX));
+        }
+    }
+    h
 }
 
 /// The merge and its frame.
@@ -222,17 +328,27 @@ pub struct Road {
 }
 
 /// The mean distance of `line`'s points from `frame`.
+/// over at most [`MEAN_SAMPLES`] of them, evenly spaced by index.
 fn mean_d(frame: &Polyline, line: &Polyline) -> f64 {
-    line.points().iter().map(|&p| frame.project(p).d).sum::<f64>() / line.points().len() as f64
+    let points = line.points();
+    let step = points.len().div_ceil(MEAN_SAMPLES).max(1);
+    let sampled = points.iter().step_by(step);
+    let n = sampled.clone().count();
+    sampled.map(|&p| frame.project(p).d).sum::<f64>() / n as f64
 }
 
 fn id(i: &Option<osi::Identifier>) -> Option<u64> {
     i.as_ref().and_then(|i| i.value)
 }
 
-fn centre_line(lane: &osi::Lane) -> Option<Polyline> {
-    let c = lane.classification.as_ref()?;
-    Polyline::new(c.centerline.iter().map(|v| [v.x.unwrap_or(f64::NAN), v.y.unwrap_or(f64::NAN)]))
+fn centre_line(lane: &osi::Lane) -> Result<Polyline, RoadError> {
+    let points = lane.classification.as_ref().map(|c| c.centerline.as_slice()).unwrap_or_default();
+    if points.len() > MAX_POINTS {
+        // Refused before a point is looked at.
+        return Err(RoadError::BadCentreLine(id(&lane.id).unwrap_or(0), LineError::TooManyPoints(points.len())));
+    }
+    Polyline::new(points.iter().map(|v| [v.x.unwrap_or(f64::NAN), v.y.unwrap_or(f64::NAN)]))
+        .map_err(|e| RoadError::BadCentreLine(id(&lane.id).unwrap_or(0), e))
 }
 
 fn is_driving(lane: &osi::Lane) -> bool {
@@ -278,18 +394,33 @@ impl Road {
             }
         };
         let ramp_id = id(&ramp_lane.id).unwrap_or(0);
-        let ramp_line = centre_line(ramp_lane).ok_or(RoadError::NoCentreLine(ramp_id))?;
+        let ramp_line = centre_line(ramp_lane)?;
         let target = Self::target_lane(ramp_lane, &ramp_line, lanes, &by_id)?;
         let target_id = id(&target.id).unwrap_or(0);
 
         // The frame: the target lane with its antecessors and successors.
         let chain = Self::chain(target, &by_id);
+        // Where one lane's line starts behind the end of the one before it
+        // (an overlap where they meet), its points up to that end are left
+        // out: the frame runs forwards.
         let mut points: Vec<[f64; 2]> = Vec::new();
         for l in &chain {
-            let line = centre_line(l).ok_or(RoadError::NoCentreLine(id(&l.id).unwrap_or(0)))?;
-            points.extend_from_slice(line.points());
+            let line = centre_line(l)?;
+            let ahead = |p: &[f64; 2], points: &[[f64; 2]]| match points {
+                [.., a, b] => (b[0] - a[0]) * (p[0] - b[0]) + (b[1] - a[1]) * (p[1] - b[1]) > 0.0,
+                _ => true,
+            };
+            for p in line.points() {
+                if ahead(p, &points) {
+                    points.push(*p);
+                }
+            }
         }
-        let frame = Polyline::new(points).ok_or(RoadError::NoCentreLine(target_id))?;
+        let frame = Polyline::new(points).map_err(|e| RoadError::BadCentreLine(target_id, e))?;
+        let sweep = frame.sweep();
+        if sweep > std::f64::consts::PI {
+            return Err(RoadError::Winds(target_id, sweep.to_degrees()));
+        }
 
         let (mut wire, mut lane_of) = Self::main_lanes(target, ramp_lane, &frame, &by_id)?;
         let centre_0 = wire[0].center_d_m;
@@ -345,10 +476,7 @@ impl Road {
         if mains.len() + 1 > MAX_LANES {
             return Err(RoadError::TooManyLanes(mains.len() + 1));
         }
-        let centre = |l: &osi::Lane| -> Result<f64, RoadError> {
-            let line = centre_line(l).ok_or(RoadError::NoCentreLine(id(&l.id).unwrap_or(0)))?;
-            Ok(mean_d(frame, &line))
-        };
+        let centre = |l: &osi::Lane| -> Result<f64, RoadError> { Ok(mean_d(frame, &centre_line(l)?)) };
         let mut centres = Vec::new();
         for m in &mains {
             centres.push(centre(m)?);
@@ -405,7 +533,7 @@ impl Road {
             .iter()
             .filter(|l| is_driving(l) && !is_ramp(l) && l.id != ramp.id)
             .filter_map(|l| {
-                let line = centre_line(l)?;
+                let line = centre_line(l).ok()?;
                 let p = line.project(end);
                 // To the ramp's left: the ramp's end lies to the lane's right.
                 (p.d < 0.0 && p.d > -2.0 * DEFAULT_WIDTH_M && (p.heading - probe.heading).cos() > 0.5)
@@ -549,7 +677,10 @@ mod tests {
         assert_eq!(Road::from_lanes(&alone, None).unwrap_err(), RoadError::NoTargetLane(9));
         let mut broken = two.clone();
         broken[1].classification.as_mut().unwrap().centerline.truncate(1);
-        assert_eq!(Road::from_lanes(&broken, Some(8)).unwrap_err(), RoadError::NoCentreLine(8));
+        assert_eq!(
+            Road::from_lanes(&broken, Some(8)).unwrap_err(),
+            RoadError::BadCentreLine(8, LineError::TooFewPoints)
+        );
     }
 
     #[test]
@@ -583,9 +714,45 @@ mod tests {
     }
 
     #[test]
-    fn a_line_needs_two_finite_points() {
-        assert!(Polyline::new([[0.0, 0.0]]).is_none());
-        assert!(Polyline::new([[0.0, 0.0], [0.0, 0.0]]).is_none());
-        assert!(Polyline::new([[0.0, 0.0], [f64::NAN, 1.0]]).is_none());
+    fn a_line_needs_two_finite_points_in_range() {
+        assert_eq!(Polyline::new([[0.0, 0.0]]), Err(LineError::TooFewPoints));
+        assert_eq!(Polyline::new([[0.0, 0.0], [0.0, 0.0]]), Err(LineError::TooFewPoints));
+        assert_eq!(Polyline::new([[0.0, 0.0], [f64::NAN, 1.0]]), Err(LineError::NotFinite(1)));
+        assert_eq!(Polyline::new([[0.0, 0.0], [5.0, 1e308]]), Err(LineError::OutOfRange(1)));
+        // Two points nearer than the spacing still make a line.
+        assert_eq!(Polyline::new([[0.0, 0.0], [0.1, 0.0]]).unwrap().length(), 0.1);
+    }
+
+    #[test]
+    fn a_dense_line_is_thinned_and_keeps_its_ends() {
+        let dense: Vec<[f64; 2]> = (0..=100_000).map(|k| [k as f64 * 1e-3, 0.0]).collect();
+        let line = Polyline::new(dense).unwrap();
+        assert_eq!(line.points().len(), 401);
+        assert_eq!(line.length(), 100.0);
+        assert_eq!(line.points()[0], [0.0, 0.0]);
+    }
+
+    #[test]
+    fn a_line_that_crosses_itself_sweeps_more_than_half_a_turn() {
+        // A loop: out, round and back across itself.
+        let looped: Vec<[f64; 2]> = (0..=300)
+            .map(|k| {
+                let a = (k as f64).to_radians();
+                [100.0 * a.sin() + k as f64 * 0.2, 100.0 - 100.0 * a.cos()]
+            })
+            .collect();
+        assert!(Polyline::new(looped).unwrap().sweep() > std::f64::consts::PI);
+        // A wiggle that turns a little each way, many times, does not.
+        let wiggle: Vec<[f64; 2]> = (0..2000).map(|k| [k as f64, 0.3 * ((k % 2) as f64)]).collect();
+        assert!(Polyline::new(wiggle).unwrap().sweep() < 0.7);
+        let mut lanes = vec![lane(1, 0.0, -100.0, 500.0, Normal, None), lane(9, -3.5, 0.0, 200.0, Entry, Some(1))];
+        let c = lanes[0].classification.as_mut().unwrap();
+        c.centerline = (0..=300)
+            .map(|k| {
+                let a = (k as f64).to_radians();
+                osi::Vector3d { x: Some(100.0 * a.sin()), y: Some(100.0 - 100.0 * a.cos()), z: None }
+            })
+            .collect();
+        assert!(matches!(Road::from_lanes(&lanes, None), Err(RoadError::Winds(1, d)) if d > 180.0));
     }
 }

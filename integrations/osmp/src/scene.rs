@@ -49,6 +49,10 @@ pub enum Skipped {
     /// A position, velocity or dimension is missing, NaN or infinite.
     #[error("moving object {0}: its position, velocity or size is missing or not finite")]
     NotFinite(u64),
+    /// Another moving object before it in the view has its id: the first
+    /// is used, this one left out.
+    #[error("moving object {0}: its id is a duplicate of an earlier object's (the first is used)")]
+    DuplicateId(u64),
     /// It is on none of the merge's lanes.
     #[error("moving object {0}: on none of the merge's lanes")]
     NoLane(u64),
@@ -75,7 +79,19 @@ pub fn observe(
     placed.clear();
     skipped.clear();
     let Some(truth) = &view.global_ground_truth else { return };
+    // The ids that occur more than once: the first object with each is used.
+    let mut ids: Vec<u64> = truth.moving_object.iter().filter_map(|o| o.id.and_then(|i| i.value)).collect();
+    ids.sort_unstable();
+    let mut repeated: Vec<(u64, bool)> = ids.windows(2).filter(|w| w[0] == w[1]).map(|w| (w[0], false)).collect();
+    repeated.dedup();
     for o in &truth.moving_object {
+        if let Some(r) = o.id.and_then(|i| i.value).and_then(|id| repeated.iter_mut().find(|r| r.0 == id)) {
+            if r.1 {
+                skipped.push(Skipped::DuplicateId(r.0));
+                continue;
+            }
+            r.1 = true;
+        }
         match place(o, road) {
             Ok(p) => {
                 let controlled = driven.binary_search(&p.id).is_ok();

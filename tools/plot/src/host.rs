@@ -15,13 +15,8 @@ use crate::PlotError;
 
 /// The colour of each lag decision (colour-blind safe).
 fn colour(d: Decision) -> RGBColor {
-    match d {
-        Decision::YieldBehind => RGBColor(0, 114, 178),
-        Decision::YieldAhead => RGBColor(0, 158, 115),
-        Decision::Block => RGBColor(213, 94, 0),
-        Decision::DoNothing => RGBColor(230, 159, 0),
-        Decision::None => RGBColor(190, 190, 190),
-    }
+    let [r, g, b] = d.rgb();
+    RGBColor(r, g, b)
 }
 
 /// The lag decisions, in wire order.
@@ -58,7 +53,7 @@ pub fn space_time(csv: &Path, png: &Path, s_max: f64) -> Result<(), PlotError> {
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..t_max, 0.0..s_max)?;
         chart.configure_mesh().x_desc("t (s)").y_desc("s (m)").draw()?;
-        let gray = RGBColor(190, 190, 190);
+        let gray = colour(Decision::None);
         chart
             .draw_series(plain.iter().map(|p| Circle::new(*p, 1, gray.filled())))?
             .label("main lane, no merger to react to")

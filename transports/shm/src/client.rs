@@ -25,11 +25,20 @@ pub struct ClientOptions {
     pub wait: WaitMode,
     /// In [`WaitMode::Hybrid`], how long to poll before sleeping.
     pub hybrid_spin: Duration,
+    /// Whether to install [`crate::signals`]' handling of SIGINT and
+    /// SIGTERM. A host whose runtime owns those signals (Python's
+    /// `KeyboardInterrupt`, a simulator's own handlers) leaves it off.
+    pub install_signal_handlers: bool,
 }
 
 impl Default for ClientOptions {
     fn default() -> Self {
-        Self { max_agents: 1024, wait: WaitMode::Spin, hybrid_spin: Duration::from_micros(200) }
+        Self {
+            max_agents: 1024,
+            wait: WaitMode::Spin,
+            hybrid_spin: Duration::from_micros(200),
+            install_signal_handlers: true,
+        }
     }
 }
 
@@ -83,10 +92,14 @@ pub struct HostClient {
 impl HostClient {
     /// Connects to the services of `prefix` (creating them if the service has
     /// not started yet). Does not wait for the service: see
-    /// [`HostClient::wait_for_service`]. Installs the signal handling of
-    /// [`crate::signals`]: poll [`crate::signals::termination_requested`].
+    /// [`HostClient::wait_for_service`]. Unless told otherwise
+    /// ([`ClientOptions::install_signal_handlers`]), installs the signal
+    /// handling of [`crate::signals`]: poll
+    /// [`crate::signals::termination_requested`].
     pub fn connect(prefix: &str, options: ClientOptions) -> Result<Self, IpcError> {
-        crate::signals::install();
+        if options.install_signal_handlers {
+            crate::signals::install();
+        }
         let node = channels::node(prefix, "mrldm-host")?;
         let channels = Channels::open(&node)?;
         let publisher = channels
