@@ -51,6 +51,12 @@ pub struct ServeArgs {
     /// --record-lossy, drops steps).
     #[arg(long, requires = "record", value_name = "MIB", default_value_t = 256)]
     record_buffer_mib: usize,
+    /// Stop (cleanly, releasing the shared memory) when the process that started this one ends.
+    ///
+    /// For hosts that start their own service: however the host ends (a
+    /// crash, SIGKILL), the service follows within 50 ms.
+    #[arg(long)]
+    exit_with_parent: bool,
 }
 
 /// Reads the configuration with the command line's overrides applied.
@@ -88,6 +94,9 @@ pub fn run(args: ServeArgs) -> Result<()> {
     super::init_logging();
     let config = load_config(&args)?;
     mrldm_shm::signals::install();
+    if args.exit_with_parent {
+        mrldm_shm::signals::stop_when_parent_exits();
+    }
     let stop = AtomicBool::new(false);
     server::serve(&config, &serve_options(&args), &stop)?;
     Ok(())

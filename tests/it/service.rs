@@ -738,3 +738,58 @@ fn two_hosts_on_one_prefix_are_warned_about() {
     }
     rig.wait_for_log(serve, "several hosts are using this prefix", Duration::from_secs(5));
 }
+
+/// Whether `pid` runs (a zombie does not).
+fn running(pid: i32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| s.rsplit_once(") ").is_some_and(|(_, rest)| !rest.starts_with('Z')))
+        .unwrap_or(false)
+}
+
+#[test]
+fn exit_with_parent_stops_the_service_when_its_parent_is_killed() {
+    use nix::sys::signal::kill;
+    use nix::unistd::Pid;
+    // A parent (a shell that starts the service, then becomes `sleep`)
+    // killed with SIGKILL: the service with --exit-with-parent follows it;
+    // the control without the flag outlives it.
+    let rig = Rig::new("orphan");
+    let start = |flag: &str| {
+        let script = format!("\"$0\" serve --prefix {} --wait-mode event {flag} & echo $!; exec sleep 60", rig.prefix);
+        let mut parent =
+            Command::new("sh").args(["-c", &script, BIN]).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
+        let mut line = String::new();
+        let mut out = parent.stdout.take().unwrap();
+        let mut byte = [0u8; 1];
+        while out.read(&mut byte).unwrap() == 1 && byte[0] != b'\n' {
+            line.push(byte[0] as char);
+        }
+        (ChildGuard::new(parent), line.trim().parse::<i32>().unwrap())
+    };
+    let (mut control_parent, control) = start("");
+    std::thread::sleep(Duration::from_millis(500));
+    control_parent.kill().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(running(control), "without the flag the service outlives its parent");
+    kill(Pid::from_raw(control), Signal::SIGTERM).unwrap();
+    let end = Instant::now() + Duration::from_secs(10);
+    while running(control) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!running(control));
+
+    let (mut parent, service) = start("--exit-with-parent");
+    // Serving: its shared memory is there.
+    let end = Instant::now() + Duration::from_secs(20);
+    while rig.shm_files().is_empty() && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!rig.shm_files().is_empty());
+    parent.kill().unwrap();
+    let end = Instant::now() + Duration::from_secs(10);
+    while (running(service) || !rig.shm_files().is_empty()) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!running(service), "the service outlived its parent");
+    assert_eq!(rig.shm_files(), Vec::<String>::new());
+}

@@ -76,6 +76,22 @@ class TooManyPeers(RuntimeError):
 _OPEN_HOSTS: weakref.WeakSet[Host] = weakref.WeakSet()
 
 
+def cleanup_prefix(prefix: str) -> bool:
+    """Removes the shared memory that dead processes (a killed service, a
+    crashed host) left under ``prefix``, then the prefix's last file if no
+    live process uses it; returns whether the prefix is free of files."""
+    node = (
+        iox2.NodeBuilder.new()
+        .config(_config(prefix))
+        .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+        .create(iox2.ServiceType.Ipc)
+    )
+    node.try_cleanup_dead_nodes()
+    del node
+    gc.collect()
+    return release_prefix(prefix)
+
+
 @atexit.register
 def _close_open_hosts() -> None:
     for host in list(_OPEN_HOSTS):
@@ -158,6 +174,9 @@ class Host(Peer):
         if getattr(self, "node", None) is None:
             return
         _OPEN_HOSTS.discard(self)
+        # A service killed while this host was connected leaves its files:
+        # remove them with ours.
+        self.node.try_cleanup_dead_nodes()
         for name in ("notifier", "subscriber", "publisher", "response", "snapshot"):
             setattr(self, name, None)
         self.node = None
@@ -165,6 +184,12 @@ class Host(Peer):
         # now, so the node is gone before the prefix is released.
         gc.collect()
         release_prefix(self.prefix)
+
+    def cleanup_dead_nodes(self) -> None:
+        """Removes what dead processes (a killed service, a crashed host)
+        left under the prefix, so that a dead service no longer counts as
+        connected. It lists nodes on disk: call it off the hot path."""
+        self.node.try_cleanup_dead_nodes()
 
     def service_connected(self) -> bool:
         """True while a service subscribes to this prefix's snapshots."""

@@ -1,15 +1,18 @@
 """Finding or starting ``mrldm serve`` for a host (the SUMO host, the
 highway-env integration), and the service's profile names."""
 
+import atexit
 import os
 import shutil
 import signal
 import subprocess
+import tempfile
 import time
 import tomllib
+import weakref
 from typing import IO
 
-from .host import Host
+from .host import Host, cleanup_prefix
 
 # The built-in profiles, in the service's order (mrldm_model::profile::BUILTIN).
 BUILTIN_PROFILES = ["default", "polite", "cooperative", "aggressive", "passive"]
@@ -17,6 +20,36 @@ BUILTIN_PROFILES = ["default", "polite", "cooperative", "aggressive", "passive"]
 
 class ServiceError(Exception):
     """The service could not be found, started or reached."""
+
+
+class Terminated(SystemExit):
+    """Raised in the main thread by SIGTERM, SIGHUP or SIGINT once
+    :func:`handle_termination` is installed. It is a ``SystemExit`` whose
+    code is 128 plus the signal's number (143 for SIGTERM, 130 for
+    SIGINT), the shell's convention, so an entry point that lets it
+    through exits with a status that says what ended it, after its
+    ``finally`` blocks and ``atexit`` handlers (which stop the services it
+    started) have run."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(128 + signum)
+        self.signum = signum
+
+    def __str__(self) -> str:
+        return f"stopped by {signal.Signals(self.signum).name}"
+
+
+def handle_termination() -> None:
+    """Turns SIGTERM, SIGHUP and SIGINT into :class:`Terminated` in the
+    main thread, so that a program can write what it has and stop its
+    services before it exits. For entry points (the SUMO host, the
+    highway-env scripts); a library never calls it for its user."""
+
+    def raise_terminated(signum: int, _frame: object) -> None:
+        raise Terminated(signum)
+
+    for s in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+        signal.signal(s, raise_terminated)
 
 
 def profile_names(config: str | None = None) -> list[str]:
@@ -52,8 +85,26 @@ def mrldm_binary(explicit: str | None = None) -> str:
     raise ServiceError("no mrldm executable: build it (cargo build --release), put it on PATH or set MRLDM_BIN")
 
 
+# The services this process started and has not closed: closed at exit.
+_OPEN_SERVICES: "weakref.WeakSet[Service]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_services() -> None:
+    for service in list(_OPEN_SERVICES):
+        service.close()
+
+
 class Service:
-    """A ``mrldm serve`` this process started; stopped with SIGTERM on close."""
+    """A ``mrldm serve`` this process started, for itself.
+
+    It never outlives this process: it is closed on ``close()``, when it
+    is garbage collected, at interpreter exit, and, when this process ends
+    without any of those (a crash, ``os._exit``, SIGKILL, a signal without
+    a handler), by the service itself (``mrldm serve --exit-with-parent``:
+    it stops within 50 ms of its parent and releases its shared memory).
+    Its standard error is kept in a temporary file when no ``log`` is
+    given, so that a service that fails says why (:meth:`check`)."""
 
     def __init__(
         self,
@@ -76,20 +127,65 @@ class Service:
         ]
         if config is not None:
             args += ["--config", config]
+        args.append("--exit-with-parent")
+        self.prefix = prefix
+        self.args = args
         # The service's log file, or None for no log.
         self.log: IO[str] | None = open(log, "w") if log else None
-        env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "info"))
-        out = self.log if self.log is not None else subprocess.DEVNULL
-        self.proc = subprocess.Popen(args, stdout=out, stderr=out, env=env)
+        # Without a log, the warnings and errors only, kept for check().
+        self.errors: IO[bytes] | None = None if self.log is not None else tempfile.TemporaryFile()
+        level = "info" if self.log is not None else "warn"
+        env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", level))
+        out: IO[str] | IO[bytes] | int = self.log if self.log is not None else subprocess.DEVNULL
+        err = self.log if self.log is not None else self.errors
+        self.proc = subprocess.Popen(args, stdout=out, stderr=err, env=env)
+        self.closed = False
+        _OPEN_SERVICES.add(self)
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass  # at interpreter exit, modules may already be gone
+
+    def alive(self) -> bool:
+        """Whether the service is still running."""
+        return self.proc.poll() is None
+
+    def reason(self) -> str:
+        """The last lines the service wrote to its standard error (or its
+        log), for a message."""
+        try:
+            if self.errors is not None:
+                self.errors.seek(0)
+                text = self.errors.read().decode(errors="replace")
+            elif self.log is not None:
+                self.log.flush()
+                with open(self.log.name, errors="replace") as f:
+                    text = f.read()
+            else:
+                return ""
+        except (OSError, ValueError):
+            return ""
+        lines = [line for line in text.strip().splitlines() if line.strip()]
+        return "\n".join(lines[-5:])
 
     def check(self) -> None:
-        """Raises when the service has exited."""
+        """Raises :class:`ServiceError`, with the service's own reason, when
+        the service has exited."""
         code = self.proc.poll()
         if code is not None:
-            raise ServiceError(f"mrldm serve exited with status {code}")
+            why = self.reason()
+            raise ServiceError(f"mrldm serve exited with status {code}" + (f": {why}" if why else ""))
 
-    def close(self, timeout_s: float = 10.0) -> None:
-        """Stops the service and waits for it (it releases its shared memory)."""
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Stops the service and waits for it: SIGTERM, then after
+        ``timeout_s`` (a frozen service) SIGKILL, and then the shared memory
+        it could not release itself is cleaned up. Closing twice is fine."""
+        if getattr(self, "closed", True):
+            return
+        self.closed = True
+        _OPEN_SERVICES.discard(self)
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -97,8 +193,14 @@ class Service:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+                cleanup_prefix(self.prefix)
+        elif self.proc.returncode != 0:
+            # It died on its own (killed, crashed): its files are left.
+            cleanup_prefix(self.prefix)
         if self.log is not None:
             self.log.close()
+        if self.errors is not None:
+            self.errors.close()
 
 
 def wait_for(host: Host, service: Service | None = None, timeout_s: float = 20.0) -> None:

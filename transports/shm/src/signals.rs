@@ -39,3 +39,31 @@ pub fn install() {
 pub fn termination_requested() -> bool {
     flag().load(Ordering::Relaxed)
 }
+
+/// How often [`stop_when_parent_exits`] looks at the parent.
+pub const PARENT_POLL: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Makes [`termination_requested`] true once the process that started
+/// this one has ended, however it ended (a crash and SIGKILL included):
+/// a thread looks every [`PARENT_POLL`] whether this process has been
+/// handed to another parent. For a service that a host starts for
+/// itself, so that it never outlives the host. A parent that has already
+/// gone when this is called counts too.
+pub fn stop_when_parent_exits() {
+    let flag = Arc::clone(flag());
+    let parent = std::os::unix::process::parent_id();
+    let spawned = std::thread::Builder::new().name("mrldm-parent-watch".into()).spawn(move || loop {
+        // Orphans are handed to init (1) or to a subreaper: either way the
+        // parent id changes.
+        if parent == 1 || std::os::unix::process::parent_id() != parent {
+            tracing::info!(parent, "the process that started this one has ended: stopping");
+            flag.store(true, Ordering::Relaxed);
+            return;
+        }
+        std::thread::sleep(PARENT_POLL);
+    });
+    if spawned.is_err() {
+        // No thread, no watch: say so rather than run on unwatched.
+        tracing::warn!("could not start the parent watch; this process will not stop with its parent");
+    }
+}
