@@ -8,16 +8,22 @@ use crate::common;
 
 use std::process::Command;
 
+/// The venv's Python on the repository's sources (not an installed copy
+/// that may be older), finding this build's `mrldm`.
+fn python_cmd() -> Command {
+    let root = common::root();
+    let pythonpath = ["kits/python", "integrations/highway", "integrations/sumo"]
+        .map(|p| root.join(p).display().to_string())
+        .join(":");
+    let mut c = Command::new(common::python());
+    c.env("PYTHONPATH", pythonpath).env("MRLDM_BIN", env!("CARGO_BIN_EXE_mrldm"));
+    c
+}
+
 fn check(args: &[&str]) -> serde_json::Value {
     let out = common::scratch("highway").join(format!("{}.json", args.join("_").replace('/', "_")));
     let script = common::root().join("tests/python/highway_check.py");
-    let run = Command::new(common::python())
-        .arg(script)
-        .arg(args[0])
-        .arg(&out)
-        .args(&args[1..])
-        .output()
-        .expect("python runs");
+    let run = python_cmd().arg(script).arg(args[0]).arg(&out).args(&args[1..]).output().expect("python runs");
     assert!(run.status.success(), "highway_check.py {args:?} failed:\n{}", String::from_utf8_lossy(&run.stderr));
     serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap()
 }
@@ -108,4 +114,134 @@ fn the_planner_benchmark_measures_each_pair_on_the_same_seeds_and_repeats() {
     assert!(blocks, "aggressive lags block in some episode: {v}");
     assert!(episodes.iter().filter(|e| e["traffic"] == "idm").all(|e| e["lag_decisions"] == ""), "{v}");
     assert_eq!(v["summaries"].as_array().unwrap().len(), 4, "{v}");
+}
+
+// --- how a script ends, and what its service does then --------------------
+
+fn lifecycle(args: &[&str], out: &std::path::Path) -> std::process::Output {
+    let script = common::root().join("tests/python/highway_lifecycle.py");
+    python_cmd().arg(script).args(args).arg(out).output().expect("python runs")
+}
+
+fn alive(pid: u32) -> bool {
+    // A zombie is gone for this purpose: its state is Z.
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| s.rsplit_once(") ").is_some_and(|(_, rest)| !rest.starts_with('Z')))
+        .unwrap_or(false)
+}
+
+fn shm_files(prefix: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .filter(|n| n.starts_with(&format!("{prefix}_")))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Waits (at most `limit`) until `done`; whether it came.
+fn eventually(limit: std::time::Duration, done: impl Fn() -> bool) -> bool {
+    let end = std::time::Instant::now() + limit;
+    while std::time::Instant::now() < end {
+        if done() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    done()
+}
+
+#[test]
+fn a_script_that_ends_any_way_takes_its_service_and_shared_memory_with_it() {
+    let dir = common::scratch("highway-exit");
+    let ways = ["return", "frozen_close", "exception", "sys_exit", "os_exit", "sigint", "sigterm", "sighup", "sigkill"];
+    let runs: Vec<_> = ways
+        .iter()
+        .map(|how| {
+            let out = dir.join(format!("{how}.json"));
+            let script = common::root().join("tests/python/highway_lifecycle.py");
+            let child = python_cmd()
+                .arg(script)
+                .args(["exit", how])
+                .arg(&out)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("python starts");
+            (how, out, child)
+        })
+        .collect();
+    for (how, out, child) in runs {
+        let done = child.wait_with_output().unwrap();
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap_or_default())
+            .unwrap_or_else(|_| panic!("{how}: no report: {}", String::from_utf8_lossy(&done.stderr)));
+        let pid = v["pid"].as_u64().unwrap() as u32;
+        let prefix = v["prefix"].as_str().unwrap().to_string();
+        // The limit is for a hang, not a timing: the service stops within
+        // its 50 ms parent poll and a clean shutdown.
+        assert!(eventually(std::time::Duration::from_secs(10), || !alive(pid)), "{how}: service {pid} still runs");
+        assert!(
+            eventually(std::time::Duration::from_secs(5), || shm_files(&prefix).is_empty()),
+            "{how}: left in /dev/shm: {:?}",
+            shm_files(&prefix)
+        );
+    }
+}
+
+#[test]
+fn a_killed_service_is_warned_about_counted_and_restarted_at_reset() {
+    let out = common::scratch("highway-killed").join("killed.json");
+    let run = lifecycle(&["killed"], &out);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(v["during"]["service_lost_frames"].as_u64().unwrap() > 0, "{v}");
+    assert_eq!(v["alive_during"], false, "{v}");
+    let warnings = v["warnings"].as_array().unwrap();
+    assert!(warnings.iter().any(|w| w.as_str().unwrap().contains("IDM until the next reset")), "{v}");
+    assert!(warnings.iter().any(|w| w.as_str().unwrap().contains("starting a new service")), "{v}");
+    assert_eq!(v["restarts"], 1, "{v}");
+    assert_ne!(v["new_pid"], v["first_pid"], "{v}");
+    assert_eq!(v["after"]["timeouts"], 0, "answered again after the reset: {v}");
+    assert!(v["after"]["answered"].as_u64().unwrap() > 0, "{v}");
+}
+
+#[test]
+fn each_environment_has_its_own_service_unless_shared_on_purpose() {
+    let out = common::scratch("highway-two").join("two.json");
+    let run = lifecycle(&["two"], &out);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_ne!(v["prefixes"][0], v["prefixes"][1], "{v}");
+    for key in ["own", "shared"] {
+        assert_eq!(v[key]["timeouts"], 0, "{key}: closing one environment leaves the other's service: {v}");
+        assert_eq!(v[key]["service_lost_frames"], 0, "{key}: {v}");
+        assert!(v[key]["answered"].as_u64().unwrap() > 0, "{key}: {v}");
+    }
+    assert_eq!(v["same_service"], true, "{v}");
+    let pid = v["shared_pid"].as_u64().unwrap() as u32;
+    assert!(eventually(std::time::Duration::from_secs(10), || !alive(pid)), "the last close stops the shared service");
+}
+
+#[test]
+fn misuse_gets_a_message_that_says_what_happened() {
+    let out = common::scratch("highway-misuse").join("misuse.json");
+    let run = lifecycle(&["misuse"], &out);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(v["after_close"].as_str().unwrap().contains("after close()"), "{v}");
+    let bad = v["bad_prefix"].as_str().unwrap();
+    assert!(bad.starts_with("ServiceError") && bad.contains("a.b"), "the service's own reason: {bad}");
+}
+
+#[test]
+fn the_lag_lag_crash_of_seed_6_is_prevented_and_every_crash_would_count() {
+    let out = common::scratch("highway-collision").join("collision.json");
+    let run = lifecycle(&["collision"], &out);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    // The benchmark's count is every crashed vehicle but the ego.
+    let others = v["crashed_ids"].as_array().unwrap().len() as u64 - u64::from(v["crashed"] == true);
+    assert_eq!(v["collisions"].as_u64().unwrap(), others, "{v}");
+    assert_eq!(v["collisions"], 0, "commands clipped to highway-env's limits, lane changes seen as they start: {v}");
 }

@@ -305,3 +305,87 @@ fn without_the_safe_speed_check_sumo_realises_the_lags_commands() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("0-127"), "{o:?}");
     assert_eq!(shm_files(&prefix), Vec::<String>::new(), "shared memory left behind");
 }
+
+/// The pids of `mrldm serve` processes whose command line names `prefix`.
+fn services_of(prefix: &str) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .into_iter()
+        .flatten()
+        .filter_map(|e| {
+            let pid: u32 = e.ok()?.file_name().to_str()?.parse().ok()?;
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+            let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
+            let serve = args.iter().any(|a| *a == b"serve");
+            let ours = args.windows(2).any(|w| w[0] == b"--prefix" && w[1] == prefix.as_bytes());
+            let zombie = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .map(|s| s.rsplit_once(") ").is_some_and(|(_, r)| r.starts_with('Z')))
+                .unwrap_or(true);
+            (serve && ours && !zombie).then_some(pid)
+        })
+        .collect()
+}
+
+fn eventually(limit: std::time::Duration, done: impl Fn() -> bool) -> bool {
+    let end = std::time::Instant::now() + limit;
+    while std::time::Instant::now() < end {
+        if done() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    done()
+}
+
+#[test]
+fn a_signal_stops_a_run_cleanly_with_its_outputs_and_no_service_left() {
+    use nix::sys::signal::{kill, Signal};
+    use nix::unistd::Pid;
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = example("ramp2", dir.path(), "3600");
+    let cases = [
+        ("run", Signal::SIGTERM, 143),
+        ("run", Signal::SIGINT, 130),
+        ("compare", Signal::SIGTERM, 143),
+        ("run", Signal::SIGKILL, -9),
+    ];
+    for (cmd, signal, status) in cases {
+        let prefix = format!("mrldmtest_sumo_sig_{cmd}_{}_{}", signal as i32, std::process::id());
+        let out = dir.path().join(format!("{cmd}-{}", signal as i32));
+        let mut child = python_cmd()
+            .args(["-m", "mrldm_sumo", cmd, &cfg, "--steps", "20000", "--prefix", &prefix, "--out"])
+            .arg(&out)
+            .args(if cmd == "compare" { &["--profiles", "default"][..] } else { &[][..] })
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Under way: its mrldm service runs (compare: after SUMO's own run).
+        let limit = std::time::Duration::from_secs(120);
+        assert!(eventually(limit, || !services_of(&prefix).is_empty()), "{cmd}: no service started");
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        kill(Pid::from_raw(child.id() as i32), signal).unwrap();
+        let done = child.wait().unwrap();
+        let code = done.code().unwrap_or_else(|| -std::os::unix::process::ExitStatusExt::signal(&done).unwrap());
+        assert_eq!(code, status, "{cmd} {signal}: exit status");
+        assert!(
+            eventually(std::time::Duration::from_secs(10), || services_of(&prefix).is_empty()),
+            "{cmd} {signal}: service left"
+        );
+        assert!(
+            eventually(std::time::Duration::from_secs(5), || shm_files(&prefix).is_empty()),
+            "{cmd} {signal}: {:?}",
+            shm_files(&prefix)
+        );
+        if signal != Signal::SIGKILL {
+            let run = if cmd == "compare" { out.join("default") } else { out.clone() };
+            let s: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+            assert_eq!(s["stopped_by"], format!("stopped by {signal}"), "{cmd}: {s}");
+            assert!(s["steps"].as_u64().unwrap() > 0, "{cmd}: the steps run are in the summary");
+            assert!(run.join("zone.csv").exists() && run.join("controlled.csv").exists());
+            if cmd == "compare" {
+                assert!(out.join("report.md").exists(), "the report of the runs that finished");
+            }
+        }
+    }
+}

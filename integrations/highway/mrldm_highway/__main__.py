@@ -29,7 +29,6 @@ import argparse
 import contextlib
 import io
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -37,6 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium
+
+from mrldm_ipc.service import Terminated, handle_termination
 
 from . import env as _env  # noqa: F401 (registers mrldm-merge-v0)
 
@@ -76,9 +77,6 @@ def bench_planners(a: argparse.Namespace) -> int:
     """Every planner against every traffic; the episodes and the report."""
     from . import bench, report
 
-    # A SIGTERM unwinds like Ctrl-C, so the services the environments
-    # started are stopped (and their shared memory released) on the way out.
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     out = Path(a.out)
     episodes = bench.run(
         a.planners.split(","),
@@ -145,7 +143,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     t.set_defaults(run=train_policy)
     a = ap.parse_args(argv)
     run: Callable[[argparse.Namespace], int] = a.run
-    return run(a)
+    # SIGTERM, SIGHUP and Ctrl-C unwind: the rows written so far stay (they
+    # are flushed as they come), the services are stopped, and the exit
+    # status is 128 plus the signal.
+    handle_termination()
+    try:
+        return run(a)
+    except Terminated as t:
+        print(f"python -m mrldm_highway {a.cmd}: {t}; what was measured so far is written", file=sys.stderr)
+        raise
 
 
 if __name__ == "__main__":

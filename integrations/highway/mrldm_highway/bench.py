@@ -60,6 +60,10 @@ class Episode:
     # Main-lane vehicle frames driven by highway-env's IDM for want of an
     # answer (0 unless the service missed the deadline or refused a frame).
     fallbacks: int = 0
+    # Vehicles other than the ego that crashed (lag with lag, or with the ego).
+    collisions: int = 0
+    # Frames sent while the service was dead (their lags drove IDM).
+    service_lost_frames: int = 0
     lag_decisions: dict[str, int] = field(default_factory=dict)
 
     def row(self) -> dict[str, Any]:
@@ -131,7 +135,10 @@ def run_episode(env: Any, planner: str, traffic: str, seed: int, policy: Policy 
     episode.crashed = episode.crashed or bool(base.vehicle.crashed)
     if not episode.merged and not on_ramp(base.vehicle):
         episode.merged, episode.time_to_merge_s = True, base.time
-    episode.fallbacks = int(info.get("mrldm", {}).get("counts", {}).get("fallback_vehicle_frames", 0))
+    counts = info.get("mrldm", {}).get("counts", {})
+    episode.fallbacks = int(counts.get("fallback_vehicle_frames", 0))
+    episode.service_lost_frames = int(counts.get("service_lost_frames", 0))
+    episode.collisions = sum(bool(v.crashed) for v in base.road.vehicles if v is not base.vehicle)
     decisions = info.get("mrldm", {}).get("decisions", {})
     for d in decisions.values():
         episode.lag_decisions[d] = episode.lag_decisions.get(d, 0) + 1
@@ -234,6 +241,8 @@ class Summary:
     episodes: int
     merged: float
     crashed: float
+    # Share of episodes in which any vehicle other than the ego crashed.
+    other_crashed: float
     forced_stop: float
     conflict: float
     time_to_merge_p50_s: float
@@ -263,6 +272,7 @@ def summarise(episodes: Sequence[Episode]) -> list[Summary]:
                 n,
                 merged=sum(e.merged and not e.crashed for e in es) / n,
                 crashed=sum(e.crashed for e in es) / n,
+                other_crashed=sum(e.collisions > 0 for e in es) / n,
                 forced_stop=sum(e.forced_stop for e in es) / n,
                 conflict=sum(e.min_ttc_s < CONFLICT_TTC_S for e in es) / n,
                 time_to_merge_p50_s=pct([e.time_to_merge_s for e in es], 50),
@@ -294,6 +304,8 @@ def read_episodes(path: Path) -> list[Episode]:
                     min_time_gap_s=float(r["min_time_gap_s"]),
                     duration_s=float(r["duration_s"]),
                     fallbacks=int(r["fallbacks"]),
+                    collisions=int(r.get("collisions") or 0),
+                    service_lost_frames=int(r.get("service_lost_frames") or 0),
                     lag_decisions={k: int(v) for k, v in decisions.items()},
                 )
             )

@@ -13,9 +13,11 @@ acceleration for that frame, and is counted.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -23,7 +25,7 @@ import mrldm_ipc as ipc
 from highway_env.envs.merge_env import MergeEnv
 from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
-from mrldm_ipc.service import Service, profile_index, wait_for
+from mrldm_ipc.service import Service, ServiceError, profile_index, wait_for
 
 from .frame import RAMP_LANES, Frame
 from .planners import GapAcceptanceVehicle
@@ -37,25 +39,88 @@ COLOURS = {
     "do_nothing": (230, 159, 0),
 }
 DECISIONS = {code: name for code, name in ipc.DECISIONS.items() if name != "none"}
+# The bit set in the wire id of a lane-changing vehicle's shadow in its
+# target lane (wire ids of vehicles are 1, 2, ...).
+SHADOW_ID = 1 << 40
+
+
+# Environments made in this process, for their default prefixes.
+_ENVIRONMENTS = itertools.count(1)
+# The services this process started, by prefix, and how many links use
+# each: two environments given one prefix on purpose share its service,
+# and it stops when the last of them closes.
+_SHARED: dict[str, tuple[Service, int]] = {}
 
 
 class Link:
     """The connection to ``mrldm serve`` under ``prefix``, started here when
-    none answers (and then stopped on close)."""
+    none answers (and then stopped when the last link of this process that
+    uses it closes)."""
 
     def __init__(self, prefix: str, config: str | None, mrldm_bin: str | None, start: bool) -> None:
-        self.host = ipc.Host(prefix, max_agents=256)
+        self.prefix, self.config, self.mrldm_bin, self.start = prefix, config, mrldm_bin, start
+        self.host: ipc.Host | None = ipc.Host(prefix, max_agents=256)
         self.service: Service | None = None
-        if not self.host.service_connected() and start:
-            self.service = Service(prefix, mrldm_bin, config, wait_mode="event")
+        self.restarts = 0
+        try:
+            self._connect()
+        except BaseException:
+            self.close()
+            raise
+
+    def _connect(self) -> None:
+        assert self.host is not None
+        shared = _SHARED.get(self.prefix)
+        if shared is not None and shared[0].alive():
+            self.service = shared[0]
+            _SHARED[self.prefix] = (shared[0], shared[1] + 1)
+        elif self.start and not self.host.service_connected():
+            self.service = Service(self.prefix, self.mrldm_bin, self.config, wait_mode="event")
+            _SHARED[self.prefix] = (self.service, 1)
         wait_for(self.host, self.service)
 
-    def close(self) -> None:
-        """Closes the host, then stops a service this link started."""
-        self.host.close()
+    def alive(self) -> bool:
+        """Whether the service answers: the one this process started is
+        running, or some service subscribes to the prefix."""
         if self.service is not None:
+            return self.service.alive()
+        return bool(self.host is not None and self.host.service_connected())
+
+    def why_dead(self) -> str:
+        """What is known of a dead service, for a warning."""
+        if self.service is not None and not self.service.alive():
+            why = self.service.reason()
+            return f"mrldm serve exited with status {self.service.proc.returncode}" + (f": {why}" if why else "")
+        return f"no mrldm service subscribes to prefix {self.prefix!r} any more"
+
+    def _release(self) -> None:
+        """This link's share of the service given back; the service stopped
+        when it was the last."""
+        if self.service is None:
+            return
+        service, users = _SHARED.get(self.prefix, (self.service, 1))
+        if service is self.service and users > 1:
+            _SHARED[self.prefix] = (service, users - 1)
+        else:
+            _SHARED.pop(self.prefix, None)
             self.service.close()
-            self.service = None
+        self.service = None
+
+    def restart(self) -> None:
+        """A new service for a dead one (when this link may start one)."""
+        self._release()
+        if self.host is not None:
+            # The dead service's ports would count as connected.
+            self.host.cleanup_dead_nodes()
+        self.restarts += 1
+        self._connect()
+
+    def close(self) -> None:
+        """Closes the host, then gives back this link's share of the service."""
+        if self.host is not None:
+            self.host.close()
+            self.host = None
+        self._release()
 
 
 class MrldmRoad(Road):  # type: ignore[misc]
@@ -72,7 +137,16 @@ class MrldmRoad(Road):  # type: ignore[misc]
         self.time_s = 0.0
         self.sequence = 0
         self.answers: dict[int, ipc.AgentCommand] = {}
-        self.counts = {"frames": 0, "timeouts": 0, "refused": 0, "fallback_vehicle_frames": 0, "answered": 0}
+        self.counts = {
+            "frames": 0,
+            "timeouts": 0,
+            "refused": 0,
+            "fallback_vehicle_frames": 0,
+            "answered": 0,
+            # Frames sent while the service was found dead.
+            "service_lost_frames": 0,
+        }
+        self.warned_dead = False
         self.decisions: dict[int, str] = {}
         # Wall time spent building snapshots and waiting for answers, s.
         self.exchange_s = 0.0
@@ -113,20 +187,27 @@ class MrldmRoad(Road):  # type: ignore[misc]
             if isinstance(v, MrldmVehicle):
                 flags |= ipc.CONTROLLED
             a = v.action.get("acceleration", 0.0) if isinstance(v.action, dict) else 0.0
-            agents.append(
-                ipc.AgentState(
-                    id=self.wire_id(v),
-                    lane=lane,
-                    flags=flags,
-                    profile=self.profile if flags & ipc.CONTROLLED else 0,
-                    s_m=s + v.LENGTH / 2 * math.cos(v.heading),
-                    d_m=d,
-                    v_mps=max(0.0, float(v.speed)),
-                    a_mps2=float(a),
-                    length_m=v.LENGTH,
-                    width_m=v.WIDTH,
-                )
+            state = ipc.AgentState(
+                id=self.wire_id(v),
+                lane=lane,
+                flags=flags,
+                profile=self.profile if flags & ipc.CONTROLLED else 0,
+                s_m=s + v.LENGTH / 2 * math.cos(v.heading),
+                d_m=d,
+                v_mps=max(0.0, float(v.speed)),
+                a_mps2=float(a),
+                length_m=v.LENGTH,
+                width_m=v.WIDTH,
             )
+            agents.append(state)
+            # A lane change between main lanes, from the frame it starts:
+            # the vehicle also stands in its target lane (a shadow, answered
+            # for by no one), so the lags there see it at once.
+            target = self.frame.wire_lane(getattr(v, "target_lane_index", v.lane_index))
+            if target is not None and target != lane and v.lane_index not in RAMP_LANES:
+                shadow = ipc.AgentState.from_buffer_copy(state)
+                shadow.id, shadow.lane, shadow.flags, shadow.profile = self.wire_id(v) | SHADOW_ID, target, 0, 0
+                agents.append(shadow)
         self.sequence += 1
         header = self.frame.header()
         header.sequence, header.time_s, header.dt_s = self.sequence, self.time_s, self.dt
@@ -134,10 +215,22 @@ class MrldmRoad(Road):  # type: ignore[misc]
         self.answers = {}
         self.counts["frames"] += 1
         array = (ipc.AgentState * len(agents))(*agents)
+        if self.link.host is None:
+            raise RuntimeError("mrldm-merge-v0: the environment is closed; make a new one")
         try:
             h, commands = self.link.host.step(header, array, self.deadline_s)
         except ipc.Timeout:
             self.counts["timeouts"] += 1
+            if not self.link.alive():
+                self.counts["service_lost_frames"] += 1
+                if not self.warned_dead:
+                    self.warned_dead = True
+                    warnings.warn(
+                        f"mrldm-merge-v0: {self.link.why_dead()}; the lags drive highway-env's IDM until "
+                        "the next reset(), which starts a new service (counted in info['mrldm'])",
+                        RuntimeWarning,
+                        stacklevel=2,
+                    )
             return
         if h.status & ipc.HELD_SNAPSHOT:
             self.counts["refused"] += 1
@@ -167,7 +260,8 @@ class MrldmVehicle(IDMVehicle):  # type: ignore[misc]
                 road.counts["fallback_vehicle_frames"] += 1
             return
         road.counts["answered"] += 1
-        self.action["acceleration"] = float(c.accel_mps2)
+        # Within highway-env's own limits, as its IDM's commands are.
+        self.action["acceleration"] = float(max(-self.ACC_MAX, min(self.ACC_MAX, c.accel_mps2)))
         decision = DECISIONS.get(c.decision, "")
         if decision:
             road.decisions[road.wire_id(self)] = decision
@@ -203,6 +297,7 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
         if ego is not None:
             config["ego"] = ego
         self.link: Link | None = None
+        self.closed = False
         super().__init__(config, render_mode)
 
     @classmethod
@@ -210,7 +305,7 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
         cfg: dict[str, Any] = super().default_config()
         cfg.update(
             {
-                "mrldm_prefix": None,  # None: mrldm-highway-<pid>
+                "mrldm_prefix": None,  # None: mrldm-highway-<pid>-<n>, one per environment
                 "mrldm_profile": "default",
                 "mrldm_config": None,  # a mrldm serve configuration (its profiles)
                 "mrldm_bin": None,
@@ -229,11 +324,18 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
     def _link(self) -> Link | None:
         if self.config["mrldm_lags"] == "idm":
             return None
+        self.closed = False
         if self.link is None:
-            prefix = self.config["mrldm_prefix"] or f"mrldm-highway-{os.getpid()}"
+            prefix = self.config["mrldm_prefix"] or f"mrldm-highway-{os.getpid()}-{next(_ENVIRONMENTS)}"
             self.link = Link(
                 prefix, self.config["mrldm_config"], self.config["mrldm_bin"], self.config["mrldm_start_service"]
             )
+        elif not self.link.alive():
+            why = self.link.why_dead()
+            if not self.link.start:
+                raise ServiceError(f"mrldm-merge-v0: {why}, and mrldm_start_service is off")
+            warnings.warn(f"mrldm-merge-v0: {why}; starting a new service", RuntimeWarning, stacklevel=3)
+            self.link.restart()
         return self.link
 
     def _make_road(self) -> None:
@@ -242,7 +344,7 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
         frame = Frame.of(base.network)
         profile = profile_index(self.config["mrldm_profile"], self.config["mrldm_config"])
         link = self._link()
-        if link is not None:
+        if link is not None and link.host is not None:
             # A new episode is a new session: the service forgets the last
             # one's vehicles, and its sequence numbers start again.
             link.host.session = int.from_bytes(os.urandom(8), "little")
@@ -285,18 +387,25 @@ class MrldmMergeEnv(MergeEnv):  # type: ignore[misc]
         return bool(self.time >= float(self.config["duration"]))
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self.closed:
+            raise RuntimeError("mrldm-merge-v0: step() after close(); reset() opens the environment again")
         obs, reward, terminated, truncated, info = super().step(action)
         road: MrldmRoad = self.road
+        link = road.link
         info["mrldm"] = {
             "decisions": {str(k): v for k, v in road.decisions.items()},
             "counts": dict(road.counts),
             "exchange_s": road.exchange_s,
+            # Every vehicle that has crashed, the ego included, by wire id.
             "crashed": [str(road.wire_id(v)) for v in road.vehicles if v.crashed],
+            "service_alive": link.alive() if link is not None else None,
+            "service_restarts": link.restarts if link is not None else 0,
         }
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
         super().close()
+        self.closed = True
         if self.link is not None:
             self.link.close()
             self.link = None

@@ -41,14 +41,15 @@ def share(x: float, n: int) -> str:
 def table(summaries: Sequence[Summary]) -> str:
     """The Markdown table, one row per planner and traffic."""
     head = (
-        "| planner | traffic | episodes | merged | collisions (95 % interval) | forced stops (95 % interval) "
+        "| planner | traffic | episodes | merged | collisions (95 % interval) "
+        "| episodes where another vehicle crashed (95 % interval) | forced stops (95 % interval) "
         "| TTC below 1.5 s (95 % interval) | time to merge p50 "
         "| min TTC p10 | min TTC p50 | min time gap p10 | min time gap p50 |\n"
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
     rows = [
         f"| {s.planner} | {s.traffic} | {s.episodes} | {s.merged:.1%} | {share(s.crashed, s.episodes)} "
-        f"| {share(s.forced_stop, s.episodes)} | {share(s.conflict, s.episodes)} "
+        f"| {share(s.other_crashed, s.episodes)} | {share(s.forced_stop, s.episodes)} | {share(s.conflict, s.episodes)} "
         f"| {fmt(s.time_to_merge_p50_s, ' s')} | {fmt(s.min_ttc_p10_s, ' s')} | {fmt(s.min_ttc_p50_s, ' s')} "
         f"| {fmt(s.min_time_gap_p10_s, ' s')} | {fmt(s.min_time_gap_p50_s, ' s')} |"
         for s in summaries
@@ -60,6 +61,7 @@ def table(summaries: Sequence[Summary]) -> str:
 PANELS = [
     ("merged", "merged"),
     ("collisions", "crashed"),
+    ("another vehicle crashed", "other_crashed"),
     ("forced stops", "forced_stop"),
     ("min TTC below 1.5 s", "conflict"),
 ]
@@ -71,7 +73,7 @@ def bars(summaries: Sequence[Summary], path: Path) -> None:
     traffics = list(dict.fromkeys(s.traffic for s in summaries))
     planners = list(dict.fromkeys(s.planner for s in summaries))
     by = {(s.planner, s.traffic): s for s in summaries}
-    fig, axes = plt.subplots(1, 4, figsize=(19, 4.5), sharey=True)
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.75 * len(PANELS), 4.5), sharey=True)
     width = 0.8 / max(len(planners), 1)
     for ax, (name, attr) in zip(axes, PANELS):
         for k, p in enumerate(planners):

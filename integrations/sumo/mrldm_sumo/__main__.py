@@ -19,7 +19,7 @@ from typing import Any
 from . import export, report, scenarios
 from .network import NetworkError
 from .run import RunOptions, run
-from mrldm_ipc.service import BUILTIN_PROFILES, ServiceError
+from mrldm_ipc.service import BUILTIN_PROFILES, ServiceError, Terminated, handle_termination
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -126,6 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     b.add_argument("--wait-mode", default="event", choices=["spin", "hybrid", "event"])
     b.add_argument("--json", default=None, help="write the results as JSON")
     a = ap.parse_args(argv)
+    # SIGTERM, SIGHUP and Ctrl-C stop a run cleanly: SUMO and the service
+    # closed, the outputs of the steps run written, exit status 128 + signal.
+    handle_termination()
     try:
         if a.cmd == "example":
             cfg = scenarios.write(a.name, a.out, demand_scale=a.demand_scale, end_s=a.end_s)
@@ -134,10 +137,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             s, _ = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=a.out))
             print(json.dumps({k: s[k] for k in ("merges", "collisions", "teleports", "timeouts", "decision_share")}))
         elif a.cmd == "compare":
-            runs = {"sumo": run(a.sumocfg, _options(a, mrldm=False, out=os.path.join(a.out, "sumo")))}
-            for p in [x for x in a.profiles.split(",") if x]:
-                runs[p] = run(a.sumocfg, _options(a, profile=p, out=os.path.join(a.out, p)))
-            print(report.write(a.out, os.path.basename(a.sumocfg), runs))
+            runs = {}
+            try:
+                runs["sumo"] = run(a.sumocfg, _options(a, mrldm=False, out=os.path.join(a.out, "sumo")))
+                for p in [x for x in a.profiles.split(",") if x]:
+                    runs[p] = run(a.sumocfg, _options(a, profile=p, out=os.path.join(a.out, p)))
+            finally:
+                # Stopped part way: the report of the runs that finished.
+                if runs:
+                    print(report.write(a.out, os.path.basename(a.sumocfg), runs))
         elif a.cmd == "bench":
             from . import bench
 
@@ -164,6 +172,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (NetworkError, ServiceError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except Terminated as t:
+        print(f"python -m mrldm_sumo {a.cmd}: {t}; the outputs of the steps run are written", file=sys.stderr)
+        return 128 + t.signum
     return 0
 
 

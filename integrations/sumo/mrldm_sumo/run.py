@@ -13,7 +13,7 @@ import mrldm_ipc as ipc
 
 from . import network
 from .host import Row, SumoHost, sumo_module
-from mrldm_ipc.service import Service, ServiceError, profile_index, wait_for
+from mrldm_ipc.service import Service, ServiceError, Terminated, profile_index, wait_for
 
 # A merge this close to the end of the acceleration lane counts as "at the
 # very end", m.
@@ -139,7 +139,13 @@ def lag_gaps(
 def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     """Runs ``sumocfg`` (or a network with ``opts.routes``) for
     ``opts.steps`` steps; returns the summary dict (and writes summary.json,
-    controlled.csv, zone.csv and sumo.log into ``opts.out`` when given)."""
+    controlled.csv, zone.csv and sumo.log into ``opts.out`` when given).
+
+    Stopped by :class:`Terminated` (SIGTERM, SIGHUP or Ctrl-C, once
+    :func:`mrldm_ipc.service.handle_termination` is installed) during the
+    steps, it still closes SUMO and the service, writes the outputs of the
+    steps run (the summary's ``stopped_by`` names the signal) and then
+    raises it again."""
     sumocfg = config_for(sumocfg, opts.routes, opts.out)
     merge = network.find_merge(net_file(sumocfg), opts.ramp_lane, opts.main_lane, opts.upstream_m, opts.downstream_m)
     out = opts.out
@@ -156,6 +162,7 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     args += ["--collision.action", "warn", "--collision.check-junctions", "true"] + list(opts.sumo_args)
     client: ipc.Host | None = None
     service: Service | None = None
+    stopped: Terminated | None = None
     try:
         if opts.mrldm:
             profile = profile_index(opts.profile, opts.config)
@@ -179,10 +186,13 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
             speed_mode=opts.speed_mode,
         )
         started = time.perf_counter()
-        for _ in range(opts.steps):
-            if sim.simulation.getMinExpectedNumber() == 0:
-                break
-            host.step()
+        try:
+            for _ in range(opts.steps):
+                if sim.simulation.getMinExpectedNumber() == 0:
+                    break
+                host.step()
+        except Terminated as t:
+            stopped = t
         wall = time.perf_counter() - started
         still_merging = set(host.merging)
         sim.close()
@@ -192,8 +202,11 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
         if service is not None:
             service.close()
     summary = summarize(host, merge, opts, wall, still_merging, log)
+    summary["stopped_by"] = str(stopped) if stopped is not None else None
     if out:
         write_outputs(out, host, summary)
+    if stopped is not None:
+        raise stopped
     return summary, host
 
 
