@@ -8,6 +8,8 @@
 //! gateway, so a payload is checked in zenoh's receiving thread before it
 //! is kept: its size (a header and whole agents, at most
 //! [`GatewayOptions::max_agents`]), its protocol version and its session.
+//! The check takes no lock and wakes nothing: a refused payload costs a
+//! length comparison, a 48-byte read and an atomic count.
 //! The gateway keeps the newest snapshot of each of a few sessions
 //! ([`SESSIONS`]) and forwards them in turn, so that neither garbage nor
 //! another session's snapshots displace a host's. zenoh itself drops a
@@ -15,6 +17,7 @@
 //! (`transport/link/rx/max_message_size`).
 
 use std::io::Read;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -73,6 +76,55 @@ pub struct GatewayStats {
     pub unanswered: u64,
 }
 
+/// Payloads refused in zenoh's thread, counted without the inbox's lock.
+#[derive(Default)]
+struct Refused {
+    received: AtomicU64,
+    malformed: AtomicU64,
+    oversized: AtomicU64,
+    wrong_protocol: AtomicU64,
+}
+
+impl Refused {
+    fn count(counter: &AtomicU64) {
+        counter.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The header of a payload that may be a snapshot, or None (counted).
+    /// Runs in zenoh's receiving thread without taking any lock, so that a
+    /// flood of garbage costs one check each and never wakes the loop.
+    fn check(&self, payload: &ZBytes, max_bytes: usize) -> Option<SnapshotHeader> {
+        Self::count(&self.received);
+        let len = payload.len();
+        let (h, a) = (size_of::<SnapshotHeader>(), size_of::<AgentState>());
+        if len > max_bytes {
+            Self::count(&self.oversized);
+            return None;
+        }
+        let mut bytes = [0u8; size_of::<SnapshotHeader>()];
+        if len < h || (len - h) % a != 0 || payload.reader().read_exact(&mut bytes).is_err() {
+            Self::count(&self.malformed);
+            return None;
+        }
+        // SAFETY: every bit pattern is a valid SnapshotHeader (integers and
+        // floats); the read is unaligned, within `bytes`.
+        let header = unsafe { std::ptr::read_unaligned(bytes.as_ptr() as *const SnapshotHeader) };
+        if header.protocol_version != PROTOCOL_VERSION {
+            Self::count(&self.wrong_protocol);
+            return None;
+        }
+        Some(header)
+    }
+
+    /// Its counts in `stats`.
+    fn fill(&self, stats: &mut GatewayStats) {
+        stats.received = self.received.load(Ordering::Relaxed);
+        stats.malformed = self.malformed.load(Ordering::Relaxed);
+        stats.oversized = self.oversized.load(Ordering::Relaxed);
+        stats.wrong_protocol = self.wrong_protocol.load(Ordering::Relaxed);
+    }
+}
+
 /// The newest checked snapshot of each session, filled by zenoh's thread
 /// and emptied by the gateway's loop.
 #[derive(Default)]
@@ -93,27 +145,9 @@ struct Slot {
 }
 
 impl Inbox {
-    /// Checks a payload and keeps it as its session's newest snapshot.
-    fn offer(&mut self, payload: &ZBytes, max_bytes: usize) {
-        self.stats.received += 1;
-        let len = payload.len();
-        let (h, a) = (size_of::<SnapshotHeader>(), size_of::<AgentState>());
-        if len > max_bytes {
-            self.stats.oversized += 1;
-            return;
-        }
-        let mut bytes = [0u8; size_of::<SnapshotHeader>()];
-        if len < h || (len - h) % a != 0 || payload.reader().read_exact(&mut bytes).is_err() {
-            self.stats.malformed += 1;
-            return;
-        }
-        // SAFETY: every bit pattern is a valid SnapshotHeader (integers and
-        // floats); the read is unaligned, within `bytes`.
-        let header = unsafe { std::ptr::read_unaligned(bytes.as_ptr() as *const SnapshotHeader) };
-        if header.protocol_version != PROTOCOL_VERSION {
-            self.stats.wrong_protocol += 1;
-            return;
-        }
+    /// Keeps a checked payload ([`Refused::check`]) as its session's
+    /// newest snapshot.
+    fn offer(&mut self, payload: &ZBytes, header: &SnapshotHeader) {
         self.arrivals += 1;
         let slot = match self.slots.iter().position(|s| s.heard > 0 && s.session == header.session) {
             Some(i) => i,
@@ -174,12 +208,14 @@ pub fn run(
     cap_messages(&mut config, max_bytes)?;
     let zenoh = zenoh::open(config).wait().map_err(zenoh_error("opening the zenoh session"))?;
     let inbox = Arc::new((Mutex::new(Inbox::default()), Condvar::new()));
-    let filler = Arc::clone(&inbox);
+    let refused = Arc::new(Refused::default());
+    let (filler, checker) = (Arc::clone(&inbox), Arc::clone(&refused));
     let _snapshots = zenoh
         .declare_subscriber(snapshot_key)
         .callback(move |sample: Sample| {
+            let Some(header) = checker.check(sample.payload(), max_bytes) else { return };
             let (inbox, arrived) = &*filler;
-            inbox.lock().unwrap_or_else(|e| e.into_inner()).offer(sample.payload(), max_bytes);
+            inbox.lock().unwrap_or_else(|e| e.into_inner()).offer(sample.payload(), &header);
             arrived.notify_one();
         })
         .wait()
@@ -197,7 +233,11 @@ pub fn run(
     let mut last_tick = Instant::now();
     let mut last_check = Instant::now();
     let (mut answered, mut unanswered) = (0u64, 0u64);
-    let stats = |inbox: &Inbox, answered: u64, unanswered: u64| GatewayStats { answered, unanswered, ..inbox.stats };
+    let stats = |inbox: &Inbox, answered: u64, unanswered: u64| {
+        let mut s = GatewayStats { answered, unanswered, ..inbox.stats };
+        refused.fill(&mut s);
+        s
+    };
     while !stop() {
         let payload = {
             let (lock, arrived) = &*inbox;
