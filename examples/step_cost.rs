@@ -3,8 +3,10 @@
 //! timed blocks. The fastest block is the one least disturbed by the rest of
 //! a shared machine, so two builds are compared by it, run alternately.
 //!
-//! Run: `cargo run --release --example step_cost -- [agents,...] [blocks]`
-//! (default `20,1000,4000,16000` and 15 blocks).
+//! Run: `cargo run --release --example step_cost -- [agents,...] [blocks] [threads,...]`
+//! (default `20,1000,4000,16000`, 15 blocks and 1 thread). With several
+//! thread counts, each size is measured with each count in turn, the
+//! counts interleaved block by block so that both see the same machine.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -24,27 +26,43 @@ fn main() {
         None => vec![20, 1000, 4000, 16000],
     };
     let blocks: usize = args.next().map_or(15, |b| b.parse().expect("blocks: a number"));
+    let threads: Vec<usize> = match args.next() {
+        Some(list) => list.split(',').map(|n| n.trim().parse().expect("threads: a comma-separated list")).collect(),
+        None => vec![1],
+    };
     let config = ServiceConfig::default();
-    println!("agents,steps_per_block,blocks,best_us,median_us");
+    println!("agents,threads,steps_per_block,blocks,best_us,median_us");
     for n in sizes {
-        let mut stepper = Stepper::new(n, &config.profiles, 1).expect("the default profiles are valid");
-        let mut scene = SyntheticScene::new(n);
-        for _ in 0..200 {
-            scene.advance();
-            stepper.step(&scene.header, &scene.agents);
-        }
+        // One stepper and scene per thread count, stepped alike.
+        let mut runs: Vec<(Stepper, SyntheticScene)> = threads
+            .iter()
+            .map(|&t| {
+                let mut stepper = Stepper::new(n, &config.profiles, 1).expect("the default profiles are valid");
+                stepper.set_threads(t).expect("threads start");
+                let mut scene = SyntheticScene::new(n);
+                for _ in 0..200 {
+                    scene.advance();
+                    stepper.step(&scene.header, &scene.agents);
+                }
+                (stepper, scene)
+            })
+            .collect();
         let steps = steps_per_block(n);
-        let mut per_step: Vec<f64> = (0..blocks)
-            .map(|_| {
+        let mut per_step = vec![Vec::with_capacity(blocks); threads.len()];
+        for _ in 0..blocks {
+            for (k, (stepper, scene)) in runs.iter_mut().enumerate() {
                 let start = Instant::now();
                 for _ in 0..steps {
                     scene.advance();
                     black_box(stepper.step(black_box(&scene.header), black_box(&scene.agents)).1.len());
                 }
-                start.elapsed().as_secs_f64() * 1e6 / steps as f64
-            })
-            .collect();
-        per_step.sort_by(f64::total_cmp);
-        println!("{n},{steps},{blocks},{:.2},{:.2}", per_step[0], per_step[blocks / 2]);
+                per_step[k].push(start.elapsed().as_secs_f64() * 1e6 / steps as f64);
+            }
+        }
+        for (k, t) in threads.iter().enumerate() {
+            let times = &mut per_step[k];
+            times.sort_by(f64::total_cmp);
+            println!("{n},{t},{steps},{blocks},{:.2},{:.2}", times[0], times[blocks / 2]);
+        }
     }
 }

@@ -6,7 +6,8 @@
 //! - [`stepper`]: the per-step logic (validate, scene, decide, commit), so
 //!   the same code serves live hosts, replays and tests;
 //! - [`in_process`]: the stepper behind the hosts' `Transport` trait, for a
-//!   host that runs the model in its own process.
+//!   host that runs the model in its own process;
+//! - [`pool`]: the worker threads that decide a large snapshot's agents.
 //!
 //! Data flows one way: snapshot -> scene -> the model per agent -> response.
 //! It may depend on the wire contract, the model, and small crates for
@@ -18,6 +19,7 @@
 
 pub mod config;
 pub mod in_process;
+pub mod pool;
 pub mod scene;
 pub mod stepper;
 

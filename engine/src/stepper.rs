@@ -27,6 +27,7 @@ use mrldm_wire::{
     SnapshotStatus, AGENT_STATUS_COUNT, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
+use crate::pool::Pool;
 use crate::scene::{Road, Scene, NONE};
 use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, FollowingInput, IdmParams, MergerView};
 use mrldm_model::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
@@ -92,7 +93,8 @@ enum Change {
     Keep,
     /// It lags no merger now: its interaction, if any, ends.
     EndInteraction,
-    /// It is a lag: store entry `k` of the lag updates.
+    /// It is a lag: store the new state decided for agent `k` (its entry
+    /// of `lag_updates`).
     Lag(u32),
 }
 
@@ -102,6 +104,12 @@ struct LagUpdate {
     decision: LagDecision,
     execution: ExecutionState,
     merger: u64,
+}
+
+impl Default for LagUpdate {
+    fn default() -> Self {
+        Self { decision: LagDecision::new(0, 0), execution: ExecutionState::default(), merger: NO_MERGER }
+    }
 }
 
 /// What the header check decided.
@@ -149,9 +157,12 @@ pub struct Stepper {
     /// Ids first seen in this snapshot (duplicates among new ids).
     new_ids: FxHashSet<u64>,
     change: Vec<Change>,
-    /// Each agent's IDM acceleration behind its leader (0 off the road).
-    following: Vec<f64>,
-    updates: Vec<LagUpdate>,
+    /// Each agent's result of the decision phase.
+    decided: Vec<Decided>,
+    /// Each lag's new state, by snapshot index (written for lags only).
+    lag_updates: Vec<LagUpdate>,
+    /// The worker threads of the decision phase (None: the caller alone).
+    pool: Option<Pool>,
     scene: Scene,
     status: Vec<AgentStatus>,
     commands: Vec<AgentCommand>,
@@ -207,6 +218,173 @@ fn on_road(status: AgentStatus) -> bool {
     matches!(status, AgentStatus::Ok | AgentStatus::UnknownProfile | AgentStatus::MainLaneMerge)
 }
 
+/// Snapshots of at least this many agents are decided on the worker pool
+/// (when the stepper has one, [`Stepper::set_threads`]); smaller ones on
+/// the calling thread alone, where waking the workers would cost more than
+/// it saves.
+pub const PARALLEL_MIN_AGENTS: usize = 512;
+
+/// Agents per chunk of the decision phase.
+const CHUNK_AGENTS: usize = 64;
+
+/// What happens to one agent's remembered state at the commit, as decided.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+enum Outcome {
+    /// Leave it.
+    #[default]
+    Keep,
+    /// Its interaction ends.
+    EndInteraction,
+    /// It is a lag: its new state is its entry of `lag_updates`.
+    Lag,
+}
+
+/// One agent's result of the decision phase, written by the thread that
+/// decided its chunk.
+#[derive(Debug, Clone, Default)]
+struct Decided {
+    /// Its car-following acceleration behind its leader (0 off the road).
+    following: f64,
+    /// Whether it gets a command.
+    controlled: bool,
+    command: AgentCommand,
+    /// Its status, when its decision fell back (to count it).
+    status: AgentStatus,
+    /// The model could not decide: it fell back to car-following.
+    fell_back: bool,
+    outcome: Outcome,
+}
+
+/// What the decision of any agent reads: the snapshot, the scene and the
+/// remembered state, all shared and unchanged while the agents are decided.
+struct DecideCtx<'a> {
+    agents: &'a [AgentState],
+    road: &'a Road<'a>,
+    dt_s: f64,
+    advance: bool,
+    seed: u64,
+    status: &'a [AgentStatus],
+    scene: &'a Scene,
+    profiles: &'a [Prepared],
+    slot_of: &'a [u32],
+    slots: &'a [AgentSlot],
+}
+
+impl DecideCtx<'_> {
+    fn profile(&self, a: &AgentState) -> &Prepared {
+        &self.profiles[if (a.profile as usize) < self.profiles.len() { a.profile as usize } else { 0 }]
+    }
+
+    /// Agent `i`'s IDM acceleration behind its leader, if it is controlled
+    /// and on the road; else 0.
+    fn following(&self, i: usize) -> f64 {
+        let a = &self.agents[i];
+        let controlled = a.agent_flags().contains(AgentFlags::CONTROLLED);
+        match self.scene.slot(i) {
+            Some(_) if controlled && on_road(self.status[i]) => {
+                let rel = self.scene.relations(i);
+                let leader = (rel.leader != NONE).then(|| body(a).gap_to(&body(&self.agents[rel.leader as usize])));
+                self.profile(a).executor.mr_idm.idm.acceleration(a.v_mps, leader)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Agent `i`'s command and outcome, into `d` (whose `following` is
+    /// set), and a lag's new state into `update`.
+    ///
+    /// Longer than 80 lines on purpose: it is the per-agent body of the hot
+    /// path, and its branches (not on the road, not a lag, a lag) share the
+    /// agent's relations, profile and command; split into functions they
+    /// would pass all of them back and forth.
+    #[allow(clippy::too_many_lines)]
+    fn decide(&self, i: usize, d: &mut Decided, update: &mut LagUpdate) {
+        let a = &self.agents[i];
+        d.outcome = Outcome::Keep;
+        d.fell_back = false;
+        d.controlled = a.agent_flags().contains(AgentFlags::CONTROLLED);
+        if !d.controlled {
+            return;
+        }
+        let status = self.status[i];
+        let profile = self.profile(a);
+        let idm = &profile.executor.mr_idm.idm;
+        d.command = AgentCommand {
+            id: a.id,
+            accel_mps2: 0.0,
+            probabilities: [0.0; 4],
+            decision: Decision::None.code(),
+            status: status.code(),
+            merger_id: NO_MERGER,
+        };
+        let cmd = &mut d.command;
+        let lane = self.scene.slot(i);
+        let (true, Some(lane)) = (on_road(status), lane) else {
+            cmd.accel_mps2 = fallback_accel(idm, a.v_mps);
+            return;
+        };
+        let rel = self.scene.relations(i);
+        let me = body(a);
+        let leader = (rel.leader != NONE).then(|| me.gap_to(&body(&self.agents[rel.leader as usize])));
+        let following = d.following;
+        let remembered = (self.slot_of[i] != NONE).then(|| &self.slots[self.slot_of[i] as usize]);
+        let merger_slot = if rel.merger == NONE { None } else { self.scene.slot(rel.merger as usize) };
+        let (Some(merger_slot), false) = (merger_slot, a.agent_flags().contains(AgentFlags::MERGING)) else {
+            // Not a lag: car-following; a controlled merger also stops
+            // before the end of its ramp.
+            let ramp_stop = self.road.ramp_end(lane).map(|end| ramp_end_accel(a.v_mps, end - a.s_m, idm.s0_m));
+            cmd.accel_mps2 = ramp_stop.map_or(following, |r| following.min(r));
+            if remembered.is_some_and(|r| r.merger != NO_MERGER) {
+                d.outcome = Outcome::EndInteraction;
+            }
+            return;
+        };
+
+        let m = &self.agents[rel.merger as usize];
+        // The remembered interaction goes on only with the same merger.
+        let (mut lag_decision, mut execution) = match remembered {
+            Some(r) if r.merger == m.id => (r.decision, r.execution),
+            Some(r) => {
+                let mut d = r.decision;
+                d.reset();
+                (d, ExecutionState::default())
+            }
+            None => (LagDecision::new(self.seed, a.id), ExecutionState::default()),
+        };
+        let ramp_end_s = self.road.ramp_end(merger_slot).unwrap_or(f64::INFINITY);
+        let game_leader = (rel.game_leader != NONE).then(|| &self.agents[rel.game_leader as usize]);
+        let state = GameState { lag: kin(a), merger: kin(m), leader: game_leader.map(kin), ramp_end_s };
+        let view = MergerView::of(&me, &body(m), ramp_end_s, game_leader.map(body).as_ref());
+        let input = FollowingInput { v_mps: a.v_mps, leader, merger: Some(view) };
+        cmd.merger_id = m.id;
+        let model = profile.model_for(self.seed, a.id);
+        let decided = if self.advance {
+            lag_decision.step(model, &state, &profile.spacing, self.dt_s).ok().map(|d| (d.action, d.probabilities))
+        } else {
+            // Held, not advanced: the decision in force, fresh probabilities.
+            let held = lag_decision.held().unwrap_or(LagAction::DoNothing);
+            Some((held, model.respond(&state, &profile.spacing, None).1))
+        };
+        match decided {
+            Some((action, probabilities)) => {
+                cmd.decision = decision_of(action).code();
+                cmd.probabilities = probabilities;
+                cmd.accel_mps2 = profile.executor.acceleration(&mut execution, action, &input);
+                if self.advance {
+                    d.outcome = Outcome::Lag;
+                    *update = LagUpdate { decision: lag_decision, execution, merger: m.id };
+                }
+            }
+            None => {
+                d.fell_back = true;
+                d.status = status;
+                cmd.status = AgentStatus::Fallback.code();
+                cmd.accel_mps2 = following;
+            }
+        }
+    }
+}
+
 impl Stepper {
     /// A stepper for `capacity` agents with `profiles` (by index) and `seed`.
     /// An agent of a population profile decides with the member its id
@@ -245,8 +423,9 @@ impl Stepper {
             validations: 0,
             new_ids: FxHashSet::with_capacity_and_hasher(capacity, Default::default()),
             change: Vec::with_capacity(capacity),
-            following: Vec::with_capacity(capacity),
-            updates: Vec::with_capacity(capacity),
+            decided: Vec::with_capacity(capacity),
+            lag_updates: Vec::with_capacity(capacity),
+            pool: None,
             scene: Scene::with_capacity(capacity),
             status: Vec::with_capacity(capacity),
             commands: Vec::with_capacity(capacity),
@@ -255,6 +434,20 @@ impl Stepper {
             last_time_s: None,
             jumped_to: None,
         })
+    }
+
+    /// Decides the agents of large snapshots ([`PARALLEL_MIN_AGENTS`] and
+    /// more) on `threads` threads in all, the caller included (1: the
+    /// caller alone, the default). The outputs are the same for any
+    /// number. Fails only if the system refuses a thread.
+    pub fn set_threads(&mut self, threads: usize) -> std::io::Result<()> {
+        self.pool = if threads > 1 { Some(Pool::new(threads)?) } else { None };
+        Ok(())
+    }
+
+    /// The threads the decision phase runs on.
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, Pool::threads)
     }
 
     /// Most agents per snapshot.
@@ -505,126 +698,70 @@ impl Stepper {
         }
     }
 
-    /// Car-following of every controlled agent on the road, in one tight
-    /// loop before the decisions: IDM's square root and divisions of
-    /// consecutive agents overlap.
-    fn car_following(&mut self, agents: &[AgentState]) {
-        self.following.clear();
-        for (i, a) in agents.iter().enumerate() {
-            let rel = self.scene.relations(i);
-            let controlled = a.agent_flags().contains(AgentFlags::CONTROLLED);
-            let accel = match self.scene.slot(i) {
-                Some(_) if controlled && on_road(self.status[i]) => {
-                    let profile = if (a.profile as usize) < self.profiles.len() { a.profile as usize } else { 0 };
-                    let leader = (rel.leader != NONE).then(|| body(a).gap_to(&body(&agents[rel.leader as usize])));
-                    self.profiles[profile].executor.mr_idm.idm.acceleration(a.v_mps, leader)
-                }
-                _ => 0.0,
-            };
-            self.following.push(accel);
-        }
-    }
-
     /// Phase 3: one command per controlled agent, in snapshot order. Reads
     /// the remembered state through copies; the new state of each lag goes
-    /// to `updates`, what happens to everyone else's to `change`.
+    /// stays in its `decided` entry, what happens to everyone's in `change`.
     ///
-    /// Longer than 80 lines on purpose: it is the per-agent loop of the hot
-    /// path, and its branches (not on the road, not a lag, a lag) share the
-    /// agent's relations, profile and command; split into functions they
-    /// would pass all of them back and forth.
-    #[allow(clippy::too_many_lines)]
+    /// Each agent's outcome depends only on the snapshot, the scene and its
+    /// own remembered state, so the agents are decided in chunks, on the
+    /// worker pool when there is one and the snapshot is large enough
+    /// ([`PARALLEL_MIN_AGENTS`]), and then gathered in snapshot order: the
+    /// same outputs, bit for bit, for any number of threads.
     fn decide(&mut self, dt_s: f64, advance: bool, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
         self.change.clear();
-        self.updates.clear();
-        self.car_following(agents);
-        for (i, a) in agents.iter().enumerate() {
-            self.change.push(Change::Keep);
-            if !a.agent_flags().contains(AgentFlags::CONTROLLED) {
+        // Sized once to the largest snapshot (within the capacity reserved);
+        // each entry is overwritten by its agent's decision, not cleared.
+        if self.decided.len() < agents.len() {
+            self.decided.resize(agents.len(), Decided::default());
+            self.lag_updates.resize(agents.len(), LagUpdate::default());
+        }
+        let decided = &mut self.decided[..agents.len()];
+        let lag_updates = &mut self.lag_updates[..agents.len()];
+        let ctx = DecideCtx {
+            agents,
+            road,
+            dt_s,
+            advance,
+            seed: self.seed,
+            status: &self.status,
+            scene: &self.scene,
+            profiles: &self.profiles,
+            slot_of: &self.slot_of,
+            slots: &self.slots,
+        };
+        let decide_chunk = |offset: usize, chunk: &mut [Decided], updates: &mut [LagUpdate]| {
+            // Car-following first, in one tight loop: IDM's square root and
+            // divisions of consecutive agents overlap.
+            for (k, d) in chunk.iter_mut().enumerate() {
+                d.following = ctx.following(offset + k);
+            }
+            for (k, (d, u)) in chunk.iter_mut().zip(updates.iter_mut()).enumerate() {
+                ctx.decide(offset + k, d, u);
+            }
+        };
+        match &self.pool {
+            Some(pool) if agents.len() >= PARALLEL_MIN_AGENTS => {
+                pool.for_each_chunk2(decided, lag_updates, CHUNK_AGENTS, decide_chunk);
+            }
+            _ => decide_chunk(0, decided, lag_updates),
+        }
+        // Gathered in snapshot order.
+        for (i, d) in self.decided[..agents.len()].iter().enumerate() {
+            let change = match d.outcome {
+                Outcome::Keep => Change::Keep,
+                Outcome::EndInteraction => Change::EndInteraction,
+                Outcome::Lag => Change::Lag(i as u32),
+            };
+            self.change.push(change);
+            if !d.controlled {
                 continue;
             }
-            let status = self.status[i];
-            let profile =
-                &self.profiles[if (a.profile as usize) < self.profiles.len() { a.profile as usize } else { 0 }];
-            let idm = &profile.executor.mr_idm.idm;
-            let mut cmd = AgentCommand {
-                id: a.id,
-                accel_mps2: 0.0,
-                probabilities: [0.0; 4],
-                decision: Decision::None.code(),
-                status: status.code(),
-                merger_id: NO_MERGER,
-            };
-            let lane = self.scene.slot(i);
-            let (true, Some(lane)) = (on_road(status), lane) else {
-                cmd.accel_mps2 = fallback_accel(idm, a.v_mps);
-                self.commands.push(cmd);
-                continue;
-            };
-            let rel = self.scene.relations(i);
-            let me = body(a);
-            let leader = (rel.leader != NONE).then(|| me.gap_to(&body(&agents[rel.leader as usize])));
-            let following = self.following[i];
-            let remembered = (self.slot_of[i] != NONE).then(|| &self.slots[self.slot_of[i] as usize]);
-            let merger_slot = if rel.merger == NONE { None } else { self.scene.slot(rel.merger as usize) };
-            let (Some(merger_slot), false) = (merger_slot, a.agent_flags().contains(AgentFlags::MERGING)) else {
-                // Not a lag: car-following; a controlled merger also stops
-                // before the end of its ramp.
-                let ramp_stop = road.ramp_end(lane).map(|end| ramp_end_accel(a.v_mps, end - a.s_m, idm.s0_m));
-                cmd.accel_mps2 = ramp_stop.map_or(following, |r| following.min(r));
-                if remembered.is_some_and(|r| r.merger != NO_MERGER) {
-                    self.change[i] = Change::EndInteraction;
-                }
-                self.commands.push(cmd);
-                continue;
-            };
-
-            let m = &agents[rel.merger as usize];
-            // The remembered interaction goes on only with the same merger.
-            let (mut lag_decision, mut execution) = match remembered {
-                Some(r) if r.merger == m.id => (r.decision, r.execution),
-                Some(r) => {
-                    let mut d = r.decision;
-                    d.reset();
-                    (d, ExecutionState::default())
-                }
-                None => (LagDecision::new(self.seed, a.id), ExecutionState::default()),
-            };
-            let ramp_end_s = road.ramp_end(merger_slot).unwrap_or(f64::INFINITY);
-            let game_leader = (rel.game_leader != NONE).then(|| &agents[rel.game_leader as usize]);
-            let state = GameState { lag: kin(a), merger: kin(m), leader: game_leader.map(kin), ramp_end_s };
-            let view = MergerView::of(&me, &body(m), ramp_end_s, game_leader.map(body).as_ref());
-            let input = FollowingInput { v_mps: a.v_mps, leader, merger: Some(view) };
-            cmd.merger_id = m.id;
-            let decided = if advance {
-                lag_decision
-                    .step(profile.model_for(self.seed, a.id), &state, &profile.spacing, dt_s)
-                    .ok()
-                    .map(|d| (d.action, d.probabilities))
-            } else {
-                // Held, not advanced: the decision in force, fresh probabilities.
-                let held = lag_decision.held().unwrap_or(LagAction::DoNothing);
-                Some((held, profile.model_for(self.seed, a.id).respond(&state, &profile.spacing, None).1))
-            };
-            match decided {
-                Some((action, probabilities)) => {
-                    cmd.decision = decision_of(action).code();
-                    cmd.probabilities = probabilities;
-                    cmd.accel_mps2 = profile.executor.acceleration(&mut execution, action, &input);
-                    if advance {
-                        self.change[i] = Change::Lag(self.updates.len() as u32);
-                        self.updates.push(LagUpdate { decision: lag_decision, execution, merger: m.id });
-                    }
-                }
-                None => {
-                    // Counted once, under the status it ends with.
-                    faults.agents[status as usize] -= 1;
-                    cmd.status = AgentStatus::Fallback.code();
-                    faults.agents[AgentStatus::Fallback as usize] += 1;
-                    cmd.accel_mps2 = following;
-                }
+            if d.fell_back {
+                // Counted once, under the status it ends with.
+                faults.agents[d.status as usize] -= 1;
+                faults.agents[AgentStatus::Fallback as usize] += 1;
             }
-            self.commands.push(cmd);
+            self.commands.push(d.command);
         }
     }
 
@@ -698,7 +835,7 @@ impl Stepper {
                     slot.execution.reset();
                 }
                 Change::Lag(u) => {
-                    let u = &self.updates[u as usize];
+                    let u = &self.lag_updates[u as usize];
                     slot.decision = u.decision;
                     slot.execution = u.execution;
                     slot.merger = u.merger;

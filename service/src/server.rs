@@ -42,6 +42,14 @@ pub enum ServeError {
     /// The configuration could not be written into the recording.
     #[error(transparent)]
     Config(#[from] crate::ConfigError),
+    /// The worker threads could not be started.
+    #[error("starting {threads} worker threads: {source}")]
+    Threads {
+        /// How many were asked for.
+        threads: usize,
+        /// The system's refusal.
+        source: std::io::Error,
+    },
 }
 
 /// What a service run did, reported when it stops.
@@ -202,6 +210,9 @@ pub struct ServeOptions {
     pub record: Option<std::path::PathBuf>,
     /// What the recorder does when its writer falls behind.
     pub record_mode: crate::record::RecordMode,
+    /// Threads that decide a large snapshot's agents, the service's own
+    /// included (`mrldm serve --threads`; 1: the service's thread alone).
+    pub threads: usize,
 }
 
 /// Runs the service until `stop` is set or SIGINT / SIGTERM arrives. Cleans
@@ -311,7 +322,8 @@ fn open(
         info!(cleaned, "removed stale resources of crashed processes under this prefix");
     }
     summary.dead_nodes_cleaned += cleaned;
-    let stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
+    let mut stepper = Stepper::new(config.capacity, &config.profiles, config.seed)?;
+    stepper.set_threads(run.threads).map_err(|source| ServeError::Threads { threads: run.threads, source })?;
     let names: Vec<&str> = config.profiles.iter().map(|s| s.name.as_str()).collect();
     info!(
         prefix = %config.prefix,
@@ -319,6 +331,7 @@ fn open(
         wait_mode = %config.wait_mode,
         profiles = %names.join(","),
         seed = config.seed,
+        threads = stepper.threads(),
         echo = run.echo,
         "mrldm serve ready"
     );

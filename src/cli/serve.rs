@@ -57,6 +57,12 @@ pub struct ServeArgs {
     /// crash, SIGKILL), the service follows within 50 ms.
     #[arg(long)]
     exit_with_parent: bool,
+    /// Threads that decide the agents of snapshots of 512 agents and more, the service's own included.
+    ///
+    /// The outputs are the same for any number. 1 (the default) keeps the
+    /// service on one core, which a spinning host on a small machine needs.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=256))]
+    threads: u16,
 }
 
 /// Reads the configuration with the command line's overrides applied.
@@ -79,6 +85,7 @@ pub fn load_config(args: &ServeArgs) -> Result<ServiceConfig> {
 fn serve_options(args: &ServeArgs) -> ServeOptions {
     let budget_bytes = args.record_buffer_mib.saturating_mul(1 << 20);
     ServeOptions {
+        threads: usize::from(args.threads),
         echo: args.echo,
         force: args.force,
         record: args.record.clone(),

@@ -2,7 +2,7 @@
 //! link instead of a dozen): processes over real shared memory, the command
 //! line, the C kit, the FMU, the OSMP FMU, the Python kit, SUMO,
 //! highway-env, calibration, the paper's findings, the allocation proof,
-//! the stepper's fuzzing, and the README against the workspace.
+//! the stepper's fuzzing, the worker threads, and the README against the workspace.
 //!
 //! Filter by module as usual: `cargo test --test it service::`.
 
@@ -22,3 +22,4 @@ mod paper_findings;
 mod python_host;
 mod service;
 mod sumo;
+mod threads;

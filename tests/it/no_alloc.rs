@@ -24,7 +24,16 @@ thread_local! {
     static NET_BYTES: Cell<isize> = const { Cell::new(0) };
 }
 
+/// Set in a process of its own (see
+/// `a_threaded_service_step_allocates_nothing_on_any_thread`): then every
+/// thread's allocations count, the workers' included.
+static COUNT_EVERY_THREAD: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+static EVERY_THREAD_ALLOCATIONS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
 fn count_one(grown: isize) {
+    if COUNT_EVERY_THREAD.load(std::sync::atomic::Ordering::Relaxed) {
+        EVERY_THREAD_ALLOCATIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
     if COUNTING.with(|c| c.get()) {
         ALLOCATIONS.with(|n| n.set(n.get() + 1));
         NET_BYTES.with(|n| n.set(n.get() + grown));
@@ -131,7 +140,7 @@ fn a_steppers_memory_is_linear_in_its_capacity() {
     }
     println!("stepper memory per agent of capacity at 1000, 4000, 16000: {per_agent:.0?} bytes");
     for b in &per_agent {
-        assert!((b - per_agent[0]).abs() < 8.0 && *b < 700.0, "bytes per agent: {per_agent:?}");
+        assert!((b - per_agent[0]).abs() < 8.0 && *b < 750.0, "bytes per agent: {per_agent:?}");
     }
 }
 
@@ -328,4 +337,53 @@ fn an_embedded_fmu_step_does_not_allocate_after_warm_up() {
     let (lags, allocations) = counted(|| snapshots[50..].iter().map(|s| step(&mut fmu, s)).sum::<usize>());
     assert!(lags > 50, "the run should exercise the lag path ({lags} lag steps)");
     assert_eq!(allocations, 0, "250 embedded FMU steps (setters, fmi3DoStep, getters) allocated {allocations} times");
+}
+
+/// The child of `a_threaded_service_step_allocates_nothing_on_any_thread`:
+/// it runs alone in its process, so every allocation counted is a step's.
+#[test]
+#[ignore = "run by a_threaded_service_step_allocates_nothing_on_any_thread in a process of its own"]
+fn threaded_steps_counted_on_every_thread() {
+    use mrldm::bench::synthetic::SyntheticScene;
+    use mrldm::service::{ServiceConfig, Stepper};
+    use std::sync::atomic::Ordering;
+    const N: usize = 2000;
+    const { assert!(N >= mrldm::engine::stepper::PARALLEL_MIN_AGENTS) };
+    let n = N;
+    let mut stepper = Stepper::new(n, &ServiceConfig::default().profiles, 1).unwrap();
+    stepper.set_threads(3).unwrap();
+    let mut scene = SyntheticScene::new(n);
+    for _ in 0..100 {
+        scene.advance();
+        stepper.step(&scene.header, &scene.agents);
+    }
+    // The scene's own advance allocates nothing either, but is kept out.
+    let mut snapshots = Vec::new();
+    for _ in 0..100 {
+        scene.advance();
+        snapshots.push((scene.header, scene.agents.clone()));
+    }
+    let mut lags = 0;
+    COUNT_EVERY_THREAD.store(true, Ordering::SeqCst);
+    for (h, a) in &snapshots {
+        let (_, cmds, _) = stepper.step(h, a);
+        lags += cmds.iter().filter(|c| c.decision != 0).count();
+    }
+    COUNT_EVERY_THREAD.store(false, Ordering::SeqCst);
+    let allocations = EVERY_THREAD_ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(lags > 1000, "the lags' games are played ({lags})");
+    println!("allocations on every thread: {allocations}");
+    assert_eq!(allocations, 0, "100 steps on 3 threads allocated {allocations} times");
+}
+
+#[test]
+fn a_threaded_service_step_allocates_nothing_on_any_thread() {
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "no_alloc::threaded_steps_counted_on_every_thread", "--ignored", "--test-threads=1"])
+        .args(["--nocapture"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("allocations on every thread: 0"), "the child ran the count: {text}");
 }
