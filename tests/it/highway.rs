@@ -91,6 +91,12 @@ fn the_planner_benchmark_measures_each_pair_on_the_same_seeds_and_repeats() {
     ] {
         assert_eq!(accepts[gap], want, "gap rule, {gap}: {accepts}");
     }
+    // highway-env splits a main lane into segments; a lag on the segment
+    // before the merger's is its lag all the same: 10 m between centres,
+    // 5 m long vehicles, a 5 m gap.
+    assert_eq!(v["segments"]["lead"], serde_json::Value::Null, "{}", v["segments"]);
+    let lag_gap = v["segments"]["lag"][0].as_f64().expect("the lag on the previous segment is seen");
+    assert!((lag_gap - 5.0).abs() < 1e-9, "{}", v["segments"]);
     let episodes = v["episodes"].as_array().unwrap();
     assert_eq!(episodes.len(), 8, "2 planners x 2 traffics x 2 episodes: {v}");
     for pair in episodes.chunks(2) {

@@ -141,6 +141,22 @@ def planners(out, prefix, n):
         "lag 40 m, 10 m/s faster": rule.accepts(25.0, None, (40.0, 35.0)),
         "standing, lag 8 m at 5 m/s": rule.accepts(0.0, None, (8.0, 5.0)),
     }
+    # A lag on the main lane's previous segment is the gap merger's lag too:
+    # the ego at the start of the acceleration lane (x = 155 m), a vehicle
+    # of main lane 1 still on segment a-b (x = 145 m).
+    env = gymnasium.make("mrldm-merge-v0", ego="gap", config={"mrldm_lags": "idm"})
+    env.reset(seed=0)
+    base = env.unwrapped
+    net = base.road.network
+    ego, other = base.vehicle, base.road.vehicles[1]
+    base.road.vehicles[:] = [ego, other]
+    for v, index, lon in ((ego, ("b", "c", 2), 5.0), (other, ("a", "b", 1), 145.0)):
+        v.lane_index, v.lane = index, net.get_lane(index)
+        v.position = v.lane.position(lon, 0.0)
+    lead, lag = ego.neighbours(net.get_lane(("b", "c", 1)))
+    segments = {"lead": lead, "lag": lag}
+    env.close()
+
     def finite(row):
         # JSON has no NaN or infinity (not merged, no closing vehicle): null.
         return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in row.items()}
@@ -159,7 +175,8 @@ def planners(out, prefix, n):
             assert back == runs[-1], (back, runs[-1])
             assert (where / "report.md").read_text().count("\n| ") >= 4
             assert (where / "outcomes.png").stat().st_size > 10_000 and (where / "gaps.png").stat().st_size > 10_000
-    json.dump({"accepts": accepts, "episodes": runs[0], "same": runs[0] == runs[1], "summaries": rows}, open(out, "w"))
+    result = {"accepts": accepts, "episodes": runs[0], "same": runs[0] == runs[1], "summaries": rows}
+    json.dump({**result, "segments": segments}, open(out, "w"))
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ from mrldm_ipc.service import profile_names
 
 from . import env as _env  # noqa: F401 (registers mrldm-merge-v0)
 from .env import MrldmRoad
+from .frame import main_lane_of
 from .planners import PLANNERS, env_config, lane_gap, on_ramp
 
 # A vehicle this slow on the ramp has stopped: a forced stop.
@@ -97,10 +98,17 @@ class Observer:
             return  # not moving into a main lane: nothing to measure yet
         # On the ramp, the main lane it moves into; merged, its own lane and
         # the one it may be changing to.
-        lanes = {ego.target_lane_index} if ramp else {ego.lane_index, ego.target_lane_index}
+        # Main lanes as a whole: highway-env splits each into segments, and
+        # a vehicle on the segment before is in the same lane.
+        lanes = (
+            {main_lane_of(ego.target_lane_index)}
+            if ramp
+            else {main_lane_of(ego.lane_index), main_lane_of(ego.target_lane_index)}
+        )
+        lanes.discard(None)
         lane = road.network.get_lane(ego.target_lane_index if ramp else ego.lane_index)
         for v in road.vehicles:
-            if v is ego or v.lane_index not in lanes:
+            if v is ego or main_lane_of(v.lane_index) not in lanes:
                 continue
             ds, gap = lane_gap(lane, ego, v)
             if abs(ds) > NEAR_M:

@@ -28,6 +28,19 @@ RAMP_LANES = {("j", "k", 0), ("k", "b", 0), ("b", "c", 2)}
 RAMP_LANE_ID = 100
 
 
+# The main road's segments (from, to); each has main lanes 0 and 1.
+MAIN_SEGMENTS = {("a", "b"), ("b", "c"), ("c", "d")}
+
+
+def main_lane_of(lane_index: tuple[str, str, int]) -> int | None:
+    """The main lane (0 or 1) a highway-env lane index lies in, whichever
+    segment of the main road it is on; None on the ramp. highway-env
+    splits each main lane into three segments: a vehicle on ``("a", "b", 1)``
+    and one on ``("b", "c", 1)`` are in the same lane."""
+    start, end, k = lane_index
+    return k if (start, end) in MAIN_SEGMENTS and k in (0, 1) else None
+
+
 @dataclass(frozen=True)
 class Frame:
     """The frame of one merge road."""
@@ -56,10 +69,8 @@ class Frame:
         """The wire lane of a highway-env lane index; None off the merge road."""
         if lane_index in RAMP_LANES:
             return RAMP_LANE_ID
-        start, end, k = lane_index
-        if (start, end) in {("a", "b"), ("b", "c"), ("c", "d")} and k in (0, 1):
-            return 1 - k
-        return None
+        k = main_lane_of(lane_index)
+        return None if k is None else 1 - k
 
     def header(self) -> ipc.SnapshotHeader:
         """A snapshot header with the road's three lanes."""

@@ -16,7 +16,7 @@ from typing import Any
 
 from highway_env.vehicle.behavior import IDMVehicle
 
-from .frame import RAMP_LANES
+from .frame import RAMP_LANES, main_lane_of
 
 # The acceleration lane and the main lane it merges into (merge-v0's road).
 ACCELERATION_LANE = ("b", "c", 2)
@@ -95,10 +95,12 @@ class GapAcceptanceVehicle(IDMVehicle):  # type: ignore[misc]
 
     def neighbours(self, lane: Any) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
         """(gap, speed) of the nearest vehicles ahead and behind in the
-        target lane, bumper to bumper along it."""
+        target lane, bumper to bumper along it: every vehicle in that main
+        lane, on any of its segments."""
         lead = lag = None
+        target = main_lane_of(TARGET_LANE)
         for v in self.road.vehicles:
-            if v is self or v.lane_index != TARGET_LANE:
+            if v is self or main_lane_of(v.lane_index) != target:
                 continue
             ds, gap = lane_gap(lane, self, v)
             if ds >= 0 and (lead is None or gap < lead[0]):

@@ -4,7 +4,7 @@ One interaction per merge that had a lag (docs/SUMO.md, "Export"):
 
 - the **merger** is a vehicle that entered the zone on the ramp and
   completed its lane change into the target main lane during the run;
-- its **lag** is the vehicle it merged in front of: the lag (``lag_of``,
+- its **lag** is the vehicle it merged in front of: the lag (``lags_of``,
   the service's rule) at the merger's last step on the ramp;
 - the **window** is the steps, up to and including that last step, in
   which that same vehicle was the merger's lag without a break (going back
@@ -23,7 +23,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from .host import Row
-from .run import by_time, lag_of
+from .run import by_time, lags_of
 
 # One interaction: its id, its sample rows (COLUMNS) and its decision rows.
 Interaction = tuple[str, list[list[Any]], list[list[Any]]]
@@ -55,8 +55,9 @@ def interactions(rows: list[Row], merged: set[str], end_s: float) -> tuple[list[
     # Per merger, the steps it was merging, with its lag and leader.
     track: dict[str, list[tuple[float, Row, Row | None, Row | None]]] = {}
     for t, rs in steps:
+        lags = lags_of(rs)
         for m in (r for r in rs if r[2] == "merging" and r[1] in merged):
-            lag = lag_of(rs, m)
+            lag = lags.get(m[1])
             leader = None
             if lag is not None:
                 ahead = [r for r in rs if r[2] == "main" and r[3] == lag[3] and r[4] > lag[4] and r[1] != m[1]]

@@ -92,11 +92,41 @@ def by_time(rows: list[Row]) -> list[tuple[float, list[Row]]]:
     return sorted(steps.items())
 
 
+def lags_of(rows_at_t: list[Row]) -> dict[str, Row]:
+    """Each merging vehicle's lag among one step's rows, by the service's
+    rule (wire/README.md, under `AgentState`): the vehicle of the target main lane,
+    not merging itself, that is frontmost among those whose rear has not
+    passed the merger's front (a lag driving alongside its merger counts);
+    a vehicle that several mergers would claim lags the nearest of them
+    (front to front; the first in row order on a tie). Mergers without a
+    lag are absent."""
+    # The target lane's vehicles in front order (then row order, as the
+    # service breaks ties by snapshot index).
+    candidates = sorted((r for r in rows_at_t if r[2] == "main" and r[3] == network.MAIN_LANE_ID0), key=lambda r: r[4])
+    claimed: dict[str, tuple[Row, Row]] = {}  # lag id -> (lag, merger)
+    for m in (r for r in rows_at_t if r[2] == "merging"):
+        lag = None
+        for c in candidates:
+            if c[4] - c[7] <= m[4]:
+                lag = c
+        if lag is None:
+            continue
+        held = claimed.get(lag[1])
+        if held is None or abs(m[4] - lag[4]) < abs(held[1][4] - lag[4]):
+            claimed[lag[1]] = (lag, m)
+    return {m[1]: lag for lag, m in claimed.values()}
+
+
 def lag_of(rows_at_t: list[Row], merger: Row) -> Row | None:
-    """The lag of ``merger`` among one step's rows: the target-lane vehicle
-    whose front is nearest behind (or level with) the merger's front, as the
-    service chooses it; None without one."""
-    behind = [r for r in rows_at_t if r[2] == "main" and r[3] == network.MAIN_LANE_ID0 and r[4] <= merger[4]]
+    """The lag of ``merger`` (a merging vehicle) among one step's rows, by
+    the service's rule (:func:`lags_of`); None without one."""
+    return lags_of(rows_at_t).get(merger[1])
+
+
+def follower_of(rows_at_t: list[Row], vehicle: Row) -> Row | None:
+    """The vehicle nearest behind ``vehicle`` in its lane (its front at or
+    behind ``vehicle``'s): a merged vehicle's new follower."""
+    behind = [r for r in rows_at_t if r[1] != vehicle[1] and r[3] == vehicle[3] and r[4] <= vehicle[4]]
     return max(behind, key=lambda r: r[4]) if behind else None
 
 
@@ -110,7 +140,8 @@ def lag_gaps(
     """Per merger: the minimum time gap and time-to-collision of its lag
     from the moment it starts moving over until ``AFTER_MERGE_S`` after its
     lane change (on the ramp, alongside, the two do not interact). The lag
-    at a step is ``lag_of`` (the service's rule); the time gap is the gap
+    at a step is :func:`lags_of`'s (the service's rule) while it merges, its
+    follower (:func:`follower_of`) once it has merged; the time gap is the gap
     from the lag's front to the merger's rear over the lag's speed (0 when
     they overlap); TTC that gap over the closing speed, when closing."""
     ramp = next(lane for lane in merge.lanes if lane.kind == "ramp")
@@ -118,13 +149,16 @@ def lag_gaps(
     gaps: dict[str, float] = {}
     ttcs: dict[str, float] = {}
     for t, rs in by_time(rows):
+        lags = lags_of(rs)
         for m in rs:
             if m[2] == "merging":
                 if m[5] < moving:
                     continue
+                lag = lags.get(m[1])
             elif not (m[1] in merged_at and m[3] == network.MAIN_LANE_ID0 and t <= merged_at[m[1]][0] + AFTER_MERGE_S):
                 continue
-            lag = lag_of([r for r in rs if r[1] != m[1]], m)
+            else:
+                lag = follower_of(rs, m)
             if lag is None:
                 continue
             gap = m[4] - m[7] - lag[4]
@@ -306,4 +340,4 @@ def write_outputs(out: str, host: SumoHost, summary: dict[str, Any]) -> None:
         z.writerows(host.rows)
 
 
-__all__ = ["RunOptions", "run", "net_file", "lag_gaps", "lag_of", "by_time", "ServiceError"]
+__all__ = ["RunOptions", "run", "net_file", "lag_gaps", "lag_of", "lags_of", "follower_of", "by_time", "ServiceError"]
