@@ -72,6 +72,22 @@ fn python_codes_are_the_rust_codes() {
 }
 
 #[test]
+fn python_profile_names_and_colours_are_the_rust_ones() {
+    use mrldm_wire::Decision;
+    use strum::IntoEnumIterator;
+    let script = "import json; from mrldm_ipc.service import BUILTIN_PROFILES; from mrldm_ipc import DECISION_RGB; \
+                  print(json.dumps([BUILTIN_PROFILES, DECISION_RGB]))";
+    let out = Command::new(python()).args(["-c", script]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (names, colours): (Vec<String>, std::collections::BTreeMap<String, [u8; 3]>) =
+        serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(names, mrldm_model::profile::BUILTIN, "the kit's profile names");
+    let rust: std::collections::BTreeMap<String, [u8; 3]> =
+        Decision::iter().map(|d| (d.name().to_string(), d.rgb())).collect();
+    assert_eq!(colours, rust, "the kit's decision colours");
+}
+
+#[test]
 fn the_python_example_host_drives_a_real_service() {
     let mut service = common::Served::start("pyhost");
     let out =

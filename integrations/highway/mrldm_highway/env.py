@@ -30,14 +30,9 @@ from mrldm_ipc.service import Service, ServiceError, profile_index, wait_for
 from .frame import RAMP_LANES, Frame
 from .planners import GapAcceptanceVehicle
 
-# Decision colours (RGB) for the rendering, colour-blind safe, as the mock
-# host's plots and the SUMO host use them.
-COLOURS = {
-    "yield_behind": (0, 114, 178),
-    "yield_ahead": (0, 158, 115),
-    "block": (213, 94, 0),
-    "do_nothing": (230, 159, 0),
-}
+# Decision colours (RGB) for the rendering: the kit's, as every mrldm
+# picture draws them.
+COLOURS = {name: rgb for name, rgb in ipc.DECISION_RGB.items() if name != "none"}
 DECISIONS = {code: name for code, name in ipc.DECISIONS.items() if name != "none"}
 # The bit set in the wire id of a lane-changing vehicle's shadow in its
 # target lane (wire ids of vehicles are 1, 2, ...).

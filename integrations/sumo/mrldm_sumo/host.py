@@ -76,15 +76,10 @@ C_ACCEL, C_PROBS, C_DECISION, C_STATUS, C_MERGER = 1, 2, 3, 4, 5
 # Lag decisions by code ("none" is no lag decision).
 DECISION_NAMES = {code: name for code, name in ipc.DECISIONS.items() if name != "none"}
 
-# Decision colours (RGBA) for sumo-gui, colour-blind safe; the same as the
-# mock host's plots.
-COLOURS = {
-    "yield_behind": (0, 114, 178, 255),
-    "yield_ahead": (0, 158, 115, 255),
-    "block": (213, 94, 0, 255),
-    "do_nothing": (230, 159, 0, 255),
-}
-NEUTRAL = (200, 200, 200, 255)
+# Decision colours (RGBA) for sumo-gui: the kit's, as every mrldm picture
+# draws them.
+COLOURS = {name: (*rgb, 255) for name, rgb in ipc.DECISION_RGB.items() if name != "none"}
+NEUTRAL = (*ipc.DECISION_RGB["none"], 255)
 # A lane change counts as complete when the vehicle is this close to its
 # lane's centre, m.
 LANE_CHANGE_DONE_M = 0.1

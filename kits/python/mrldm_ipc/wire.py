@@ -21,6 +21,7 @@ __all__ = [
     "LANE_MAIN",
     "LANE_RAMP",
     "DECISIONS",
+    "DECISION_RGB",
     "AGENT_STATUSES",
     "SNAPSHOT_STATUS_BITS",
     "HELD_SNAPSHOT",
@@ -64,6 +65,16 @@ LANE_MAIN = 0
 LANE_RAMP = 1
 # Decisions.
 DECISIONS = {0: "none", 1: "yield_behind", 2: "yield_ahead", 3: "block", 4: "do_nothing"}
+# The colour of each decision in every mrldm picture (the plots, sumo-gui,
+# highway-env's rendering): the Okabe-Ito palette, which colour-blind
+# readers can tell apart; grey for none. Rust's Decision::rgb, checked by a test.
+DECISION_RGB = {
+    "none": (190, 190, 190),
+    "yield_behind": (0, 114, 178),
+    "yield_ahead": (0, 158, 115),
+    "block": (213, 94, 0),
+    "do_nothing": (230, 159, 0),
+}
 # Agent statuses (AgentCommand.status); treat any code not listed as not OK.
 AGENT_STATUSES = {
     0: "ok",
