@@ -179,9 +179,16 @@ fn a_script_that_ends_any_way_takes_its_service_and_shared_memory_with_it() {
         })
         .collect();
     for (how, out, child) in runs {
-        let done = child.wait_with_output().unwrap();
+        let mut child = mrldm::process::ChildGuard::new(child);
+        // A limit for a hang (a signal the script did not get), not a timing.
+        let exited = child.wait_for(std::time::Duration::from_secs(120)).unwrap();
+        assert!(exited.is_some(), "{how}: the script did not end");
+        let mut stderr = String::new();
+        if let Some(mut e) = child.child_mut().stderr.take() {
+            std::io::Read::read_to_string(&mut e, &mut stderr).unwrap();
+        }
         let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap_or_default())
-            .unwrap_or_else(|_| panic!("{how}: no report: {}", String::from_utf8_lossy(&done.stderr)));
+            .unwrap_or_else(|_| panic!("{how}: no report: {stderr}"));
         let pid = v["pid"].as_u64().unwrap() as u32;
         let prefix = v["prefix"].as_str().unwrap().to_string();
         // The limit is for a hang, not a timing: the service stops within

@@ -63,6 +63,11 @@ def exit_by(how, out):
     if how == "os_exit":
         os._exit(4)
     signals = {"sigint": signal.SIGINT, "sigterm": signal.SIGTERM, "sighup": signal.SIGHUP, "sigkill": signal.SIGKILL}
+    # As a script started from a terminal has them (a background job or
+    # nohup inherits SIGINT or SIGHUP ignored).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
     os.kill(os.getpid(), signals[how])
     signal.pause()
     return 0
