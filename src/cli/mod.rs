@@ -20,8 +20,11 @@ mod synth;
 use clap::{Parser, Subcommand};
 
 /// mrldm: merge-reactive traffic behaviour (MR-LDM + MR-IDM) for driving simulators.
+/// `mrldm --version`: the version and the commit built from.
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("MRLDM_COMMIT"), ")");
+
 #[derive(Debug, Parser)]
-#[command(name = "mrldm", version, about)]
+#[command(name = "mrldm", version = VERSION, about)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,

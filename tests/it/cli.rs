@@ -275,3 +275,21 @@ fn malformed_data_names_file_line_and_column_or_is_skipped() {
     let o = mrldm(["data", "label", data.to_str().unwrap(), "--out", out.to_str().unwrap(), "--skip-invalid"], None);
     assert!(o.status.success() && stdout(&o).contains("1 rows skipped"), "{}", stdout(&o));
 }
+
+#[test]
+fn version_names_the_commit_built_from() {
+    let o = mrldm(["--version"], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line = stdout(&o);
+    let want = format!("mrldm {} (commit ", env!("CARGO_PKG_VERSION"));
+    assert!(line.starts_with(&want), "{line}");
+    // In a git checkout (CI's clone is one), its HEAD.
+    let head = std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output();
+    if let Some(head) = head.ok().filter(|h| h.status.success()) {
+        let head = String::from_utf8_lossy(&head.stdout).trim().to_string();
+        assert_eq!(line.trim(), format!("{want}{head})"), "built from HEAD");
+    }
+}
