@@ -141,12 +141,15 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
 fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
     // Two networks: the decisions file covers every sample of the data, the
     // lags decided, and the label model is measured from them.
-    for (name, end) in [("ramp2", "60"), ("ramp3", "60")] {
+    // A queue of mergers shares one lag (the service gives a lag to its
+    // nearest merger only), so the demand runs long enough for a few
+    // merges with a lag of their own.
+    for (name, end) in [("ramp2", "100"), ("ramp3", "100")] {
         let dir = tempfile::tempdir().unwrap();
         let cfg = example(name, dir.path(), end);
         let p = |f: &str| dir.path().join(f).to_str().unwrap().to_string();
         let prefix = format!("mrldmtest_sumo_dec_{name}_{}", std::process::id());
-        let args = ["export", &cfg, "--steps", "700", "--deadline-ms", "100", "--prefix", &prefix];
+        let args = ["export", &cfg, "--steps", "1100", "--deadline-ms", "100", "--prefix", &prefix];
         let out = ok(&mrldm_sumo(
             &args.iter().copied().chain(["--out", &p("d.csv"), "--decisions", &p("dec.csv")]).collect::<Vec<_>>(),
         ));
@@ -343,6 +346,7 @@ fn a_signal_stops_a_run_cleanly_with_its_outputs_and_no_service_left() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp2", dir.path(), "3600");
     let cases = [
+        ("export", Signal::SIGTERM, 143),
         ("run", Signal::SIGTERM, 143),
         ("run", Signal::SIGINT, 130),
         ("compare", Signal::SIGTERM, 143),
@@ -362,7 +366,8 @@ fn a_signal_stops_a_run_cleanly_with_its_outputs_and_no_service_left() {
         // Under way: its mrldm service runs (compare: after SUMO's own run).
         let limit = std::time::Duration::from_secs(120);
         assert!(eventually(limit, || !services_of(&prefix).is_empty()), "{cmd}: no service started");
-        std::thread::sleep(std::time::Duration::from_millis(500));
+        // Time for SUMO to run steps (20,000 of them take far longer).
+        std::thread::sleep(std::time::Duration::from_millis(2000));
         kill(Pid::from_raw(child.id() as i32), signal).unwrap();
         let done = child.wait().unwrap();
         let code = done.code().unwrap_or_else(|| -std::os::unix::process::ExitStatusExt::signal(&done).unwrap());
@@ -376,7 +381,10 @@ fn a_signal_stops_a_run_cleanly_with_its_outputs_and_no_service_left() {
             "{cmd} {signal}: {:?}",
             shm_files(&prefix)
         );
-        if signal != Signal::SIGKILL {
+        if cmd == "export" {
+            let data = std::fs::read_to_string(&out).expect("the merges so far are exported");
+            assert!(data.starts_with("interaction_id,"), "{data}");
+        } else if signal != Signal::SIGKILL {
             let run = if cmd == "compare" { out.join("default") } else { out.clone() };
             let s: serde_json::Value =
                 serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();

@@ -142,15 +142,15 @@ def planners(out, prefix, n):
         "standing, lag 8 m at 5 m/s": rule.accepts(0.0, None, (8.0, 5.0)),
     }
     # A lag on the main lane's previous segment is the gap merger's lag too:
-    # the ego at the start of the acceleration lane (x = 155 m), a vehicle
-    # of main lane 1 still on segment a-b (x = 145 m).
+    # the ego at the start of the acceleration lane (x = 235 m), a vehicle
+    # of main lane 1 still on segment a-b (x = 225 m).
     env = gymnasium.make("mrldm-merge-v0", ego="gap", config={"mrldm_lags": "idm"})
     env.reset(seed=0)
     base = env.unwrapped
     net = base.road.network
     ego, other = base.vehicle, base.road.vehicles[1]
     base.road.vehicles[:] = [ego, other]
-    for v, index, lon in ((ego, ("b", "c", 2), 5.0), (other, ("a", "b", 1), 145.0)):
+    for v, index, lon in ((ego, ("b", "c", 2), 5.0), (other, ("a", "b", 1), 225.0)):
         v.lane_index, v.lane = index, net.get_lane(index)
         v.position = v.lane.position(lon, 0.0)
     lead, lag = ego.neighbours(net.get_lane(("b", "c", 1)))

@@ -152,7 +152,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             counts = [int(x) for x in a.vehicles.split(",") if x]
             bench.main(counts, a.steps, a.traci, a.mrldm_bin, a.wait_mode, a.json)
         elif a.cmd == "export":
-            s, host = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=None))
+            stopped: Terminated | None = None
+            try:
+                s, host = run(a.sumocfg, _options(a, mrldm=not a.sumo_only, profile=a.profile, out=None))
+            except Terminated as t:
+                if t.partial is None:
+                    # Stopped before SUMO ran a step: nothing to export.
+                    export.write(a.out, [])
+                    raise
+                # Stopped part way: the merges completed so far are exported.
+                s, host = t.partial  # type: ignore[misc]
+                stopped = t
             found, without_lag = export.interactions(host.rows, set(host.merged_at), host.merge.end_s)
             rows = export.write(a.out, found)
             if a.decisions:
@@ -166,9 +176,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "rows": rows,
                         "timeouts": s["timeouts"],
                         "out": a.out,
+                        "stopped_by": s.get("stopped_by"),
                     }
                 )
             )
+            if stopped is not None:
+                raise stopped
     except (NetworkError, ServiceError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -179,7 +179,8 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     :func:`mrldm_ipc.service.handle_termination` is installed) during the
     steps, it still closes SUMO and the service, writes the outputs of the
     steps run (the summary's ``stopped_by`` names the signal) and then
-    raises it again."""
+    raises it again, with the summary and the host in its ``partial``
+    attribute for a caller that writes outputs of its own."""
     sumocfg = config_for(sumocfg, opts.routes, opts.out)
     merge = network.find_merge(net_file(sumocfg), opts.ramp_lane, opts.main_lane, opts.upstream_m, opts.downstream_m)
     out = opts.out
@@ -240,6 +241,7 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     if out:
         write_outputs(out, host, summary)
     if stopped is not None:
+        stopped.partial = (summary, host)
         raise stopped
     return summary, host
 

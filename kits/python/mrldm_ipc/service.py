@@ -34,6 +34,9 @@ class Terminated(SystemExit):
     def __init__(self, signum: int) -> None:
         super().__init__(128 + signum)
         self.signum = signum
+        # What the interrupted work had done, when it hands that on
+        # (``mrldm_sumo.run.run``: its summary and host).
+        self.partial: object = None
 
     def __str__(self) -> str:
         return f"stopped by {signal.Signals(self.signum).name}"
