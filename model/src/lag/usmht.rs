@@ -81,8 +81,12 @@ impl Usmht {
 #[inline]
 pub fn smht(u: f64, c: f64, d: f64) -> f64 {
     if u >= 0.0 {
-        let num = exp_nonpositive(-(c - 1.0) * u) - exp_nonpositive(-(c + 1.0) * u);
-        let den = 1.0 + exp_nonpositive(-(c + d) * u);
+        let second = exp_nonpositive(-(c + 1.0) * u);
+        // For d = 1 the denominator's exponent is the numerator's second
+        // one, the same operations on the same values: computed once.
+        let tail = if d == 1.0 { second } else { exp_nonpositive(-(c + d) * u) };
+        let num = exp_nonpositive(-(c - 1.0) * u) - second;
+        let den = 1.0 + tail;
         num / den
     } else {
         // For d = 1 the second exponent is exactly 0 (and 0 * -inf is NaN).
@@ -158,6 +162,40 @@ mod tests {
             assert_eq!(exp_nonpositive(x).to_bits(), x.exp().to_bits(), "{x}");
         }
         assert!(exp_nonpositive(f64::NAN).is_nan());
+    }
+
+    /// The formula as written first, with an exponential per term.
+    fn smht_reference(u: f64, c: f64, d: f64) -> f64 {
+        if u >= 0.0 {
+            let num = exp_nonpositive(-(c - 1.0) * u) - exp_nonpositive(-(c + 1.0) * u);
+            let den = 1.0 + exp_nonpositive(-(c + d) * u);
+            num / den
+        } else {
+            let tail = if d == 1.0 { 1.0 } else { exp_nonpositive((d - 1.0) * u) };
+            let num = exp_nonpositive((1.0 + d) * u) - tail;
+            let den = exp_nonpositive((c + d) * u) + 1.0;
+            num / den
+        }
+    }
+
+    #[test]
+    fn smht_is_the_reference_formula_bit_for_bit() {
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for &(c, d) in &[(1.0001, 1.0), (2.0, 1.0), (3.7, 1.0), (1.5, 1000.0), (2.0, 2.0), (50.0, 1.0)] {
+            for k in 0..20_000 {
+                let u = match k {
+                    0 => 0.0,
+                    1 => f64::INFINITY,
+                    2 => f64::NEG_INFINITY,
+                    _ => (next() - 0.5) * 10f64.powf(6.0 * next() - 3.0),
+                };
+                assert_eq!(smht(u, c, d).to_bits(), smht_reference(u, c, d).to_bits(), "u {u} c {c} d {d}");
+            }
+        }
     }
 
     #[test]
