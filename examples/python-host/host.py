@@ -7,7 +7,7 @@
 
 import sys
 
-import mrldm_ipc as m
+import mrldm as m
 
 DT = 0.1
 

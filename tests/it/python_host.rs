@@ -19,7 +19,7 @@ fn python() -> &'static PathBuf {
 /// `call` (a function of the kit, such as `layout()`) as the kit returns
 /// it, through JSON.
 fn kit<T: serde::de::DeserializeOwned>(call: &str) -> T {
-    let script = format!("import json, mrldm_ipc; print(json.dumps(mrldm_ipc.{call}))");
+    let script = format!("import json, mrldm; print(json.dumps(mrldm.{call}))");
     let out = Command::new(python()).args(["-c", &script]).output().unwrap();
     assert!(out.status.success(), "{call}: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
@@ -75,7 +75,7 @@ fn python_codes_are_the_rust_codes() {
 fn python_profile_names_and_colours_are_the_rust_ones() {
     use mrldm_wire::Decision;
     use strum::IntoEnumIterator;
-    let script = "import json; from mrldm_ipc.service import BUILTIN_PROFILES; from mrldm_ipc import DECISION_RGB; \
+    let script = "import json; from mrldm.service import BUILTIN_PROFILES; from mrldm import DECISION_RGB; \
                   print(json.dumps([BUILTIN_PROFILES, DECISION_RGB]))";
     let out = Command::new(python()).args(["-c", script]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -14,7 +14,7 @@ import signal
 import sys
 import time
 
-import mrldm_ipc as m
+import mrldm as m
 
 
 def prefix_files(prefix):

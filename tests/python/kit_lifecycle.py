@@ -7,8 +7,8 @@ on the first failure."""
 import subprocess
 import sys
 
-from mrldm_ipc import Host, TooManyPeers
-from mrldm_ipc.host import _global_mgmt_files
+from mrldm import Host, TooManyPeers
+from mrldm.host import _global_mgmt_files
 
 prefix = sys.argv[1]
 other = prefix + "_b"  # a prefix that the old glob "<prefix>_*" also matched
@@ -48,7 +48,7 @@ for h in hosts:
     h.close()
 check(not exists(prefix), "the four hosts' close() leaves no file")
 
-code = f"import mrldm_ipc\nhost = mrldm_ipc.Host({prefix!r})\nprint('open', flush=True)\n"
+code = f"import mrldm\nhost = mrldm.Host({prefix!r})\nprint('open', flush=True)\n"
 out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
 check(out.returncode == 0 and "open" in out.stdout, f"a process exits with a Host open: {out.stderr.strip()}")
 check(not exists(prefix), "a Host open at interpreter exit is closed, its file removed")

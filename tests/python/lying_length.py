@@ -12,7 +12,7 @@ import ctypes
 import sys
 import time
 
-import mrldm_ipc as m
+import mrldm as m
 
 INVALID_LENGTH = next(bit for bit, name in m.SNAPSHOT_STATUS_BITS.items() if name == "INVALID_LENGTH")
 # iceoryx2 0.10's sample header (repr(C)), 48 bytes before the user

@@ -37,7 +37,7 @@ from typing import Any
 
 import gymnasium
 
-from mrldm_ipc.service import Terminated, handle_termination
+from mrldm.service import Terminated, handle_termination
 
 from . import env as _env  # noqa: F401 (registers mrldm-merge-v0)
 

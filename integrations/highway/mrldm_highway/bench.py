@@ -25,7 +25,7 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from mrldm_ipc.service import profile_names
+from mrldm.service import profile_names
 
 from . import env as _env  # noqa: F401 (registers mrldm-merge-v0)
 from .env import MrldmRoad

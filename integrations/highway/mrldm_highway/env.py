@@ -21,11 +21,11 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
-import mrldm_ipc as ipc
+import mrldm as ipc
 from highway_env.envs.merge_env import MergeEnv
 from highway_env.road.road import Road
 from highway_env.vehicle.behavior import IDMVehicle
-from mrldm_ipc.service import Service, ServiceError, profile_index, wait_for
+from mrldm.service import Service, ServiceError, profile_index, wait_for
 
 from .frame import RAMP_LANES, Frame
 from .planners import GapAcceptanceVehicle

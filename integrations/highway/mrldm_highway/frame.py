@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import mrldm_ipc as ipc
+import mrldm as ipc
 
 # highway-env lane indices (from, to, id) of the merge road.
 TARGET_LANE = ("b", "c", 1)

@@ -19,7 +19,7 @@ from typing import Any
 from . import export, report, scenarios
 from .network import NetworkError
 from .run import RunOptions, run
-from mrldm_ipc.service import BUILTIN_PROFILES, ServiceError, Terminated, handle_termination
+from mrldm.service import BUILTIN_PROFILES, ServiceError, Terminated, handle_termination
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -28,7 +28,7 @@ import time
 from types import ModuleType
 from typing import Any, cast
 
-import mrldm_ipc as ipc
+import mrldm as ipc
 import numpy as np
 from numpy.typing import DTypeLike
 import traci.constants as tc
@@ -104,7 +104,7 @@ class Counters(dict[str, int]):
 class SumoHost:
     """One SUMO run, optionally paired with a service through ``client``.
 
-    ``client`` is an ``mrldm_ipc.Host`` (None: SUMO alone, the same
+    ``client`` is an ``mrldm.Host`` (None: SUMO alone, the same
     observation and bookkeeping without commands)."""
 
     def __init__(

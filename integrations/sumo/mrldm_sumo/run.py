@@ -9,11 +9,11 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Any
 
-import mrldm_ipc as ipc
+import mrldm as ipc
 
 from . import network
 from .host import Row, SumoHost, sumo_module
-from mrldm_ipc.service import Service, ServiceError, Terminated, profile_index, wait_for
+from mrldm.service import Service, ServiceError, Terminated, profile_index, wait_for
 
 # A merge this close to the end of the acceleration lane counts as "at the
 # very end", m.
@@ -176,7 +176,7 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     controlled.csv, zone.csv and sumo.log into ``opts.out`` when given).
 
     Stopped by :class:`Terminated` (SIGTERM, SIGHUP or Ctrl-C, once
-    :func:`mrldm_ipc.service.handle_termination` is installed) during the
+    :func:`mrldm.service.handle_termination` is installed) during the
     steps, it still closes SUMO and the service, writes the outputs of the
     steps run (the summary's ``stopped_by`` names the signal) and then
     raises it again, with the summary and the host in its ``partial``

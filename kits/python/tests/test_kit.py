@@ -8,12 +8,12 @@ import time
 
 import pytest
 
-import mrldm_ipc
-from mrldm_ipc import AgentState, Host, SnapshotHeader, Timeout
+import mrldm
+from mrldm import AgentState, Host, SnapshotHeader, Timeout
 
 
-@pytest.mark.parametrize("struct", mrldm_ipc.STRUCTS, ids=lambda s: s.__name__)
-def test_structures_have_no_hidden_padding(struct: type[mrldm_ipc.WireStruct]) -> None:
+@pytest.mark.parametrize("struct", mrldm.STRUCTS, ids=lambda s: s.__name__)
+def test_structures_have_no_hidden_padding(struct: type[mrldm.WireStruct]) -> None:
     # Every byte is a named field (padding is an explicit `reserved`), so the
     # bytes are the same whatever the compiler on either side does.
     fields = sum(ctypes.sizeof(t) for _, t, *_ in struct._fields_)
@@ -23,17 +23,17 @@ def test_structures_have_no_hidden_padding(struct: type[mrldm_ipc.WireStruct]) -
 
 
 def test_code_tables_name_each_code_once() -> None:
-    for table, codes in mrldm_ipc.codes().items():
+    for table, codes in mrldm.codes().items():
         assert len(set(codes.values())) == len(codes), table
-    assert mrldm_ipc.AGENT_STATUSES[0] == "ok"
-    assert mrldm_ipc.DECISIONS[0] == "none"
-    assert mrldm_ipc.RESERVED_ID == mrldm_ipc.NO_MERGER == 2**64 - 1
+    assert mrldm.AGENT_STATUSES[0] == "ok"
+    assert mrldm.DECISIONS[0] == "none"
+    assert mrldm.RESERVED_ID == mrldm.NO_MERGER == 2**64 - 1
 
 
 def test_limits_are_the_constants_the_host_uses() -> None:
-    limits = mrldm_ipc.limits()
-    assert limits["max_ports"] == mrldm_ipc.MAX_PORTS
-    assert limits["snapshot_service"] == mrldm_ipc.SNAPSHOT_SERVICE
+    limits = mrldm.limits()
+    assert limits["max_ports"] == mrldm.MAX_PORTS
+    assert limits["snapshot_service"] == mrldm.SNAPSHOT_SERVICE
 
 
 def _files(prefix: str) -> list[str]:
@@ -51,25 +51,25 @@ def test_a_step_without_a_service_times_out_at_its_deadline_and_close_leaves_not
             host.step(header, agents, deadline_s=0.05)
         took = time.monotonic() - started
         assert 0.05 <= took < 1.0, took
-        assert header.session == host.session and header.protocol_version == mrldm_ipc.PROTOCOL_VERSION
+        assert header.session == host.session and header.protocol_version == mrldm.PROTOCOL_VERSION
     assert _files(prefix) == []
-    assert mrldm_ipc.release_prefix(prefix)
+    assert mrldm.release_prefix(prefix)
 
 
-class _Loopback(mrldm_ipc.Peer):
+class _Loopback(mrldm.Peer):
     """A peer whose transport is a list of response headers."""
 
-    def __init__(self, queued: list[mrldm_ipc.ResponseHeader]) -> None:
+    def __init__(self, queued: list[mrldm.ResponseHeader]) -> None:
         super().__init__()
         self.queued = queued
 
     def close(self) -> None:
         self.queued = []
 
-    def step(self, header: SnapshotHeader, deadline_s: float) -> mrldm_ipc.ResponseHeader:
+    def step(self, header: SnapshotHeader, deadline_s: float) -> mrldm.ResponseHeader:
         self._stamp(header)
 
-        def mine() -> mrldm_ipc.ResponseHeader | None:
+        def mine() -> mrldm.ResponseHeader | None:
             if not self.queued:
                 return None
             h = self.queued.pop(0)
@@ -81,13 +81,13 @@ class _Loopback(mrldm_ipc.Peer):
 def test_a_peer_takes_only_the_response_of_its_session_and_sequence() -> None:
     with _Loopback([]) as peer:
         header = SnapshotHeader(sequence=7)
-        other_session = mrldm_ipc.ResponseHeader(session=peer.session ^ 1, sequence=7)
-        old_sequence = mrldm_ipc.ResponseHeader(session=peer.session, sequence=6)
-        answer = mrldm_ipc.ResponseHeader(session=peer.session, sequence=7, agent_count=3)
+        other_session = mrldm.ResponseHeader(session=peer.session ^ 1, sequence=7)
+        old_sequence = mrldm.ResponseHeader(session=peer.session, sequence=6)
+        answer = mrldm.ResponseHeader(session=peer.session, sequence=7, agent_count=3)
         peer.queued = [other_session, old_sequence, answer]
         got = peer.step(header, deadline_s=1.0)
         assert got is answer and got.agent_count == 3
-        assert header.session == peer.session and header.protocol_version == mrldm_ipc.PROTOCOL_VERSION
+        assert header.session == peer.session and header.protocol_version == mrldm.PROTOCOL_VERSION
         peer.queued = [other_session]
         with pytest.raises(Timeout):
             peer.step(header, deadline_s=0.02)

@@ -138,7 +138,7 @@ pub fn python() -> &'static std::path::PathBuf {
             assert!(ok(Command::new("python3").args(["-m", "venv"]).arg(&venv)), "python3 -m venv failed");
         }
         let installed =
-            ok(Command::new(&py).args(["-c", "import mrldm_ipc, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy, osi3, mrldm_highway"]).stderr(Stdio::null()));
+            ok(Command::new(&py).args(["-c", "import mrldm, iceoryx2, zenoh, mrldm_sumo, libsumo, fmpy, osi3, mrldm_highway"]).stderr(Stdio::null()));
         if !installed {
             assert!(
                 ok(Command::new(&py)

@@ -1,4 +1,4 @@
-"""A Python host on "another machine": mrldm_ipc.remote over zenoh, through
+"""A Python host on "another machine": mrldm.remote over zenoh, through
 ``mrldm-gateway``. Steps a platoon and a merger (constant speeds) and writes
 every step's agents and commands as JSON, so that a shared-memory client
 can replay the inputs and compare.
@@ -9,8 +9,8 @@ can replay the inputs and compare.
 import json
 import sys
 
-from mrldm_ipc import CONTROLLED, LANE_MAIN, LANE_RAMP, MERGING, AgentState, Lane, SnapshotHeader, Timeout
-from mrldm_ipc.remote import RemoteHost
+from mrldm import CONTROLLED, LANE_MAIN, LANE_RAMP, MERGING, AgentState, Lane, SnapshotHeader, Timeout
+from mrldm.remote import RemoteHost
 
 
 def main():

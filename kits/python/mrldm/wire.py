@@ -255,7 +255,7 @@ STRUCTS: list[type[WireStruct]] = [Lane, SnapshotHeader, AgentState, ResponseHea
 
 
 def layout() -> list[tuple[str, int, int]]:
-    """(name, offset, size) rows in the form of mrldm_ipc::wire::layout()."""
+    """(name, offset, size) rows in the form of mrldm::wire::layout()."""
     rows: list[tuple[str, int, int]] = []
     for s in STRUCTS:
         rows.append((s.__name__, 0, ctypes.sizeof(s)))

@@ -36,7 +36,7 @@ def keys(prefix: str) -> tuple[str, str, str]:
 
 
 def config(listen: Iterable[str] = (), connect: Iterable[str] = ()) -> zenoh.Config:
-    """The zenoh configuration mrldm uses by default (as ``mrldm_ipc::remote::config``):
+    """The zenoh configuration mrldm uses by default (as ``mrldm::remote::config``):
     peer mode, no multicast scouting, a 1 s lease, zenoh's shared memory off, connect retried in
     the background."""
     c = zenoh.Config()
