@@ -56,13 +56,15 @@ def interactions(rows: list[Row], merged: set[str], end_s: float) -> tuple[list[
     track: dict[str, list[tuple[float, Row, Row | None, Row | None]]] = {}
     for t, rs in steps:
         lags = lags_of(rs)
-        for m in (r for r in rs if r[2] == "merging" and r[1] in merged):
-            lag = lags.get(m[1])
+        for m in (r for r in rs if r.kind == "merging" and r.vehicle in merged):
+            lag = lags.get(m.vehicle)
             leader = None
             if lag is not None:
-                ahead = [r for r in rs if r[2] == "main" and r[3] == lag[3] and r[4] > lag[4] and r[1] != m[1]]
-                leader = min(ahead, key=lambda r: r[4]) if ahead else None
-            track.setdefault(m[1], []).append((t, m, lag, leader))
+                ahead = [
+                    r for r in rs if r.kind == "main" and r.lane == lag.lane and r.s > lag.s and r.vehicle != m.vehicle
+                ]
+                leader = min(ahead, key=lambda r: r.s) if ahead else None
+            track.setdefault(m.vehicle, []).append((t, m, lag, leader))
     out: list[Interaction] = []
     without_lag = 0
     for mid, seq in track.items():
@@ -72,18 +74,18 @@ def interactions(rows: list[Row], merged: set[str], end_s: float) -> tuple[list[
             continue
         window: list[tuple[float, Row, Row, Row | None]] = []
         for t, m, lag, leader in reversed(seq):
-            if lag is None or lag[1] != final[1]:
+            if lag is None or lag.vehicle != final.vehicle:
                 break
             window.append((t, m, lag, leader))
         window.reverse()
 
         def veh(r: Row | None) -> list[Any]:
-            return [r[4], r[5], r[6], r[7]] if r is not None else ["", "", "", ""]
+            return [r.s, r.d, r.v, r.length] if r is not None else ["", "", "", ""]
 
-        iid = f"{mid}|{final[1]}"
+        iid = f"{mid}|{final.vehicle}"
         samples = [[iid, t] + veh(lag) + veh(m) + veh(leader) + [end_s] for t, m, lag, leader in window]
         # The lag's decision answered for that step ("" when none yet, or in SUMO-only runs).
-        decisions = [[iid, t, lag[8] or ""] for t, m, lag, leader in window]
+        decisions = [[iid, t, lag.decision or ""] for t, m, lag, leader in window]
         out.append((iid, samples, decisions))
     return out, without_lag
 

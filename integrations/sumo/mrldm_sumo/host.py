@@ -26,7 +26,7 @@ import ctypes
 import math
 import time
 from types import ModuleType
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import mrldm as ipc
 import numpy as np
@@ -39,8 +39,24 @@ from .network import RAMP_LANE_ID, Merge
 Sim = Any
 # (SUMO id, flags, wire lane, s, d, v, length) of one agent.
 Meta = tuple[str, int, int, float, float, float, float]
-# One vehicle at one step: (t, SUMO id, kind, lane, s, d, v, length, decision).
-Row = tuple[float, str, str, int, float, float, float, float, str]
+
+
+class Row(NamedTuple):
+    """One vehicle of the zone at one step (a row of zone.csv)."""
+
+    t: float
+    vehicle: str
+    #: "merging" (MERGING on the wire) or "main".
+    kind: str
+    lane: int
+    #: Front bumper along the frame, m.
+    s: float
+    d: float
+    v: float
+    length: float
+    #: The lag decision answered this step, "" when none.
+    decision: str
+
 
 VARS = [
     tc.VAR_LANE_ID,
@@ -313,5 +329,5 @@ class SumoHost:
                 self.counts["decision_" + decision] += 1
             if record:
                 self.rows.append(
-                    (t, vid, "merging" if flags & ipc.MERGING else "main", lane_id, s, d, v, length, decision)
+                    Row(t, vid, "merging" if flags & ipc.MERGING else "main", lane_id, s, d, v, length, decision)
                 )

@@ -88,7 +88,7 @@ def by_time(rows: list[Row]) -> list[tuple[float, list[Row]]]:
     """The zone rows of each step, in time order."""
     steps: dict[float, list[Row]] = {}
     for r in rows:
-        steps.setdefault(r[0], []).append(r)
+        steps.setdefault(r.t, []).append(r)
     return sorted(steps.items())
 
 
@@ -102,32 +102,34 @@ def lags_of(rows_at_t: list[Row]) -> dict[str, Row]:
     lag are absent."""
     # The target lane's vehicles in front order (then row order, as the
     # service breaks ties by snapshot index).
-    candidates = sorted((r for r in rows_at_t if r[2] == "main" and r[3] == network.MAIN_LANE_ID0), key=lambda r: r[4])
+    candidates = sorted(
+        (r for r in rows_at_t if r.kind == "main" and r.lane == network.MAIN_LANE_ID0), key=lambda r: r.s
+    )
     claimed: dict[str, tuple[Row, Row]] = {}  # lag id -> (lag, merger)
-    for m in (r for r in rows_at_t if r[2] == "merging"):
+    for m in (r for r in rows_at_t if r.kind == "merging"):
         lag = None
         for c in candidates:
-            if c[4] - c[7] <= m[4]:
+            if c.s - c.length <= m.s:
                 lag = c
         if lag is None:
             continue
-        held = claimed.get(lag[1])
-        if held is None or abs(m[4] - lag[4]) < abs(held[1][4] - lag[4]):
-            claimed[lag[1]] = (lag, m)
-    return {m[1]: lag for lag, m in claimed.values()}
+        held = claimed.get(lag.vehicle)
+        if held is None or abs(m.s - lag.s) < abs(held[1].s - lag.s):
+            claimed[lag.vehicle] = (lag, m)
+    return {m.vehicle: lag for lag, m in claimed.values()}
 
 
 def lag_of(rows_at_t: list[Row], merger: Row) -> Row | None:
     """The lag of ``merger`` (a merging vehicle) among one step's rows, by
     the service's rule (:func:`lags_of`); None without one."""
-    return lags_of(rows_at_t).get(merger[1])
+    return lags_of(rows_at_t).get(merger.vehicle)
 
 
 def follower_of(rows_at_t: list[Row], vehicle: Row) -> Row | None:
     """The vehicle nearest behind ``vehicle`` in its lane (its front at or
     behind ``vehicle``'s): a merged vehicle's new follower."""
-    behind = [r for r in rows_at_t if r[1] != vehicle[1] and r[3] == vehicle[3] and r[4] <= vehicle[4]]
-    return max(behind, key=lambda r: r[4]) if behind else None
+    behind = [r for r in rows_at_t if r.vehicle != vehicle.vehicle and r.lane == vehicle.lane and r.s <= vehicle.s]
+    return max(behind, key=lambda r: r.s) if behind else None
 
 
 # After its lane change, a merger's new follower is still watched for this long, s.
@@ -151,22 +153,26 @@ def lag_gaps(
     for t, rs in by_time(rows):
         lags = lags_of(rs)
         for m in rs:
-            if m[2] == "merging":
-                if m[5] < moving:
+            if m.kind == "merging":
+                if m.d < moving:
                     continue
-                lag = lags.get(m[1])
-            elif not (m[1] in merged_at and m[3] == network.MAIN_LANE_ID0 and t <= merged_at[m[1]][0] + AFTER_MERGE_S):
+                lag = lags.get(m.vehicle)
+            elif not (
+                m.vehicle in merged_at
+                and m.lane == network.MAIN_LANE_ID0
+                and t <= merged_at[m.vehicle][0] + AFTER_MERGE_S
+            ):
                 continue
             else:
                 lag = follower_of(rs, m)
             if lag is None:
                 continue
-            gap = m[4] - m[7] - lag[4]
-            if lag[6] > 0.1:
-                gaps[m[1]] = min(gaps.get(m[1], float("inf")), max(gap, 0.0) / lag[6])
-            closing = lag[6] - m[6]
+            gap = m.s - m.length - lag.s
+            if lag.v > 0.1:
+                gaps[m.vehicle] = min(gaps.get(m.vehicle, float("inf")), max(gap, 0.0) / lag.v)
+            closing = lag.v - m.v
             if closing > 0.01 and gap > 0:
-                ttcs[m[1]] = min(ttcs.get(m[1], float("inf")), gap / closing)
+                ttcs[m.vehicle] = min(ttcs.get(m.vehicle, float("inf")), gap / closing)
     return gaps, ttcs
 
 
@@ -263,11 +269,11 @@ def summarize(
     passed: set[str] = set()
     seen_before: set[str] = set()
     for r in host.rows:
-        if r[2] == "main":
-            if r[4] < cross:
-                seen_before.add(r[1])
-            elif r[1] in seen_before:
-                passed.add(r[1])
+        if r.kind == "main":
+            if r.s < cross:
+                seen_before.add(r.vehicle)
+            elif r.vehicle in seen_before:
+                passed.add(r.vehicle)
     duration_s = host.step_index * host.dt
     decisions = {k[len("decision_") :]: v for k, v in c.items() if k.startswith("decision_")}
     total_dec = sum(decisions.values())

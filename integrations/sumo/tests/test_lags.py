@@ -10,7 +10,7 @@ RAMP = 100
 
 
 def row(vid: str, kind: str, lane: int, s: float, length: float = 5.0) -> Row:
-    return (0.0, vid, kind, lane, s, 0.0, 20.0, length, "")
+    return Row(0.0, vid, kind, lane, s, 0.0, 20.0, length, "")
 
 
 def test_a_lag_alongside_its_merger_is_its_lag() -> None:
