@@ -48,6 +48,8 @@ impl Served {
         let exe = std::env::current_exe().context("finding the mrldm executable")?;
         let mut cmd = Command::new(exe);
         cmd.args(["serve", "--prefix", prefix, "--wait-mode", mode.name(), "--capacity", &capacity.to_string()]);
+        // Killed, `mrldm bench` takes its service with it.
+        cmd.arg("--exit-with-parent");
         if echo {
             cmd.arg("--echo");
         }

@@ -36,6 +36,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let mut service = mrldm::process::ChildGuard::new(
         Command::new(exe)
             .args(["serve", "--prefix", &prefix, "--wait-mode", "hybrid", "--seed", &args.seed.to_string()])
+            // Killed, the demo takes its service with it.
+            .arg("--exit-with-parent")
             .stdout(Stdio::null())
             .stderr(log)
             .spawn()
