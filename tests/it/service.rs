@@ -42,7 +42,7 @@ impl Rig {
     /// Starts `mrldm serve` with wait mode `mode`.
     fn serve_waiting(&mut self, mode: &str, extra: &[&str]) -> usize {
         let child = Command::new(BIN)
-            .args(["serve", "--prefix", &self.prefix, "--wait-mode", mode])
+            .args(["serve", "--prefix", &self.prefix, "--wait-mode", mode, "--exit-with-parent"])
             .args(extra)
             .env("RUST_LOG", "info")
             .stdout(Stdio::null())

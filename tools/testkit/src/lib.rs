@@ -48,7 +48,7 @@ impl Served {
     pub fn start_with(tag: &str, args: &[&str]) -> Self {
         let prefix = format!("mrldmtest_{tag}_{}", std::process::id());
         let child = Command::new(bin("mrldm"))
-            .args(["serve", "--prefix", &prefix, "--wait-mode", "event"])
+            .args(["serve", "--prefix", &prefix, "--wait-mode", "event", "--exit-with-parent"])
             .args(args)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
