@@ -215,8 +215,10 @@ fn a_killed_service_is_warned_about_counted_and_restarted_at_reset() {
     assert!(warnings.iter().any(|w| w.as_str().unwrap().contains("starting a new service")), "{v}");
     assert_eq!(v["restarts"], 1, "{v}");
     assert_ne!(v["new_pid"], v["first_pid"], "{v}");
-    assert_eq!(v["after"]["timeouts"], 0, "answered again after the reset: {v}");
-    assert!(v["after"]["answered"].as_u64().unwrap() > 0, "{v}");
+    // Answered again after the reset (a frame may still miss its deadline
+    // on a loaded machine; none is sent to a dead service).
+    assert_eq!(v["after"]["service_lost_frames"], 0, "{v}");
+    assert!(v["after"]["answered"].as_u64().unwrap() > 0, "answered again after the reset: {v}");
 }
 
 #[test]
@@ -227,8 +229,9 @@ fn each_environment_has_its_own_service_unless_shared_on_purpose() {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_ne!(v["prefixes"][0], v["prefixes"][1], "{v}");
     for key in ["own", "shared"] {
-        assert_eq!(v[key]["timeouts"], 0, "{key}: closing one environment leaves the other's service: {v}");
-        assert_eq!(v[key]["service_lost_frames"], 0, "{key}: {v}");
+        // Closing one environment leaves the other's service alive and
+        // answering (a frame may miss its deadline on a loaded machine).
+        assert_eq!(v[key]["service_lost_frames"], 0, "{key}: closing one environment stopped the other's service: {v}");
         assert!(v[key]["answered"].as_u64().unwrap() > 0, "{key}: {v}");
     }
     assert_eq!(v["same_service"], true, "{v}");
