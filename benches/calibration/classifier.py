@@ -110,7 +110,7 @@ def main():
     # majority label per bin.
     eb = [-np.inf, -0.3, -0.2, -0.1, -0.05, 0.05, 0.1, 0.2, 0.3, np.inf]
     by_rate = defaultdict(Counter)
-    for xi, yi in zip(x, y):
+    for xi, yi in zip(x, y, strict=False):
         by_rate[int(np.searchsorted(eb, xi[6], side="right")) - 1][LABELS[yi]] += 1
     rate_table = [{"leader_rate": [eb[k], eb[k + 1]], "observations": sum(c.values()),
                    "shares": {label: c[label] / sum(c.values()) for label in LABELS}} for k, c in sorted(by_rate.items())]
@@ -119,7 +119,7 @@ def main():
     hb = [-np.inf, -1.0, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, np.inf]
     rb = [-np.inf, 2.0, 4.0, 8.0, 16.0, np.inf]
     cells = defaultdict(Counter)
-    for xi, yi in zip(x, y):
+    for xi, yi in zip(x, y, strict=False):
         i = int(np.searchsorted(hb, xi[0], side="right")) - 1
         j = int(np.searchsorted(rb, xi[3], side="right")) - 1
         cells[(i, j)][LABELS[yi]] += 1
@@ -134,7 +134,7 @@ def main():
         "horizon_s": a.horizon,
         "observations": n,
         "interactions": len(set(groups)),
-        "shares": dict(zip(LABELS, shares.tolist())),
+        "shares": dict(zip(LABELS, shares.tolist(), strict=False)),
         "label_prior_mae": prior,
         "label_frequencies_mae": freq,
         "classifier": six,

@@ -31,7 +31,7 @@ def main():
             times.add(t)
             speed[(t, r["vehicle"])] = float(r["v"])
     steps = sorted(times)
-    following = dict(zip(steps, steps[1:]))
+    following = dict(zip(steps, steps[1:], strict=False))
     n = commanded = realised = 0.0
     counts = {"positive": [0, 0], "negative": [0, 0]}
     hardest, harsh = 0.0, 0

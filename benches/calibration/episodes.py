@@ -68,7 +68,7 @@ def main():
         n = sum(before[d].values())
         came = ", ".join(f"{k} {100 * v / n:.0f} %" for k, v in sorted(before[d].items(), key=lambda kv: -kv[1]))
         print(f"{d}: {n} samples; before its episodes: {came}")
-        for name, (episodes, samples, agree) in zip(BINS, table[d]):
+        for name, (episodes, samples, agree) in zip(BINS, table[d], strict=False):
             if episodes:
                 print(f"  episodes {name:6} {episodes:5} with {samples:7} of its samples, {100 * agree / samples:5.1f} % its label")
 

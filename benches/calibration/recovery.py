@@ -97,8 +97,8 @@ def main():
         xs = sorted({lo + (hi - lo) * k / 12 for k in range(13)} | {gen[n]})
         ll = [ev(gen | {n: x}, "decided", p("profile.toml"))["log_loss"] for x in xs]
         rise = [v - base for v in ll]
-        below = any(r > RISE for x, r in zip(xs, rise) if x < gen[n])
-        above = any(r > RISE for x, r in zip(xs, rise) if x > gen[n])
+        below = any(r > RISE for x, r in zip(xs, rise, strict=False) if x < gen[n])
+        above = any(r > RISE for x, r in zip(xs, rise, strict=False) if x > gen[n])
         verdict = {(True, True): "identified", (True, False): "bounded below",
                    (False, True): "bounded above", (False, False): "not identified"}[(below, above)]
         profile[n] = {"values": xs, "log_loss_minus_generating": rise, "verdict": verdict}

@@ -36,7 +36,7 @@ def scene(n_main):
 
 def advance(agents, accelerations, controlled, t, dt):
     """Integrates the controlled vehicles with their accelerations; moves the merger by script."""
-    for a, acc, c in zip(agents, accelerations, controlled):
+    for a, acc, c in zip(agents, accelerations, controlled, strict=False):
         if c:
             a["a"] = acc
             v = max(0.0, a["v"] + acc * dt)
@@ -105,7 +105,7 @@ def main():
     n = len(agents)
     steps = []
     t = 0.0
-    for k in range(args.steps):
+    for _ in range(args.steps):
         inputs = [dict(a) for a in agents]
         fmu.setUInt32([vr["agent_count"]], [n])
         fmu.setUInt64([vr["id"]], pad([a["id"] for a in agents], 0, cap))

@@ -25,9 +25,8 @@ import signal
 import sys
 
 import gymnasium
-import numpy as np
-
 import mrldm_highway
+import numpy as np
 from mrldm_highway.frame import RAMP_LANE_ID, Frame
 
 
@@ -62,7 +61,7 @@ def frame(out):
                             worst = max(worst, abs(d - (centres[wire] - lat)))
     # The sine segment runs from the straight ramp's offset to the
     # acceleration lane's, monotonically.
-    monotone = all(b >= a - 1e-9 for a, b in zip(sine_d, sine_d[1:]))
+    monotone = all(b >= a - 1e-9 for a, b in zip(sine_d, sine_d[1:], strict=False))
     out_json = {
         "rows": rows,
         "worst": worst,

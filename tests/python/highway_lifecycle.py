@@ -26,7 +26,6 @@ import sys
 import warnings
 
 import gymnasium
-
 import mrldm_highway  # noqa: F401 (registers mrldm-merge-v0)
 
 

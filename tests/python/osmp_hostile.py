@@ -24,7 +24,6 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from osi3.osi_sensorview_pb2 import SensorView  # noqa: E402
 from osi3.osi_trafficupdate_pb2 import TrafficUpdate  # noqa: E402
-
 from osmp_master import DT, WIDTH, Frame, add_vehicle, lanes  # noqa: E402
 
 BAD_STEP = 20
@@ -48,7 +47,7 @@ def build_view(frame, road, t, host, case, k):
     truth.host_vehicle_id.value = 1
     bad = k == BAD_STEP
     lanes_now = [type(lane)() for lane in road]
-    for a, b in zip(lanes_now, road):
+    for a, b in zip(lanes_now, road, strict=False):
         a.CopyFrom(b)
     if bad and case == "lane_1e308":
         lanes_now[0].classification.centerline[30].y = 1e308

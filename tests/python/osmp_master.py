@@ -24,9 +24,9 @@ import sys
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from osi3.osi_lane_pb2 import Lane
 from osi3.osi_sensorview_pb2 import SensorView
 from osi3.osi_trafficupdate_pb2 import TrafficUpdate
-from osi3.osi_lane_pb2 import Lane
 
 DT = 0.1
 WIDTH = 3.5

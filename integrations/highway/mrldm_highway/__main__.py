@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium
-
 from mrldm.service import Terminated, handle_termination
 
 from . import env as _env  # noqa: F401 (registers mrldm-merge-v0)

@@ -75,7 +75,7 @@ def bars(summaries: Sequence[Summary], path: Path) -> None:
     by = {(s.planner, s.traffic): s for s in summaries}
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4.75 * len(PANELS), 4.5), sharey=True)
     width = 0.8 / max(len(planners), 1)
-    for ax, (name, attr) in zip(axes, PANELS):
+    for ax, (name, attr) in zip(axes, PANELS, strict=False):
         for k, p in enumerate(planners):
             xs = [i + (k - (len(planners) - 1) / 2) * width for i in range(len(traffics))]
             ys = [100 * getattr(by[(p, t)], attr) if (p, t) in by else 0.0 for t in traffics]

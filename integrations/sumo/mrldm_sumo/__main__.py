@@ -16,10 +16,11 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from mrldm.service import BUILTIN_PROFILES, ServiceError, Terminated, handle_termination
+
 from . import export, report, scenarios
 from .network import NetworkError
 from .run import RunOptions, run
-from mrldm.service import BUILTIN_PROFILES, ServiceError, Terminated, handle_termination
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -30,8 +30,8 @@ from typing import Any, NamedTuple, cast
 
 import mrldm as ipc
 import numpy as np
-from numpy.typing import DTypeLike
 import traci.constants as tc
+from numpy.typing import DTypeLike
 
 from .network import RAMP_LANE_ID, Merge
 

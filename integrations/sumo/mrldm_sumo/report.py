@@ -54,7 +54,7 @@ def space_time(path: str, host: SumoHost, title: str) -> None:
 def histograms(path: str, runs: dict[str, tuple[dict[str, Any], SumoHost]]) -> None:
     """Merge position and the lag's minimum time gap, one line per run."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for name, (summary, host) in runs.items():
+    for name, (_summary, host) in runs.items():
         pos = [s for (_, s) in host.merged_at.values()]
         gaps = [g for g in lag_gaps(host.rows, host.merge, host.merged_at)[0].values() if g < 10]
         a1.hist(pos, bins=20, range=(0, host.merge.end_s), histtype="step", lw=1.5, label=name)

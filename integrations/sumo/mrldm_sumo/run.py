@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import mrldm as ipc
+from mrldm.service import Service, ServiceError, Terminated, profile_index, wait_for
 
 from . import network
 from .host import Row, SumoHost, sumo_module
-from mrldm.service import Service, ServiceError, Terminated, profile_index, wait_for
 
 # A merge this close to the end of the acceleration lane counts as "at the
 # very end", m.

@@ -79,7 +79,8 @@ def write(
     ang, org = p["angle"], p["origin"]
 
     def pt(x: float, y: float) -> str:
-        return "%.2f,%.2f" % _xy(x, y, ang, org)
+        px, py = _xy(x, y, ang, org)
+        return f"{px:.2f},{py:.2f}"
 
     L = p["main_len"]
     nodes = {

@@ -13,7 +13,6 @@ from typing import Any
 
 import libsumo as sim
 import sumolib
-
 from mrldm_sumo import network, scenarios
 from mrldm_sumo.host import SumoHost
 

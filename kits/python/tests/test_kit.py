@@ -6,9 +6,8 @@ import ctypes
 import os
 import time
 
-import pytest
-
 import mrldm
+import pytest
 from mrldm import AgentState, Host, SnapshotHeader, Timeout
 
 
