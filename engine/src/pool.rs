@@ -1,7 +1,7 @@
 //! A fixed pool of worker threads that run one step's chunks of work with
 //! the calling thread, and nothing else: no queue, no allocation per run.
 //!
-//! [`Pool::for_each_chunk`] splits a slice into chunks; the caller and the
+//! [`Pool::for_each_chunk`] splits slices into chunks; the caller and the
 //! workers take chunks in turn (an atomic counter) until none is left, and
 //! the call returns when every chunk is done. Each chunk's result depends
 //! only on its own items, so the outcome is the same for any number of
@@ -119,37 +119,18 @@ impl Pool {
         }
     }
 
-    /// Splits `items` into chunks of `chunk` items (the last may be
-    /// shorter) and calls `task(offset, chunk)` for each, as [`Pool::run`]
-    /// does: `offset` is the chunk's first index in `items`.
-    pub fn for_each_chunk<T: Send>(&self, items: &mut [T], chunk: usize, task: impl Fn(usize, &mut [T]) + Sync) {
-        let chunk = chunk.max(1);
-        let len = items.len();
-        let base = SendPtr(items.as_mut_ptr());
-        let base = &base;
-        self.run(len.div_ceil(chunk), &|k| {
-            let offset = k * chunk;
-            let n = chunk.min(len - offset);
-            // SAFETY: chunk k covers offset..offset + n, inside `items`, and
-            // no two chunks overlap; each k is run exactly once, while
-            // `items` is borrowed mutably by this call.
-            let part = unsafe { std::slice::from_raw_parts_mut(base.0.add(offset), n) };
-            task(offset, part);
-        });
-    }
-}
-
-impl Pool {
-    /// [`Pool::for_each_chunk`] over two slices of one length at once: chunk
-    /// `k` of each is the same range of indices.
-    pub fn for_each_chunk2<A: Send, B: Send>(
+    /// Splits two slices of one length into chunks of `chunk` items (the
+    /// last may be shorter), chunk `k` of each the same range of indices,
+    /// and calls `task(offset, a_chunk, b_chunk)` for each, as
+    /// [`Pool::run`] does: `offset` is the chunk's first index.
+    pub fn for_each_chunk<A: Send, B: Send>(
         &self,
         a: &mut [A],
         b: &mut [B],
         chunk: usize,
         task: impl Fn(usize, &mut [A], &mut [B]) + Sync,
     ) {
-        assert_eq!(a.len(), b.len(), "for_each_chunk2: slices of one length");
+        assert_eq!(a.len(), b.len(), "for_each_chunk: slices of one length");
         let chunk = chunk.max(1);
         let len = a.len();
         let (base_a, base_b) = (SendPtr(a.as_mut_ptr()), SendPtr(b.as_mut_ptr()));
@@ -157,7 +138,9 @@ impl Pool {
         self.run(len.div_ceil(chunk), &|k| {
             let offset = k * chunk;
             let n = chunk.min(len - offset);
-            // SAFETY: as in for_each_chunk, for each of the two slices.
+            // SAFETY: chunk k covers offset..offset + n, inside both slices,
+            // and no two chunks overlap; each k is run exactly once, while
+            // both slices are borrowed mutably by this call.
             let (part_a, part_b) = unsafe {
                 (
                     std::slice::from_raw_parts_mut(base_a.0.add(offset), n),
@@ -235,15 +218,17 @@ mod tests {
             let pool = Pool::new(threads).unwrap();
             assert_eq!(pool.threads(), threads);
             for len in [0usize, 1, 7, 1000] {
-                let mut items = vec![0u64; len];
+                let (mut items, mut other) = (vec![0u64; len], vec![0u32; len]);
                 for round in 1..=3u64 {
-                    pool.for_each_chunk(&mut items, 16, |offset, chunk| {
-                        for (i, x) in chunk.iter_mut().enumerate() {
+                    pool.for_each_chunk(&mut items, &mut other, 16, |offset, chunk, others| {
+                        for (i, (x, y)) in chunk.iter_mut().zip(others.iter_mut()).enumerate() {
                             *x += (offset + i) as u64 * round;
+                            *y += 1;
                         }
                     });
                 }
                 assert!(items.iter().enumerate().all(|(i, &x)| x == 6 * i as u64), "{threads} threads, {len}");
+                assert!(other.iter().all(|&y| y == 3), "{threads} threads, {len}");
             }
         }
     }

@@ -741,7 +741,7 @@ impl Stepper {
         };
         match &self.pool {
             Some(pool) if agents.len() >= PARALLEL_MIN_AGENTS => {
-                pool.for_each_chunk2(decided, lag_updates, CHUNK_AGENTS, decide_chunk);
+                pool.for_each_chunk(decided, lag_updates, CHUNK_AGENTS, decide_chunk);
             }
             _ => decide_chunk(0, decided, lag_updates),
         }
