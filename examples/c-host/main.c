@@ -1,7 +1,7 @@
 /* A small C host for mrldm: a main-lane platoon of five cars and one merger
  * on a ramp, integrated with the accelerations `mrldm serve` returns.
  *
- *   cargo build --release -p mrldm-host-c
+ *   cargo build --release -p mrldm-c
  *   cc -O2 -I kits/c/include examples/c-host/main.c target/release/libmrldm_host.a -lpthread -ldl -lm -o c-host
  *   ./target/release/mrldm serve --prefix chost &      # terminal 1
  *   ./c-host chost 300 1000                             # terminal 2: prefix, steps, deadline (us)

@@ -151,3 +151,27 @@ fn a_python_host_lying_about_its_slice_length_is_refused_and_the_service_stays_u
         assert!(status.success(), "capacity {capacity}: mrldm serve exited with {status} (alive until stopped)");
     }
 }
+
+/// One version, the workspace's: every Python package takes it from
+/// Cargo.toml (none writes its own), and the packages installed in the
+/// test venv from this checkout say it, as the C library and the FMUs do.
+#[test]
+fn every_package_has_the_workspace_version_and_none_writes_its_own() {
+    let version = env!("CARGO_PKG_VERSION");
+    for dir in ["kits/python", "kits/bin", "integrations/sumo", "integrations/highway"] {
+        let text = std::fs::read_to_string(root().join(dir).join("pyproject.toml")).unwrap();
+        let project: toml::Table = toml::from_str::<toml::Table>(&text).unwrap()["project"].as_table().unwrap().clone();
+        assert!(project.get("version").is_none(), "{dir}/pyproject.toml writes a version of its own");
+        let dynamic = project["dynamic"].as_array().unwrap();
+        assert!(dynamic.iter().any(|d| d.as_str() == Some("version")), "{dir}: the version is not dynamic");
+    }
+    let script = "import json, importlib.metadata as m, mrldm; \
+                  print(json.dumps([mrldm.__version__] + [m.version(d) for d in ('mrldm-sumo', 'mrldm-highway')]))";
+    let out = Command::new(python()).args(["-c", script]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let installed: Vec<String> = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(installed, vec![version; 3]);
+    // SAFETY: a static NUL-terminated string.
+    let c = unsafe { std::ffi::CStr::from_ptr(mrldm_host::mrldm_version()) };
+    assert_eq!(c.to_str().unwrap(), version);
+}

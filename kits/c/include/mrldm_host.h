@@ -482,6 +482,12 @@ void mrldm_close(MrldmHost *host);
  */
 uint32_t mrldm_protocol_version(void);
 
+/**
+ * The library's version, "MAJOR.MINOR.PATCH" (the release's: the same as
+ * `mrldm --version` and the pkg-config file's), NUL-terminated, static.
+ */
+const char *mrldm_version(void);
+
 #ifdef __cplusplus
 }  // extern "C"
 #endif  // __cplusplus

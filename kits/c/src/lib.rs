@@ -243,3 +243,10 @@ pub unsafe extern "C" fn mrldm_close(host: *mut MrldmHost) {
 pub extern "C" fn mrldm_protocol_version() -> u32 {
     mrldm_wire::PROTOCOL_VERSION
 }
+
+/// The library's version, "MAJOR.MINOR.PATCH" (the release's: the same as
+/// `mrldm --version` and the pkg-config file's), NUL-terminated, static.
+#[no_mangle]
+pub extern "C" fn mrldm_version() -> *const c_char {
+    concat!(env!("CARGO_PKG_VERSION"), "\0").as_ptr().cast()
+}

@@ -28,9 +28,14 @@ What a Python host over the ``iceoryx2`` package needs, and ``Host`` does:
   do, rather than iceoryx2's raw error.
 """
 
+import importlib.metadata
+
 from .host import Agents, Host, TooManyPeers, cleanup_prefix, release_prefix
 from .peer import Peer
 from .wire import *  # noqa: F403 (the contract, re-exported)
 from .wire import __all__ as _wire_all
+
+# The release's version (the workspace's, as `mrldm --version` says it).
+__version__ = importlib.metadata.version("mrldm")
 
 __all__ = ["Agents", "Host", "Peer", "TooManyPeers", "cleanup_prefix", "release_prefix", *_wire_all]

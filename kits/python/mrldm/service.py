@@ -75,9 +75,10 @@ def profile_index(name: str, config: str | None = None) -> int:
 
 
 def mrldm_binary(explicit: str | None = None) -> str:
-    """The ``mrldm`` executable: ``explicit``, ``$MRLDM_BIN``, ``mrldm`` on
-    the PATH, or a build of this repository (release before debug)."""
-    for candidate in (explicit, os.environ.get("MRLDM_BIN"), shutil.which("mrldm")):
+    """The ``mrldm`` executable: ``explicit``, ``$MRLDM_BIN``, the one the
+    ``mrldm-bin`` wheel installed into this environment, ``mrldm`` on the
+    PATH, or a build of this repository (release before debug)."""
+    for candidate in (explicit, os.environ.get("MRLDM_BIN"), _wheel_binary(), shutil.which("mrldm")):
         if candidate:
             return candidate
     root = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -86,6 +87,18 @@ def mrldm_binary(explicit: str | None = None) -> str:
         if os.path.exists(path):
             return path
     raise ServiceError("no mrldm executable: build it (cargo build --release), put it on PATH or set MRLDM_BIN")
+
+
+def _wheel_binary() -> str | None:
+    """The ``mrldm`` of the ``mrldm-bin`` wheel, when it is installed."""
+    try:
+        from mrldm_bin import find_mrldm_bin
+    except ImportError:
+        return None
+    try:
+        return str(find_mrldm_bin())
+    except FileNotFoundError:
+        return None
 
 
 # The services this process started and has not closed: closed at exit.
