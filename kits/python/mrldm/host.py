@@ -74,6 +74,22 @@ class TooManyPeers(RuntimeError):
 
 # Hosts not closed yet, closed at interpreter exit.
 _OPEN_HOSTS: weakref.WeakSet[Host] = weakref.WeakSet()
+# Every prefix a Host or Service of this process used.
+_USED_PREFIXES: set[str] = set()
+
+
+@atexit.register
+def _release_used_prefixes() -> None:
+    # Registered before the handlers that close hosts and services, so it
+    # runs after them (atexit runs last-in first-out): a host or service
+    # that a signal interrupted half-way through closing, or whose objects
+    # a traceback kept alive, leaves no file once this process is gone.
+    gc.collect()
+    for prefix in _USED_PREFIXES:
+        try:
+            cleanup_prefix(prefix)
+        except Exception:
+            pass  # at exit: the prefix stays as it is, never an error
 
 
 def cleanup_prefix(prefix: str) -> bool:
@@ -107,6 +123,7 @@ class Host(Peer):
     def __init__(self, prefix: str, max_agents: int = 1024) -> None:
         super().__init__()
         self.prefix = prefix
+        _USED_PREFIXES.add(prefix)
         self.node = (
             iox2.NodeBuilder.new()
             .config(_config(prefix))

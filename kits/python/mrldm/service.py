@@ -12,7 +12,7 @@ import tomllib
 import weakref
 from typing import IO
 
-from .host import Host, cleanup_prefix
+from .host import _USED_PREFIXES, Host, cleanup_prefix
 
 # The built-in profiles, in the service's order (mrldm_model::profile::BUILTIN).
 BUILTIN_PROFILES = ["default", "polite", "cooperative", "aggressive", "passive"]
@@ -145,6 +145,7 @@ class Service:
             args += ["--config", config]
         args.append("--exit-with-parent")
         self.prefix = prefix
+        _USED_PREFIXES.add(prefix)
         self.args = args
         # The service's log file, or None for no log.
         self.log: IO[str] | None = open(log, "w") if log else None
@@ -209,10 +210,12 @@ class Service:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-                cleanup_prefix(self.prefix)
-        elif self.proc.returncode != 0:
-            # It died on its own (killed, crashed): its files are left.
-            cleanup_prefix(self.prefix)
+        # Whatever way it ended: a killed or crashed service leaves its
+        # files, and a clean one leaves the prefix's last file when a host
+        # of this process closed while it was still alive (the host could
+        # not remove a file the service used). Only dead nodes' files go,
+        # and the last one only once no live process uses the prefix.
+        cleanup_prefix(self.prefix)
         if self.log is not None:
             self.log.close()
         if self.errors is not None:
