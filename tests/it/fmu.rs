@@ -356,13 +356,14 @@ fn service_mode_falls_back_to_idm_at_the_deadline_and_recovers() {
     let pid = service.pid().to_string();
     assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
     let idm = mrldm::profile::Profile::builtin("default").unwrap().mr_idm.idm;
+    let mut kept = common::DeadlineCheck::new(Duration::from_secs_f64(deadline));
     for _ in 0..3 {
         let started = Instant::now();
         let s = fmu.step(t, 0.05);
         let took = started.elapsed();
         t += 0.05;
         assert_eq!(s, fmi3::WARNING, "{:?}", fmu.log());
-        assert!(took < Duration::from_secs_f64(deadline) + Duration::from_millis(40), "a fallback step took {took:?}");
+        kept.check("a fallback step", took, false);
         assert_eq!(fmu.step_status(), StepStatus::Timeout as i64);
         fmu.outputs_into(&mut out);
         assert_eq!(out.status[..2], [i64::from(AgentStatus::Fallback.code()); 2]);

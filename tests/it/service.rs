@@ -243,9 +243,8 @@ fn a_killed_service_times_out_at_the_deadline_and_a_restarted_one_serves() {
     rig.wait(serve, Duration::from_secs(5));
     let (r, took, _) = step(&mut client);
     assert_eq!(r, Err(StepError::Timeout));
-    assert!(took >= deadline, "returned before the deadline: {took:?}");
-    // Slack for a loaded machine; a blocking client would never return.
-    assert!(took < deadline + Duration::from_millis(25), "returned {took:?} after a {deadline:?} deadline");
+    // A blocking client would never return.
+    crate::common::DeadlineCheck::new(deadline).check("a step to a killed service", took, true);
 
     // Once the dead service is cleaned up, the host learns at once that it is gone.
     assert!(!client.check_service());
@@ -627,7 +626,10 @@ fn recording_on_a_loaded_machine_loses_nothing_and_replays_identically() {
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no step count in:\n{log}"));
-    assert!(answered >= 4_500, "the service answered {answered} of 5000 steps:\n{log}");
+    // Every answer the host took was answered and recorded (the host may
+    // have given up on a few more that the service still answered).
+    let took = n(&summary(&rig.path("s.json")), "responses");
+    assert!(took > 0 && answered >= took, "the service answered {answered}, the host took {took}:\n{log}");
     assert!(log.contains(&format!("recording finished written={answered} dropped=0")), "{log}");
     let o = Command::new(BIN).arg("replay").arg(&file).output().unwrap();
     let out = String::from_utf8_lossy(&o.stdout);

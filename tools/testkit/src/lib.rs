@@ -232,3 +232,54 @@ pub fn cannot_run(reason: &str) {
 pub fn example(name: &str) -> PathBuf {
     bin(&format!("examples/{name}"))
 }
+
+/// The control for a deadline check: how long sleeping `deadline` takes on
+/// this machine now (the longest of two sleeps). A busy machine delays a
+/// sleep as much as a step's wait, so a check against it holds on an idle
+/// and on a loaded machine alike, where a fixed slack fails on the second.
+pub fn sleep_control(deadline: std::time::Duration) -> std::time::Duration {
+    (0..2)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            std::thread::sleep(deadline);
+            t.elapsed()
+        })
+        .max()
+        .unwrap_or(deadline)
+}
+
+/// A deadline check against a control measured in the same run: a call
+/// given `deadline` returned within it if it took at most 1.5 times what
+/// sleeping `deadline` takes here ([`sleep_control`]). The control is
+/// measured when the check is made and again, at the moment, before a
+/// call is called late (the machine may have become busier since).
+pub struct DeadlineCheck {
+    deadline: std::time::Duration,
+    control: std::time::Duration,
+}
+
+impl DeadlineCheck {
+    /// A check for calls given `deadline`; measures the control.
+    pub fn new(deadline: std::time::Duration) -> Self {
+        DeadlineCheck { deadline, control: sleep_control(deadline) }
+    }
+
+    /// Asserts that a call (named `what` in the message) that took `took`
+    /// kept the deadline, and, when it `timed_out`, that it did not give
+    /// up before it.
+    pub fn check(&mut self, what: &str, took: std::time::Duration, timed_out: bool) {
+        let deadline = self.deadline;
+        if timed_out {
+            assert!(took >= deadline, "{what}: gave up after {took:?}, before its {deadline:?} deadline");
+        }
+        if took.as_secs_f64() <= 1.5 * self.control.as_secs_f64() {
+            return;
+        }
+        self.control = self.control.max(sleep_control(deadline));
+        let control = self.control;
+        assert!(
+            took.as_secs_f64() <= 1.5 * control.as_secs_f64(),
+            "{what}: took {took:?} with a {deadline:?} deadline, where sleeping {deadline:?} took {control:?}"
+        );
+    }
+}

@@ -117,22 +117,22 @@ fn a_gateway_killed_mid_run_times_steps_out_and_a_new_one_resumes() {
         let r = client.step(header, &agents, t0 + deadline).map(|r| r.agents().len());
         (r, t0.elapsed())
     };
-    // Answered through the gateway.
-    let mut ok = 0;
+    // Answered through the gateway (a generous deadline: what is under test
+    // is the kill below).
     for _ in 0..50 {
-        if step(&mut client, &mut header).0.is_ok() {
-            ok += 1;
-        }
+        header.sequence += 1;
+        header.time_s += 0.05;
+        client.step(&header, &agents, Instant::now() + Duration::from_secs(2)).expect("answered through the gateway");
     }
-    assert!(ok >= 45, "{ok} of 50 steps answered");
     // kill -9: steps end at their deadline (timeouts), then at once once the
     // gateway's liveliness is gone (its lease).
+    let mut kept = common::DeadlineCheck::new(deadline);
     gateway.kill9();
     let killed = Instant::now();
     let mut gone_after = None;
     while killed.elapsed() < Duration::from_secs(10) {
         let (r, took) = step(&mut client, &mut header);
-        assert!(took < deadline + Duration::from_millis(50), "a step took {took:?}");
+        kept.check("a step to a killed gateway", took, false);
         match r {
             Err(StepError::Timeout) => {}
             Err(StepError::ServiceGone) => {
@@ -365,14 +365,23 @@ fn a_frozen_gateway_is_noticed_after_the_lease_and_resumes_when_thawed() {
     client.wait_for_service(Duration::from_secs(20)).unwrap();
     let (mut header, agents) = scene();
     let deadline = Duration::from_millis(100);
-    let mut step = |client: &mut RemoteClient| {
+    let mut kept = common::DeadlineCheck::new(deadline);
+    let mut step_within = |client: &mut RemoteClient, deadline: Duration| {
         header.sequence += 1;
         let t0 = Instant::now();
         let r = client.step(&header, &agents, t0 + deadline).map(|_| ());
-        assert!(t0.elapsed() < deadline + Duration::from_millis(50), "a step took {:?}", t0.elapsed());
+        (r, t0.elapsed())
+    };
+    // Answered through the gateway (a generous deadline: what is under test
+    // is the freeze below).
+    for _ in 0..20 {
+        step_within(&mut client, Duration::from_secs(2)).0.expect("answered through the gateway");
+    }
+    let mut step = |client: &mut RemoteClient| {
+        let (r, took) = step_within(client, deadline);
+        kept.check("a step through the gateway", took, false);
         r
     };
-    assert!((0..20).filter(|_| step(&mut client).is_ok()).count() >= 18);
     // SIGSTOP: the link stays open but goes silent, so only the lease can tell.
     let pid = gateway.0.id().to_string();
     assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
