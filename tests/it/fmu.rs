@@ -419,6 +419,7 @@ fn python(script: &str, args: &[&str]) -> String {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn fmpy_validates_the_fmu_and_reads_back_every_variable() {
     let (fmu, _) = packed();
     let script = r#"
@@ -461,6 +462,7 @@ print(json.dumps(dict(problems=validate_fmu(sys.argv[1]), version=md.fmiVersion,
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_shared_object_exports_the_fmi3_functions_and_nothing_else() {
     let (_, so) = packed();
     let header = python(
@@ -505,6 +507,7 @@ fn f64s(v: &serde_json::Value) -> Vec<u64> {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn fmpy_master_in_both_modes_matches_the_rust_host_client() {
     let (fmu, _) = packed();
     let dir = tempfile::tempdir().unwrap();

@@ -29,6 +29,7 @@ fn check(args: &[&str]) -> serde_json::Value {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_frame_matches_highway_envs_lanes_straight_and_ramp_segments() {
     let v = check(&["frame"]);
     assert!(v["rows"].as_u64().unwrap() > 300, "{v}");
@@ -40,6 +41,7 @@ fn the_frame_matches_highway_envs_lanes_straight_and_ramp_segments() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn closed_loop_episodes_have_no_collision_decide_as_their_profile_and_repeat() {
     let served = common::Served::start("highway_loop");
     let default = check(&["episodes", &served.prefix, "default", "5"]);
@@ -64,6 +66,7 @@ fn closed_loop_episodes_have_no_collision_decide_as_their_profile_and_repeat() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_frozen_service_means_idm_fallbacks_counted_and_answers_after() {
     let served = common::Served::start("highway_frozen");
     let v = check(&["frozen", &served.prefix, &served.pid().to_string()]);
@@ -77,6 +80,7 @@ fn a_frozen_service_means_idm_fallbacks_counted_and_answers_after() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_planner_benchmark_measures_each_pair_on_the_same_seeds_and_repeats() {
     let served = common::Served::start("highway_planners");
     let v = check(&["planners", &served.prefix, "2"]);
@@ -159,6 +163,7 @@ fn eventually(limit: std::time::Duration, done: impl Fn() -> bool) -> bool {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_script_that_ends_any_way_takes_its_service_and_shared_memory_with_it() {
     let dir = common::scratch("highway-exit");
     let ways = ["return", "frozen_close", "exception", "sys_exit", "os_exit", "sigint", "sigterm", "sighup", "sigkill"];
@@ -203,6 +208,7 @@ fn a_script_that_ends_any_way_takes_its_service_and_shared_memory_with_it() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_killed_service_is_warned_about_counted_and_restarted_at_reset() {
     let out = common::scratch("highway-killed").join("killed.json");
     let run = lifecycle(&["killed"], &out);
@@ -222,6 +228,7 @@ fn a_killed_service_is_warned_about_counted_and_restarted_at_reset() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn each_environment_has_its_own_service_unless_shared_on_purpose() {
     let out = common::scratch("highway-two").join("two.json");
     let run = lifecycle(&["two"], &out);
@@ -240,6 +247,7 @@ fn each_environment_has_its_own_service_unless_shared_on_purpose() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn misuse_gets_a_message_that_says_what_happened() {
     let out = common::scratch("highway-misuse").join("misuse.json");
     let run = lifecycle(&["misuse"], &out);
@@ -251,6 +259,7 @@ fn misuse_gets_a_message_that_says_what_happened() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_lag_lag_crash_of_seed_6_is_prevented_and_every_crash_would_count() {
     let out = common::scratch("highway-collision").join("collision.json");
     let run = lifecycle(&["collision"], &out);

@@ -339,11 +339,18 @@ fn an_embedded_fmu_step_does_not_allocate_after_warm_up() {
     assert_eq!(allocations, 0, "250 embedded FMU steps (setters, fmi3DoStep, getters) allocated {allocations} times");
 }
 
+/// Set for the child process of `a_threaded_service_step_allocates_nothing_on_any_thread`.
+const CHILD: &str = "MRLDM_NO_ALLOC_CHILD";
+
 /// The child of `a_threaded_service_step_allocates_nothing_on_any_thread`:
 /// it runs alone in its process, so every allocation counted is a step's.
 #[test]
-#[ignore = "run by a_threaded_service_step_allocates_nothing_on_any_thread in a process of its own"]
 fn threaded_steps_counted_on_every_thread() {
+    // Only in that process (it sets the variable): a test run of its own
+    // (and the integration tier, which runs the ignored tests) skips it.
+    if std::env::var_os(CHILD).is_none() {
+        return;
+    }
     use mrldm::bench::synthetic::SyntheticScene;
     use mrldm::service::{ServiceConfig, Stepper};
     use std::sync::atomic::Ordering;
@@ -379,7 +386,8 @@ fn threaded_steps_counted_on_every_thread() {
 #[test]
 fn a_threaded_service_step_allocates_nothing_on_any_thread() {
     let out = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "no_alloc::threaded_steps_counted_on_every_thread", "--ignored", "--test-threads=1"])
+        .args(["--exact", "no_alloc::threaded_steps_counted_on_every_thread", "--test-threads=1"])
+        .env(CHILD, "1")
         .args(["--nocapture"])
         .output()
         .unwrap();

@@ -37,6 +37,7 @@ fn python(args: &[&str]) -> String {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn fmpy_validates_the_fmu_and_the_osmp_annotations_are_there() {
     let fmu = packed();
     let script = r#"
@@ -77,6 +78,7 @@ print(json.dumps(dict(problems=validate_fmu(sys.argv[1]), version=md.fmiVersion,
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_shared_object_exports_the_fmi2_co_simulation_functions_and_nothing_else() {
     let header = python(&[
         "-c",
@@ -128,6 +130,7 @@ fn master(scene: &str, extra: &[&str]) -> serde_json::Value {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn an_osmp_master_drives_the_lag_for_20_s_on_a_straight_and_a_curved_road() {
     for scene in ["straight", "curved"] {
         let r = master(scene, &["--steps", "200"]);
@@ -146,6 +149,7 @@ fn an_osmp_master_drives_the_lag_for_20_s_on_a_straight_and_a_curved_road() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn bad_input_gives_an_empty_update_or_a_fallback_and_the_run_goes_on() {
     // A buffer that is absent or does not decode: an empty TrafficUpdate,
     // then the next step as usual. A merger at NaN is left out; no ramp or
@@ -349,6 +353,7 @@ fn recovers(case: &str, steps: &[serde_json::Value]) {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn pointers_that_lie_give_a_warning_and_an_empty_update_never_a_crash() {
     let cases = ["prot_none", "address_1", "address_4096", "deadbeef", "stale_lo", "negative", "huge_size"];
     for (case, r) in cases.iter().zip(hostile(&cases)) {
@@ -362,6 +367,7 @@ fn pointers_that_lie_give_a_warning_and_an_empty_update_never_a_crash() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn impossible_poses_and_geometry_give_finite_poses_from_the_last_good_state() {
     let cases = ["nan_pose", "nan_speed", "lane_1e308", "self_intersecting", "duplicate_ids"];
     for (case, r) in cases.iter().zip(hostile(&cases)) {
@@ -387,6 +393,7 @@ fn impossible_poses_and_geometry_give_finite_poses_from_the_last_good_state() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn timestamps_are_checked_against_the_communication_point() {
     let cases = ["time_backwards", "nanos_out_of_range", "far_future"];
     let r = hostile(&cases);
@@ -400,6 +407,7 @@ fn timestamps_are_checked_against_the_communication_point() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn what_fmi_forbids_is_refused() {
     let r = hostile(&["null_callbacks", "debug_logging_null"]);
     assert_eq!(r[0]["instance"], 0, "fmi2Instantiate with NULL callbacks gives no instance");

@@ -26,6 +26,7 @@ fn kit<T: serde::de::DeserializeOwned>(call: &str) -> T {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn python_structures_have_the_rust_layout() {
     let py: Vec<(String, usize, usize)> = kit("layout()");
     let rust: Vec<(String, usize, usize)> =
@@ -35,6 +36,7 @@ fn python_structures_have_the_rust_layout() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn python_limits_are_the_rust_limits() {
     use mrldm_shm::channels;
     let py: serde_json::Value = kit("limits()");
@@ -51,6 +53,7 @@ fn python_limits_are_the_rust_limits() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn python_codes_are_the_rust_codes() {
     use mrldm_wire::{AgentFlags, AgentStatus, Decision, LaneKind, SnapshotStatus};
     use std::collections::BTreeMap;
@@ -72,6 +75,7 @@ fn python_codes_are_the_rust_codes() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn python_profile_names_and_colours_are_the_rust_ones() {
     use mrldm_wire::Decision;
     use strum::IntoEnumIterator;
@@ -88,6 +92,7 @@ fn python_profile_names_and_colours_are_the_rust_ones() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_python_example_host_drives_a_real_service() {
     let mut service = common::Served::start("pyhost");
     let out =
@@ -107,6 +112,7 @@ fn the_python_example_host_drives_a_real_service() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_python_host_sends_more_agents_than_it_announced_and_cleans_up_after_the_service() {
     let mut service = common::Served::start("pyedge");
     let out = Command::new(python())
@@ -122,6 +128,7 @@ fn a_python_host_sends_more_agents_than_it_announced_and_cleans_up_after_the_ser
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_python_kit_releases_only_its_prefix_on_close_drop_and_exit_and_names_the_fifth_host() {
     let prefix = format!("mrldmtest_pykit_{}", std::process::id());
     let out = Command::new(python()).arg(root().join("tests/python/kit_lifecycle.py")).arg(&prefix).output().unwrap();
@@ -134,6 +141,7 @@ fn the_python_kit_releases_only_its_prefix_on_close_drop_and_exit_and_names_the_
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_python_host_lying_about_its_slice_length_is_refused_and_the_service_stays_up() {
     for capacity in ["1024", "4096", "65536"] {
         let mut service = common::Served::start_with(&format!("pylen{capacity}"), &["--capacity", capacity]);
@@ -156,6 +164,7 @@ fn a_python_host_lying_about_its_slice_length_is_refused_and_the_service_stays_u
 /// Cargo.toml (none writes its own), and the packages installed in the
 /// test venv from this checkout say it, as the C library and the FMUs do.
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn every_package_has_the_workspace_version_and_none_writes_its_own() {
     let version = env!("CARGO_PKG_VERSION");
     for dir in ["kits/python", "kits/bin", "integrations/sumo", "integrations/highway"] {

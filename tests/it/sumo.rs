@@ -60,6 +60,7 @@ fn shm_files(prefix: &str) -> Vec<String> {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
     for name in ["ramp2", "ramp3"] {
         let dir = tempfile::tempdir().unwrap();
@@ -84,6 +85,7 @@ fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_frame_mapping_matches_sumo_geometry() {
     let o = python_cmd().arg(root().join("integrations/sumo/tests/frame_check.py")).output().unwrap();
     let text = ok(&o);
@@ -96,6 +98,7 @@ fn the_frame_mapping_matches_sumo_geometry() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp3", dir.path(), "60");
@@ -138,6 +141,7 @@ fn an_exported_run_labels_and_evaluates_and_counts_the_merges_sumo_reports() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
     // Two networks: the decisions file covers every sample of the data, the
     // lags decided, and the label model is measured from them.
@@ -187,6 +191,7 @@ fn an_export_with_mrldm_lags_writes_their_decisions_for_every_sample() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn libsumo_and_traci_give_the_same_run() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp2", dir.path(), "30");
@@ -208,6 +213,7 @@ fn libsumo_and_traci_give_the_same_run() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn without_an_answer_sumo_drives_and_the_host_counts_it() {
     // A service that is there but answers nothing (frozen with SIGSTOP after
     // it came up): every step times out at its deadline, nothing is
@@ -239,6 +245,7 @@ fn without_an_answer_sumo_drives_and_the_host_counts_it() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn decisions_show_in_sumo_outputs_and_a_network_with_routes_runs() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp3", dir.path(), "30");
@@ -286,6 +293,7 @@ fn capped_positive_commands(run: &Path) -> (u64, u64) {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn without_the_safe_speed_check_sumo_realises_the_lags_commands() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = example("ramp2", dir.path(), "120");
@@ -340,6 +348,7 @@ fn eventually(limit: std::time::Duration, done: impl Fn() -> bool) -> bool {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_signal_stops_a_run_cleanly_with_its_outputs_and_no_service_left() {
     use nix::sys::signal::{kill, Signal};
     use nix::unistd::Pid;

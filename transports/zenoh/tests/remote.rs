@@ -212,6 +212,7 @@ fn stale_and_duplicated_responses_over_the_network_are_dropped() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn over_a_veth_pair_between_two_network_namespaces_with_delay() {
     let ns = format!("mrldm{}", std::process::id() % 100000);
     let ok = |args: &[&str]| Command::new("ip").args(args).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
@@ -284,6 +285,7 @@ fn over_a_veth_pair_between_two_network_namespaces_with_delay() {
 }
 
 #[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn a_python_host_over_the_gateway_gets_the_answers_of_shared_memory() {
     let mut service = common::Served::start("remotepy");
     let endpoint = format!("tcp/127.0.0.1:{}", port(4));
