@@ -61,14 +61,19 @@ fn shm_files(prefix: &str) -> Vec<String> {
 
 #[test]
 #[ignore = "integration tier: cargo test --workspace -- --ignored"]
-fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
-    for name in ["ramp2", "ramp3"] {
+fn sumo_with_mrldm_lags_merges_everyone_safely_on_four_networks() {
+    // ramp2 and ramp3 end their acceleration lanes; weave2's auxiliary lane
+    // ends at an exit (a weave); junction2's ramp joins at the junction. All
+    // found without --ramp-lane or --main-lane.
+    for name in ["ramp2", "ramp3", "weave2", "junction2"] {
         let dir = tempfile::tempdir().unwrap();
-        // Demand stops at 35 s, so every ramp vehicle has time to merge in 60 s.
+        // Demand stops at 35 s, so every ramp vehicle has time to merge.
         let cfg = example(name, dir.path(), "35");
         let prefix = format!("mrldmtest_sumo_{name}_{}", std::process::id());
         let out = dir.path().join("run");
-        let s = run_summary(&cfg, &out, &["--steps", "600", "--deadline-ms", "100", "--prefix", &prefix]);
+        // At the junction the ramp's vehicles wait for gaps: 30 s more.
+        let steps = if name == "junction2" { "900" } else { "600" };
+        let s = run_summary(&cfg, &out, &["--steps", steps, "--deadline-ms", "100", "--prefix", &prefix]);
         let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
         assert!(n("ramp_vehicles") >= 5, "{name}: {s}");
         assert_eq!(n("merges"), n("ramp_vehicles"), "{name}: every ramp vehicle merges: {s}");
@@ -81,6 +86,9 @@ fn sumo_with_mrldm_lags_merges_everyone_safely_on_two_networks() {
         let csv = std::fs::read_to_string(out.join("controlled.csv")).unwrap();
         assert!(csv.lines().count() > 100 && csv.contains("yield_behind"), "{name}");
         assert_eq!(shm_files(&prefix), Vec::<String>::new(), "{name}: shared memory left behind");
+        // Only the weave has vehicles on the ramp lane that leave by an exit
+        // (and those are not counted as ramp vehicles that must merge).
+        assert_eq!(n("leaving_by_exit") > 0, name == "weave2", "{name}: {s}");
     }
 }
 
@@ -90,9 +98,9 @@ fn the_frame_mapping_matches_sumo_geometry() {
     let o = python_cmd().arg(root().join("integrations/sumo/tests/frame_check.py")).output().unwrap();
     let text = ok(&o);
     let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    assert_eq!(rows.len(), 14, "{text}");
+    assert_eq!(rows.len(), 21, "{text}");
     assert!(rows.iter().all(|r| r["ok"] == true), "{text}");
-    for net in ["ramp2", "ramp3"] {
+    for net in ["ramp2", "ramp3", "weave2"] {
         assert!(rows.iter().any(|r| r["network"] == net && r["lane"] == 100), "a ramp probe on {net}");
     }
 }
@@ -377,10 +385,14 @@ fn a_signal_stops_a_run_cleanly_with_its_outputs_and_no_service_left() {
         assert!(eventually(limit, || !services_of(&prefix).is_empty()), "{cmd}: no service started");
         // Time for SUMO to run steps (20,000 of them take far longer).
         std::thread::sleep(std::time::Duration::from_millis(2000));
+        let early = child.try_wait().unwrap();
         kill(Pid::from_raw(child.id() as i32), signal).unwrap();
         let done = child.wait().unwrap();
+        let mut stderr = String::new();
+        std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut stderr).unwrap();
+        assert!(early.is_none(), "{cmd}: ended ({early:?}) before the signal:\n{stderr}");
         let code = done.code().unwrap_or_else(|| -std::os::unix::process::ExitStatusExt::signal(&done).unwrap());
-        assert_eq!(code, status, "{cmd} {signal}: exit status");
+        assert_eq!(code, status, "{cmd} {signal}: exit status; its standard error:\n{stderr}");
         assert!(
             eventually(std::time::Duration::from_secs(10), || services_of(&prefix).is_empty()),
             "{cmd} {signal}: service left"

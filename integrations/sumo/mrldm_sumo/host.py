@@ -156,6 +156,9 @@ class SumoHost:
         self.merging: set[str] = set()  # SUMO ids that entered from the ramp and have not finished
         self.merged_at: dict[str, tuple[float, float]] = {}  # SUMO id -> (t, s) of the end of its lane change
         self.ramp_seen: dict[str, float] = {}  # SUMO id -> first time on the ramp
+        # SUMO ids on the ramp lane whose route leaves by a weave's exit
+        # (True) or goes on along the road (False), asked once per vehicle.
+        self.leaving: dict[str, bool] = {}
         self.decision: dict[str, str] = {}  # SUMO id -> decision name in force
         self.counts = Counters()
         self.timing: dict[str, list[float]] = {"sumo": [], "host": [], "service": []}
@@ -178,6 +181,14 @@ class SumoHost:
             w.center_d_m = lane.center_d
             w.width_m = lane.width
             w.end_s_m = lane.end_s if lane.kind == "ramp" else 0.0
+
+    def _leaves(self, vid: str) -> bool:
+        """Whether vehicle ``vid``, on the ramp lane, leaves by a weave's
+        exit rather than merging (its route, asked once)."""
+        leaving = self.leaving.get(vid)
+        if leaving is None:
+            leaving = self.leaving[vid] = self.merge.leaves(self.sim.vehicle.getRoute(vid))
+        return leaving
 
     def wire_id(self, vid: str) -> int:
         n = self.ids.get(vid)
@@ -205,7 +216,10 @@ class SumoHost:
                 continue
             lat = r[tc.VAR_LANEPOSITION_LAT]
             d = lane.center_d + lat
-            if lane.kind == "ramp":
+            if lane.kind == "ramp" and self._leaves(vid):
+                # Bound for the weave's exit: on the ramp lane, not merging.
+                flags, lane_id = 0, RAMP_LANE_ID
+            elif lane.kind == "ramp":
                 if vid not in self.merging:
                     self.merging.add(vid)
                     self.ramp_seen.setdefault(vid, now)

@@ -3,9 +3,15 @@ lanes to the wire frame (docs/SUMO.md, "The frame").
 
 An **acceleration lane** is a lane of an edge that has no outgoing
 connection while the lane to its left on the same edge continues: its
-vehicles must change lanes to the left to go on. That edge is the **merge
-edge**; the lane to the left of the acceleration lane is the **target main
-lane**. The frame:
+vehicles must change lanes to the left to go on. The **auxiliary lane of
+a weave** is one too: entered from an on-ramp (no lane that feeds the lane
+to its left feeds it), it leads only where the lane to its left does not
+go (an off-ramp), so its vehicles change left to stay on the road or
+leave by the exit. That edge is the **merge edge**; the lane to the left
+of the acceleration lane is the **target main lane**, and the edges it
+leads to are where the road goes on (``Merge.continues_to``: a vehicle on
+the ramp whose route has none of them is leaving, not merging). The
+frame:
 
 - ``s`` runs along the road, 0 at the start of the merge edge, through
   consecutive edges and junction lanes upstream (negative) and downstream;
@@ -64,6 +70,14 @@ class Merge:
     # The junction at the start of the merge edge, and its position.
     junction: str = ""
     junction_xy: tuple[float, float] = (0.0, 0.0)
+    # The edges the target main lane leads to: a ramp vehicle whose route
+    # has none of them leaves by the weave's exit instead of merging.
+    continues_to: set[str] = field(default_factory=set)
+
+    def leaves(self, route: "list[str] | tuple[str, ...]") -> bool:
+        """Whether a vehicle with this route (edge ids) leaves the road from
+        the ramp lane (by a weave's exit) instead of merging."""
+        return not any(edge in self.continues_to for edge in route)
 
     def logical(self, lane_id: str) -> LogicalLane | None:
         """The logical lane of a SUMO lane, or None off the chain."""
@@ -83,17 +97,59 @@ def _continues(lane: SumoObject) -> bool:
     return len(lane.getOutgoing()) > 0
 
 
+def _edges_after(lane: SumoObject) -> set[str]:
+    return {c.getToLane().getEdge().getID() for c in lane.getOutgoing()}
+
+
+def _edges_before(lane: SumoObject) -> set[str]:
+    return {src.getEdge().getID() for src in lane.getIncoming() if src.getEdge().getFunction() != "internal"}
+
+
+def _merges_left(lane: SumoObject, left: SumoObject) -> bool:
+    """Whether ``lane``'s vehicles must change to ``left`` to go on: it ends
+    (an acceleration lane) or, entered from elsewhere than ``left``, leads
+    only where ``left`` does not (the auxiliary lane of a weave)."""
+    if not _continues(left) or not lane.getIncoming():
+        return False
+    if not _continues(lane):
+        return True
+    return not (_edges_after(lane) & _edges_after(left)) and not (_edges_before(lane) & _edges_before(left))
+
+
 def acceleration_lanes(net: SumoObject) -> list[tuple[SumoObject, SumoObject]]:
-    """(acceleration lane, target main lane) pairs of a network, in edge order."""
+    """(acceleration lane, target main lane) pairs of a network, in edge order:
+    acceleration lanes and the auxiliary lanes of weaves."""
     found: list[tuple[SumoObject, SumoObject]] = []
     for edge in net.getEdges(withInternal=False):
         lanes = edge.getLanes()
         if len(lanes) < 2 or not any(_continues(lane) for lane in lanes):
             continue
         for i, lane in enumerate(lanes[:-1]):
-            left = lanes[i + 1]
-            if not _continues(lane) and _continues(left) and lane.getIncoming():
-                found.append((lane, left))
+            if _merges_left(lane, lanes[i + 1]):
+                found.append((lane, lanes[i + 1]))
+    return found
+
+
+def junction_merges(net: SumoObject) -> list[tuple[SumoObject, SumoObject]]:
+    """(ramp lane, target main lane) pairs where a ramp joins the main road
+    at a junction with no acceleration lane: a lane fed by the lanes of two
+    edges, the ramp being the one of lower priority (fewer lanes when the
+    priorities are equal). A lane fed by three edges, or by two alike, is
+    left out (an intersection, not a ramp)."""
+    found: list[tuple[SumoObject, SumoObject]] = []
+    for edge in net.getEdges(withInternal=False):
+        for lane in edge.getLanes():
+            feeders: dict[str, SumoObject] = {}
+            for src in lane.getIncoming():
+                if src.getEdge().getFunction() != "internal":
+                    feeders.setdefault(src.getEdge().getID(), src)
+            if len(feeders) != 2:
+                continue
+            rank = sorted(feeders.values(), key=lambda s: (s.getEdge().getPriority(), s.getEdge().getLaneNumber()))
+            low, high = (r.getEdge() for r in rank)
+            if (low.getPriority(), low.getLaneNumber()) == (high.getPriority(), high.getLaneNumber()):
+                continue
+            found.append((rank[0], lane))
     return found
 
 
@@ -123,6 +179,8 @@ def find_merge(
     to the left of the ramp lane)."""
     net = sumolib.net.readNet(net_file, withInternal=True)
     candidates = acceleration_lanes(net)
+    if not candidates:
+        candidates = junction_merges(net)
     if ramp_lane is not None:
         try:
             ramp = net.getLane(ramp_lane)
@@ -134,7 +192,8 @@ def find_merge(
     else:
         if not candidates:
             raise NetworkError(
-                f"{net_file}: no acceleration lane (a lane without outgoing connections beside one that continues); "
+                f"{net_file}: no acceleration lane (a lane without outgoing connections beside one that continues), "
+                "no weave (an auxiliary lane from an on-ramp to an exit) and no ramp joining at a junction; "
                 "give --ramp-lane and --main-lane"
             )
         if len(candidates) > 1:
@@ -146,16 +205,30 @@ def find_merge(
             left = net.getLane(main_lane)
         except KeyError:
             raise NetworkError(f"--main-lane {main_lane}: no such lane in {net_file}") from None
-        if left.getEdge() != ramp.getEdge():
-            raise NetworkError(f"--main-lane {main_lane} is not on the ramp lane's edge {ramp.getEdge().getID()}")
+        if left.getEdge() != ramp.getEdge() and left not in [c.getToLane() for c in ramp.getOutgoing()]:
+            raise NetworkError(
+                f"--main-lane {main_lane} is neither on the ramp lane's edge {ramp.getEdge().getID()} "
+                "nor a lane the ramp lane leads into at a junction"
+            )
     assert left is not None, "either found beside the ramp lane or given as --main-lane"
-    edge = ramp.getEdge()
-    lanes_e = edge.getLanes()
-    a, t = ramp.getIndex(), left.getIndex()
-    if t <= a:
-        raise NetworkError("the target main lane must be to the left of the ramp lane (right-hand traffic)")
+    if left.getEdge() != ramp.getEdge():
+        merge, up, down = _junction_frame(net, ramp, left)
+    else:
+        merge, up, down = _lane_frame(ramp, left)
+    _map_along(merge, net, up, down, upstream_m, downstream_m)
+    node = net.getEdge(merge.edge).getFromNode()
+    merge.junction = node.getID()
+    merge.junction_xy = node.getCoord()
+    return merge
 
-    # Logical lanes: the ramp, then the merge edge's lanes from the target lane leftwards.
+
+Lanes = list[SumoObject]
+
+
+def _main_lanes(edge: SumoObject, t: int) -> tuple[list[LogicalLane], dict[int, int]]:
+    """The logical main lanes: ``edge``'s lanes from index ``t`` (the target
+    lane) leftwards, and the index of each in the list."""
+    lanes_e = edge.getLanes()
     logical: list[LogicalLane] = []
     center = 0.0
     by_index: dict[int, int] = {}
@@ -164,21 +237,64 @@ def find_merge(
             center += 0.5 * (lanes_e[t + k - 1].getWidth() + lane.getWidth())
         by_index[t + k] = len(logical)
         logical.append(LogicalLane(MAIN_LANE_ID0 + k, "main", center, lane.getWidth()))
+    if len(logical) + 1 > 8:
+        raise NetworkError(f"{edge.getID()}: {len(logical)} main lanes; the wire carries at most 8 lanes in all")
+    return logical, by_index
+
+
+def _lane_frame(ramp: SumoObject, left: SumoObject) -> tuple[Merge, Lanes, Lanes]:
+    """The frame of a ramp lane beside its target lane on one edge (an
+    acceleration lane, a weave's auxiliary lane), with the lanes to map
+    upstream and downstream from."""
+    edge = ramp.getEdge()
+    lanes_e = edge.getLanes()
+    a, t = ramp.getIndex(), left.getIndex()
+    if t <= a:
+        raise NetworkError("the target main lane must be to the left of the ramp lane (right-hand traffic)")
+    logical, by_index = _main_lanes(edge, t)
     ramp_center = -sum(lanes_e[i].getWidth() for i in range(a + 1, t)) - 0.5 * (
         lanes_e[a].getWidth() + lanes_e[t].getWidth()
     )
-    ramp_index = len(logical)
+    by_index[a] = len(logical)
     logical.append(LogicalLane(RAMP_LANE_ID, "ramp", ramp_center, ramp.getWidth(), ramp.getLength(), MAIN_LANE_ID0))
-    by_index[a] = ramp_index
-    if len(logical) > 8:
-        raise NetworkError(f"{edge.getID()}: {len(logical) - 1} main lanes; the wire carries at most 8 lanes in all")
-
     merge = Merge(edge.getID(), ramp.getID(), left.getID(), ramp.getLength(), logical)
+    merge.continues_to = _edges_after(left)
     for idx, k in by_index.items():
         merge.lane_map[lanes_e[idx].getID()] = (k, 0.0)
+    mapped = [lanes_e[i] for i in by_index]
+    return merge, mapped, [lane for lane in mapped if lane != ramp]
 
-    # Upstream: lanes that lead into a mapped lane take its logical lane.
-    frontier = [lanes_e[i] for i in by_index]
+
+def _junction_frame(net: SumoObject, ramp: SumoObject, target: SumoObject) -> tuple[Merge, Lanes, Lanes]:
+    """The frame of a ramp that joins ``target`` at a junction (no
+    acceleration lane): ``s`` is 0 where the target lane's edge starts, the
+    ramp (its lane and the junction lane it drives through) ends there
+    (``end_s`` 0), beside the target lane to its right."""
+    edge = target.getEdge()
+    logical, by_index = _main_lanes(edge, target.getIndex())
+    ramp_center = -0.5 * (ramp.getWidth() + target.getWidth())
+    ramp_index = len(logical)
+    logical.append(LogicalLane(RAMP_LANE_ID, "ramp", ramp_center, ramp.getWidth(), 0.0, MAIN_LANE_ID0))
+    merge = Merge(edge.getID(), ramp.getID(), target.getID(), 0.0, logical)
+    merge.continues_to = _edges_after(target)
+    lanes_e = edge.getLanes()
+    for idx, k in by_index.items():
+        merge.lane_map[lanes_e[idx].getID()] = (k, 0.0)
+    conns = [c for c in ramp.getOutgoing() if c.getToLane() == target]
+    start = 0.0
+    for v in reversed(_via_chain(conns[0], net) if conns else []):
+        start -= v.getLength()
+        merge.lane_map[v.getID()] = (ramp_index, start)
+    merge.lane_map[ramp.getID()] = (ramp_index, start - ramp.getLength())
+    mapped = [lanes_e[i] for i in by_index]
+    return merge, [*mapped, ramp], mapped
+
+
+def _map_along(merge: Merge, net: SumoObject, up: Lanes, down: Lanes, upstream_m: float, downstream_m: float) -> None:
+    """Maps the lanes that lead into ``up`` (within ``upstream_m`` of the
+    frame's origin) and those ``down`` leads into (to ``downstream_m`` past
+    the ramp's end) onto the logical lane they lead into or come from."""
+    frontier = list(up)
     while frontier:
         nxt = []
         for lane in frontier:
@@ -198,8 +314,7 @@ def find_merge(
                     nxt.append(src)
         frontier = nxt
 
-    # Downstream: lanes a mapped lane leads into take its logical lane.
-    frontier = [lanes_e[i] for i in by_index if i != a]
+    frontier = list(down)
     while frontier:
         nxt = []
         for lane in frontier:
@@ -216,8 +331,3 @@ def find_merge(
                 if start < merge.end_s + downstream_m:
                     nxt.append(dst)
         frontier = nxt
-
-    node = edge.getFromNode()
-    merge.junction = node.getID()
-    merge.junction_xy = node.getCoord()
-    return merge

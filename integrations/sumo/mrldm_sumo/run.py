@@ -295,6 +295,8 @@ def summarize(
         "merges_at_end": end_merges,
         "still_merging_at_end": len(still_merging),
         "never_merged": len(never),
+        # Vehicles seen on the ramp lane bound for a weave's exit (not merging).
+        "leaving_by_exit": sum(host.leaving.values()),
         "teleports": c["teleports"],
         "collisions": len(host.collisions),
         "emergency_braking": emergency,

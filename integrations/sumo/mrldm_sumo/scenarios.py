@@ -6,7 +6,12 @@ whose rightmost lane is the acceleration lane (it has no connection onward),
 and the main road after the merge. They differ in what a host must not
 assume: the number of main lanes, the acceleration lane's length, where
 the merge lies and which way the road runs (``ramp3`` is rotated, offset
-from the origin and curved).
+from the origin and curved). ``weave2`` is a weave: the on-ramp's lane
+runs on as an auxiliary lane that ends at an off-ramp, so some ramp
+vehicles merge and some leave, and some main-road vehicles cross it to
+leave. ``junction2`` has no acceleration lane: the ramp joins the main
+road's rightmost lane at the junction, where it yields (netconvert's
+result for a ramp imported without ``--ramps.guess``).
 """
 
 import math
@@ -19,6 +24,14 @@ from typing import Any
 SCENARIOS: dict[str, dict[str, Any]] = {
     "ramp2": dict(lanes=2, acc_m=250.0, angle=0.0, origin=(0.0, 0.0), bend_m=0.0, main_vph=2400, ramp_vph=500),
     "ramp3": dict(lanes=3, acc_m=120.0, angle=35.0, origin=(5000.0, -3000.0), bend_m=40.0, main_vph=3600, ramp_vph=600),
+    # A weave: a fifth of the ramp's and of the main road's vehicles leave by the off-ramp.
+    # A junction merge: the ramp's lane and the right main lane feed one lane.
+    "junction2": dict(
+        lanes=2, acc_m=300.0, angle=0.0, origin=(0.0, 0.0), bend_m=0.0, main_vph=1600, ramp_vph=700, junction=True
+    ),
+    "weave2": dict(
+        lanes=2, acc_m=300.0, angle=0.0, origin=(0.0, 0.0), bend_m=0.0, main_vph=3000, ramp_vph=900, exit_share=0.2
+    ),
 }
 
 # Heterogeneous drivers: car-following and LC2013 cooperation differ.
@@ -90,6 +103,13 @@ def write(
         "B": (p["acc_m"] + p["out_len"], 0.0),
         "R": (-400.0, -60.0),
     }
+    weave = p.get("exit_share", 0.0) > 0.0
+    junction = bool(p.get("junction", False))
+    # The merge edge's lanes: the main lanes, and the acceleration (or
+    # auxiliary) lane to their right unless the ramp joins at the junction.
+    shift = 0 if junction else 1
+    if weave:
+        nodes["X"] = (p["acc_m"] + 400.0, -80.0)
     with open(os.path.join(out_dir, f"{name}.nod.xml"), "w") as f:
         f.write("<nodes>\n")
         for k, (x, y) in nodes.items():
@@ -102,17 +122,26 @@ def write(
     main_shape = " ".join(pt(-L + L / 12.0 * k, bend * math.sin(math.pi * k / 12.0)) for k in range(13))
     with open(os.path.join(out_dir, f"{name}.edg.xml"), "w") as f:
         f.write("<edges>\n")
-        f.write(f'  <edge id="main_in" from="A" to="J1" numLanes="{n}" speed="33.33" shape="{main_shape}"/>\n')
-        f.write('  <edge id="ramp" from="R" to="J1" numLanes="1" speed="25"/>\n')
-        f.write(f'  <edge id="merge" from="J1" to="J2" numLanes="{n + 1}" speed="33.33"/>\n')
+        main_priority = ' priority="3"' if junction else ""
+        f.write(
+            f'  <edge id="main_in" from="A" to="J1" numLanes="{n}" speed="33.33"{main_priority} shape="{main_shape}"/>\n'
+        )
+        # Where the ramp joins at the junction, the main road has the right of way.
+        ramp_priority = ' priority="1"' if junction else ""
+        f.write(f'  <edge id="ramp" from="R" to="J1" numLanes="1" speed="25"{ramp_priority}/>\n')
+        f.write(f'  <edge id="merge" from="J1" to="J2" numLanes="{n + shift}" speed="33.33"{main_priority}/>\n')
         f.write(f'  <edge id="main_out" from="J2" to="B" numLanes="{n}" speed="33.33"/>\n')
+        if weave:
+            f.write('  <edge id="exit" from="J2" to="X" numLanes="1" speed="25"/>\n')
         f.write("</edges>\n")
     with open(os.path.join(out_dir, f"{name}.con.xml"), "w") as f:
         f.write("<connections>\n")
         f.write('  <connection from="ramp" to="merge" fromLane="0" toLane="0"/>\n')
         for i in range(n):
-            f.write(f'  <connection from="main_in" to="merge" fromLane="{i}" toLane="{i + 1}"/>\n')
-            f.write(f'  <connection from="merge" to="main_out" fromLane="{i + 1}" toLane="{i}"/>\n')
+            f.write(f'  <connection from="main_in" to="merge" fromLane="{i}" toLane="{i + shift}"/>\n')
+            f.write(f'  <connection from="merge" to="main_out" fromLane="{i + shift}" toLane="{i}"/>\n')
+        if weave:
+            f.write('  <connection from="merge" to="exit" fromLane="0" toLane="0"/>\n')
         f.write("</connections>\n")
     subprocess.run(
         [
@@ -141,24 +170,30 @@ def write(
             f.write(f'  <vType id="{vt}" length="4.8" width="1.9" maxSpeed="36" {attrs}/>\n')
         f.write('  <route id="r_main" edges="main_in merge main_out"/>\n')
         f.write('  <route id="r_ramp" edges="ramp merge main_out"/>\n')
+        if weave:
+            f.write('  <route id="r_main_exit" edges="main_in merge exit"/>\n')
+            f.write('  <route id="r_ramp_exit" edges="ramp merge exit"/>\n')
         for i, (route, lane, pos) in enumerate(vehicles or []):
             vt = VTYPES[i % len(VTYPES)][0]
             f.write(
                 f'  <vehicle id="v{i}" type="{vt}" route="{route}" depart="0" departLane="{lane}" '
                 f'departPos="{pos:.1f}" departSpeed="20"/>\n'
             )
+        stay = 1.0 - p.get("exit_share", 0.0)
         for vt, _ in VTYPES if vehicles is None else []:
-            mv = p["main_vph"] * share * demand_scale
-            rv = p["ramp_vph"] * share * demand_scale
-            # Poisson arrivals (exponential headways), so the seed changes the demand too.
-            f.write(
-                f'  <flow id="main_{vt}" type="{vt}" route="r_main" begin="0" end="{end_s}" '
-                f'period="exp({mv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n'
-            )
-            f.write(
-                f'  <flow id="ramp_{vt}" type="{vt}" route="r_ramp" begin="0" end="{end_s}" '
-                f'period="exp({rv / 3600.0:.6f})" departLane="best" departSpeed="desired"/>\n'
-            )
+            flows = [("main", "r_main", p["main_vph"] * stay), ("ramp", "r_ramp", p["ramp_vph"] * stay)]
+            if weave:
+                flows += [
+                    ("main_exit", "r_main_exit", p["main_vph"] * (1.0 - stay)),
+                    ("ramp_exit", "r_ramp_exit", p["ramp_vph"] * (1.0 - stay)),
+                ]
+            for flow, route, vph in flows:
+                rate = vph * share * demand_scale / 3600.0
+                # Poisson arrivals (exponential headways), so the seed changes the demand too.
+                f.write(
+                    f'  <flow id="{flow}_{vt}" type="{vt}" route="{route}" begin="0" end="{end_s}" '
+                    f'period="exp({rate:.6f})" departLane="best" departSpeed="desired"/>\n'
+                )
         f.write("</routes>\n")
     return write_sumocfg(os.path.join(out_dir, f"{name}.sumocfg"), f"{name}.net.xml", f"{name}.rou.xml")
 

@@ -34,7 +34,8 @@ def centre_offset(net: Any, lane_a: str, lane_b: str, pos: float) -> float:
 
 def main() -> int:
     failures = 0
-    for name in sorted(scenarios.SCENARIOS):
+    # The networks whose merge edge carries the ramp lane (junction2 has none).
+    for name in ("ramp2", "ramp3", "weave2"):
         d = tempfile.mkdtemp(prefix=f"mrldm-frame-{name}-")
         cfg = scenarios.write(name, d, end_s=1)
         netf = cfg.replace(".sumocfg", ".net.xml")

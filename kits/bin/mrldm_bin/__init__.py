@@ -18,8 +18,7 @@ def find_mrldm_bin() -> str:
     """The path of the installed ``mrldm`` executable; ``FileNotFoundError``
     when the scripts directory of every install scheme lacks it."""
     candidates = [sysconfig.get_path("scripts")]
-    # pip install --user, and the scheme of the interpreter's own prefix
-    # (a venv created with --system-site-packages).
+    # pip install --user.
     user_scheme = f"{os.name}_user"
     if user_scheme in sysconfig.get_scheme_names():
         candidates.append(sysconfig.get_path("scripts", scheme=user_scheme))
