@@ -174,9 +174,11 @@ def find_merge(
 ) -> Merge:
     """Reads ``net_file`` and builds the frame around its merge.
 
-    With several acceleration lanes, ``ramp_lane`` (a SUMO lane id) picks
-    one; ``main_lane`` overrides the target main lane (by default the lane
-    to the left of the ramp lane)."""
+    The merge is the network's acceleration lane or weave, or, when it has
+    neither, its ramp that joins at a junction. With several,
+    ``ramp_lane`` (a SUMO lane id) picks one; ``main_lane`` overrides the
+    target main lane (by default the lane to the left of the ramp lane, or
+    the lane it joins at the junction)."""
     net = sumolib.net.readNet(net_file, withInternal=True)
     candidates = acceleration_lanes(net)
     if not candidates:
@@ -198,7 +200,7 @@ def find_merge(
             )
         if len(candidates) > 1:
             names = ", ".join(r.getID() for r, _ in candidates)
-            raise NetworkError(f"{net_file}: several acceleration lanes ({names}); pick one with --ramp-lane")
+            raise NetworkError(f"{net_file}: several merges (ramp lanes {names}); pick one with --ramp-lane")
         ramp, left = candidates[0]
     if main_lane is not None:
         try:
