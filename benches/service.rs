@@ -6,7 +6,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 
 use mrldm::bench::synthetic::SyntheticScene;
-use mrldm::engine::scene::{Road, Scene};
+use mrldm::road::{Road, Scene};
 use mrldm::service::{ServiceConfig, Stepper};
 use mrldm_wire::{AgentFlags, AgentState, Lane};
 
@@ -49,7 +49,7 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("neighbour search, merging");
     group.sample_size(20);
     for (merging, total) in [(1024usize, 2048usize), (8192, 65536), (65536, 65536)] {
-        let lanes = [Lane::main(0, 0.0, 3.5), Lane::ramp(10, 0, -3.5, 3.5, 1e9)];
+        let lanes = [Lane::main(0, 0.0, 3.5), Lane::ramp(10, 0, -3.5, 3.5, 0.0, 1e9)];
         let road = Road { lanes: &lanes };
         let agents: Vec<AgentState> = (0..total)
             .map(|k| {

@@ -23,7 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // The road: main lane 0 at d = 0, a ramp 1 beside it that ends at 250 m.
     let mut lanes = [Lane::default(); MAX_LANES];
     lanes[0] = Lane::main(0, 0.0, 3.5);
-    lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 250.0);
+    lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 0.0, 250.0);
     let mut header = SnapshotHeader { lane_count: 2, lanes, dt_s: 0.1, ..SnapshotHeader::default() };
     let mut agents = [
         AgentState::new(1, 0, 0.0, 25.0).with_flags(AgentFlags::CONTROLLED),

@@ -8,8 +8,9 @@
 //! - [`rglc`]: the RGLC baseline (yield or block only), for comparison.
 //! - [`scenario`]: scripted scenes (the paper's Figure 4 merge) that run the
 //!   model and the dynamics together.
-//! - [`engine`]: the scene, the stepper and the configuration
-//!   (`mrldm-engine`); [`service`]: `mrldm serve`'s loop, recording and
+//! - [`road`]: the road rules, the scene (who follows and who lags whom) and
+//!   centre-line frames (`mrldm-road`); [`engine`]: the stepper and the
+//!   configuration (`mrldm-engine`); [`service`]: `mrldm serve`'s loop, recording and
 //!   replay (`mrldm-service`).
 //! - `calibrate`: calibration on trajectory data (`mrldm-calibrate`), with
 //!   the `calibrate` feature.
@@ -57,6 +58,7 @@ pub mod process;
 
 pub use mrldm_engine as engine;
 pub use mrldm_model::{dynamics, lag, profile, rglc};
+pub use mrldm_road as road;
 pub use mrldm_service as service;
 
 pub use mrldm_bench as bench;

@@ -91,7 +91,7 @@ mod tests {
         let config = ServiceConfig::default();
         let mut lanes = [Lane::default(); MAX_LANES];
         lanes[0] = Lane::main(0, 0.0, 3.5);
-        lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 250.0);
+        lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 0.0, 250.0);
         let agents = [
             AgentState::new(1, 0, 95.0, 25.0).with_flags(AgentFlags::CONTROLLED),
             AgentState::new(9, 1, 110.0, 22.0).with_flags(AgentFlags::MERGING).with_d(-3.5),

@@ -1,7 +1,5 @@
 //! The mrldm engine, without any transport.
 //!
-//! - [`scene`]: a snapshot seen as a road: which lane each vehicle occupies,
-//!   who follows whom, which main-lane vehicle lags which merger;
 //! - [`config`]: the configuration, from TOML, checked;
 //! - [`stepper`]: the per-step logic (validate, scene, decide, commit), so
 //!   the same code serves live hosts, replays and tests;
@@ -9,8 +7,10 @@
 //!   host that runs the model in its own process;
 //! - [`pool`]: the worker threads that decide a large snapshot's agents.
 //!
-//! Data flows one way: snapshot -> scene -> the model per agent -> response.
-//! It may depend on the wire contract, the model, and small crates for
+//! Data flows one way: snapshot -> scene (`mrldm-road`: the road checked,
+//! who follows whom, which vehicle lags which merger) -> the model per
+//! agent -> response. It may depend on the wire contract, the road, the
+//! model, and small crates for
 //! hashing, errors and configuration; no transport, no clock but the one
 //! the in-process transport reads, no I/O but reading a configuration
 //! file. The service (`mrldm-service`) serves it over shared memory.
@@ -20,7 +20,6 @@
 pub mod config;
 pub mod in_process;
 pub mod pool;
-pub mod scene;
 pub mod stepper;
 
 pub use config::{ConfigError, ServiceConfig};

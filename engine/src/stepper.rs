@@ -23,15 +23,16 @@
 use rustc_hash::{FxHashMap, FxHashSet};
 
 use mrldm_wire::{
-    AgentCommand, AgentFlags, AgentState, AgentStatus, Decision, Lane, LaneKind, ResponseHeader, SnapshotHeader,
-    SnapshotStatus, AGENT_STATUS_COUNT, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
+    AgentCommand, AgentFlags, AgentState, AgentStatus, Decision, ResponseHeader, SnapshotHeader, SnapshotStatus,
+    AGENT_STATUS_COUNT, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
 use crate::pool::Pool;
-use crate::scene::{Road, Scene, NONE};
 use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, FollowingInput, IdmParams, MergerView};
 use mrldm_model::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
 use mrldm_model::profile::{member_of, Profile, ProfileError, ProfileSpec};
+use mrldm_road::scene::{Road, Scene, NONE};
+use mrldm_road::{RoadError, SoundRoad};
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -51,6 +52,8 @@ pub struct StepFaults {
     pub snapshot: u32,
     /// Agents per status code (index = code; index 0 counts OK agents).
     pub agents: [u32; AGENT_STATUS_COUNT],
+    /// The first rule the road description broke (`INVALID_ROAD`).
+    pub road: Option<RoadError>,
 }
 
 /// A prepared driver profile.
@@ -120,9 +123,8 @@ struct HeaderCheck {
     advance: bool,
     /// Held only for jumping more than [`MAX_TIME_JUMP_S`] forward.
     jumped: bool,
-    /// The valid lanes.
-    lanes: [Lane; MAX_LANES],
-    lane_count: usize,
+    /// The sound lanes and the road's first broken rule.
+    road: SoundRoad,
 }
 
 /// The service's logic and per-agent memory.
@@ -199,18 +201,6 @@ fn kin(a: &AgentState) -> Kinematics {
 
 fn body(a: &AgentState) -> Body {
     Body { s_m: a.s_m, d_m: a.d_m, v_mps: a.v_mps, length_m: a.length_m, width_m: a.width_m }
-}
-
-/// A lane's own fields are sound (its ramp target is checked against the
-/// whole road afterwards).
-fn lane_is_sound(l: &Lane) -> bool {
-    let geometry = l.center_d_m.is_finite() && l.width_m.is_finite() && l.width_m > 0.0 && l.reserved == 0;
-    let kind = match l.lane_kind() {
-        Some(LaneKind::Main) => l.merges_into == -1,
-        Some(LaneKind::Ramp) => l.end_s_m.is_finite() && l.merges_into != l.id,
-        None => false,
-    };
-    geometry && kind
 }
 
 /// Agents the model serves (others are invisible to everyone).
@@ -332,7 +322,8 @@ impl DecideCtx<'_> {
         let (Some(merger_slot), false) = (merger_slot, a.agent_flags().contains(AgentFlags::MERGING)) else {
             // Not a lag: car-following; a controlled merger also stops
             // before the end of its ramp.
-            let ramp_stop = self.road.ramp_end(lane).map(|end| ramp_end_accel(a.v_mps, end - a.s_m, idm.s0_m));
+            let merging = a.agent_flags().contains(AgentFlags::MERGING);
+            let ramp_stop = self.road.stop_at(lane, merging).map(|end| ramp_end_accel(a.v_mps, end - a.s_m, idm.s0_m));
             cmd.accel_mps2 = ramp_stop.map_or(following, |r| following.min(r));
             if remembered.is_some_and(|r| r.merger != NO_MERGER) {
                 d.outcome = Outcome::EndInteraction;
@@ -542,7 +533,7 @@ impl Stepper {
         if response.dropped_agents > 0 {
             check.bits |= SnapshotStatus::OVER_CAPACITY;
         }
-        let road = Road { lanes: &check.lanes[..check.lane_count] };
+        let road = Road { lanes: check.road.lanes() };
         self.validate_agents(header.session, &road, agents, &mut faults);
 
         // 2. The scene, among the agents the model serves.
@@ -565,6 +556,7 @@ impl Stepper {
         response.status = check.bits.bits();
         response.agent_count = self.commands.len() as u32;
         faults.snapshot = check.bits.bits();
+        faults.road = check.road.error();
         (response, &self.commands, faults)
     }
 
@@ -577,37 +569,12 @@ impl Stepper {
         let (last_sequence, last_time_s) =
             if same_session { (self.last_sequence, self.last_time_s) } else { (None, None) };
 
-        // The road: the sound lanes, first of each id; ramps must merge into
-        // a main lane of the road.
-        let mut lanes = [Lane::default(); MAX_LANES];
-        let mut lane_count = 0;
-        let declared = header.lane_count as usize;
-        if declared == 0 || declared > MAX_LANES {
-            bits |= SnapshotStatus::INVALID_HEADER;
+        // The road: its sound lanes, and the first rule it breaks.
+        let road = SoundRoad::of_header(header);
+        if road.error().is_some() {
+            bits |= SnapshotStatus::INVALID_ROAD;
         }
-        for l in &header.lanes[..declared.min(MAX_LANES)] {
-            if lane_is_sound(l) && !lanes[..lane_count].iter().any(|x| x.id == l.id) {
-                lanes[lane_count] = *l;
-                lane_count += 1;
-            } else {
-                bits |= SnapshotStatus::INVALID_HEADER;
-            }
-        }
-        let sound = lanes;
-        let merges_into_main = |l: &Lane| {
-            sound[..lane_count].iter().any(|m| m.id == l.merges_into && m.lane_kind() == Some(LaneKind::Main))
-        };
-        let mut kept = 0;
-        for &l in &sound[..lane_count] {
-            if l.lane_kind() == Some(LaneKind::Ramp) && !merges_into_main(&l) {
-                bits |= SnapshotStatus::INVALID_HEADER;
-                continue;
-            }
-            lanes[kept] = l;
-            kept += 1;
-        }
-        let lane_count = kept;
-        let road_ok = !bits.contains(SnapshotStatus::INVALID_HEADER);
+        let road_ok = road.error().is_none();
 
         let dt_ok = header.dt_s.is_finite() && header.dt_s > 0.0;
         let time_sound = header.time_s.is_finite() && header.time_s.abs() <= MAX_TIME_S;
@@ -625,10 +592,13 @@ impl Stepper {
         } else if time_ok && last_time_s.is_some_and(|t| header.time_s < t) {
             bits |= SnapshotStatus::TIME_BACKWARDS;
         }
-        let held = SnapshotStatus::REPEATED_SEQUENCE | SnapshotStatus::TIME_BACKWARDS | SnapshotStatus::INVALID_HEADER;
+        let held = SnapshotStatus::REPEATED_SEQUENCE
+            | SnapshotStatus::TIME_BACKWARDS
+            | SnapshotStatus::INVALID_HEADER
+            | SnapshotStatus::INVALID_ROAD;
         let advance = !bits.intersects(held);
         let jumped = jump && road_ok && dt_ok && !bits.intersects(held - SnapshotStatus::INVALID_HEADER);
-        HeaderCheck { bits, advance, jumped, lanes, lane_count }
+        HeaderCheck { bits, advance, jumped, road }
     }
 
     /// Phase 1b: each agent's status, which agent claims each id, and the
@@ -850,6 +820,7 @@ mod tests {
     use super::*;
     use crate::ServiceConfig;
     use mrldm_model::lag::MrLdmParams;
+    use mrldm_wire::Lane;
 
     fn road() -> SnapshotHeader {
         let mut h = SnapshotHeader {
@@ -862,7 +833,7 @@ mod tests {
             ..Default::default()
         };
         h.lanes[0] = Lane::main(0, 0.0, 3.5);
-        h.lanes[1] = Lane::ramp(10, 0, -3.5, 3.5, 300.0);
+        h.lanes[1] = Lane::ramp(10, 0, -3.5, 3.5, 0.0, 300.0);
         h
     }
 
@@ -1361,11 +1332,49 @@ mod tests {
     }
 
     #[test]
+    fn a_corridor_serves_every_ramp_and_lets_a_weave_exit() {
+        let mut h = road();
+        h.lanes[2] = Lane::auxiliary(11, 0, -3.5, 3.5, 800.0, 1200.0);
+        h.lanes[3] = Lane::main(1, 3.5, 3.5);
+        h.lanes[4] = Lane::ramp(12, 1, 7.0, 3.5, 400.0, 600.0);
+        h.lane_count = 5;
+        let c = AgentFlags::CONTROLLED.bits();
+        let agents = [
+            agent(1, 0, 20.0, 25.0, c),                           // lag of the ramp's merger
+            agent(2, 10, 30.0, 22.0, AgentFlags::MERGING.bits()), // on the ramp
+            agent(3, 0, 990.0, 25.0, c),                          // lag of the weave's merger
+            agent(4, 11, 1000.0, 22.0, AgentFlags::MERGING.bits()).with_d(-3.5), // on the weave
+            agent(5, 11, 1190.0, 20.0, c).with_d(-3.5),           // bound for the exit, near the end
+            agent(6, 1, 440.0, 25.0, c).with_d(3.5),              // lag of the left ramp's merger
+            agent(7, 12, 450.0, 22.0, AgentFlags::MERGING.bits()).with_d(7.0), // on the left ramp
+        ];
+        let mut st = stepper();
+        let (rh, cmds, faults) = st.step(&h, &agents);
+        assert_eq!((rh.status, faults.road), (0, None));
+        let lagging: Vec<(u64, u64)> = cmds.iter().map(|c| (c.id, c.merger_id)).collect();
+        assert!(lagging.contains(&(1, 2)) && lagging.contains(&(3, 4)) && lagging.contains(&(6, 7)), "{lagging:?}");
+        let exiting = cmds.iter().find(|c| c.id == 5).unwrap();
+        assert!(exiting.accel_mps2 > -1.0, "a vehicle leaving by the exit is not stopped: {}", exiting.accel_mps2);
+    }
+
+    #[test]
+    fn a_road_that_breaks_a_rule_is_held_and_named() {
+        let mut h = road();
+        h.lanes[2] = Lane::ramp(11, 0, -3.5, 3.5, 200.0, 500.0); // overlaps ramp 10 (0 to 300)
+        h.lane_count = 3;
+        let mut st = stepper();
+        let (rh, cmds, faults) = st.step(&h, &scene());
+        assert_eq!(rh.status & SnapshotStatus::INVALID_ROAD.bits(), SnapshotStatus::INVALID_ROAD.bits());
+        assert_eq!(faults.road, Some(RoadError::Overlap { index: 2, id: 11, other: 10 }));
+        assert!(cmds.iter().all(|c| c.accel_mps2.is_finite()));
+    }
+
+    #[test]
     fn bad_road_descriptions_are_flagged_and_their_lanes_ignored() {
         type Edit = fn(&mut SnapshotHeader);
         let cases: [Edit; 8] = [
             |h| h.lane_count = 0,
-            |h| h.lane_count = 9,
+            |h| h.lane_count = 33,
             |h| h.lanes[1].merges_into = 42, // no such lane
             |h| h.lanes[1].merges_into = 10, // itself
             |h| h.lanes[0].merges_into = 10, // set on a main lane
@@ -1373,7 +1382,7 @@ mod tests {
             |h| h.lanes[0].reserved = 3,     // reserved field
             |h| {
                 // A ramp merging into another ramp.
-                h.lanes[2] = Lane::ramp(11, 0, -7.0, 3.5, 300.0);
+                h.lanes[2] = Lane::ramp(11, 0, -7.0, 3.5, 0.0, 300.0);
                 h.lanes[1].merges_into = 11;
                 h.lane_count = 3;
             },
@@ -1383,7 +1392,7 @@ mod tests {
             edit(&mut h);
             let mut st = stepper();
             let (rh, cmds, _) = st.step(&h, &scene());
-            assert!(rh.status & SnapshotStatus::INVALID_HEADER.bits() != 0, "case {k}: {}", rh.status);
+            assert!(rh.status & SnapshotStatus::INVALID_ROAD.bits() != 0, "case {k}: {}", rh.status);
             assert!(cmds.iter().all(|c| c.accel_mps2.is_finite()), "case {k}");
         }
     }

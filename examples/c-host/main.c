@@ -30,7 +30,12 @@ int main(int argc, char **argv) {
     header.lane_count = 2;
     header.dt_s = DT;
     header.lanes[0] = (Lane){ .id = 0, .kind = MRLDM_LANE_KIND_MAIN, .merges_into = -1, .center_d_m = 0.0, .width_m = 3.5 };
-    header.lanes[1] = (Lane){ .id = 10, .kind = MRLDM_LANE_KIND_RAMP, .merges_into = 0, .center_d_m = -3.5, .width_m = 3.5, .end_s_m = 400.0 };
+    header.lanes[1] = (Lane){ .id = 10, .kind = MRLDM_LANE_KIND_RAMP, .merges_into = 0, .center_d_m = -3.5, .width_m = 3.5,
+                              .start_s_m = 0.0, .end_s_m = 400.0 };
+    if (mrldm_check_road(&header) != MRLDM_OK) {
+        fprintf(stderr, "bad road: %s\n", mrldm_last_error(NULL));
+        return 2;
+    }
 
     AgentState agents[N];
     memset(agents, 0, sizeof agents);

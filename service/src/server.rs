@@ -114,6 +114,9 @@ impl FaultLog {
         }
         self.total.snapshot |= f.snapshot;
         self.pending.snapshot |= f.snapshot;
+        if f.road.is_some() {
+            self.pending.road = f.road;
+        }
         if f.snapshot != 0 {
             self.flush(false);
         }
@@ -132,7 +135,17 @@ impl FaultLog {
                 Some(format!("{}={}", AgentStatus::try_from(i as u32).ok()?.name(), self.pending.agents[i]))
             })
             .collect();
-        warn!(snapshot = %snapshot.join(","), agents = %agents.join(","), "bad input answered with fallbacks");
+        match self.pending.road {
+            Some(road) => warn!(
+                snapshot = %snapshot.join(","),
+                agents = %agents.join(","),
+                road = %road,
+                "bad input answered with fallbacks"
+            ),
+            None => {
+                warn!(snapshot = %snapshot.join(","), agents = %agents.join(","), "bad input answered with fallbacks")
+            }
+        }
         self.pending = StepFaults::default();
         self.last_logged = Some(Instant::now());
     }

@@ -115,12 +115,14 @@ fn bad_values_are_refused_and_change_nothing() {
     // Ranges.
     assert_eq!(fmu.set_u32(&[vr::AGENT_COUNT], &[5]), fmi3::ERROR);
     assert!(fmu.last().contains("agent_count = 5: more than capacity 4"));
-    assert_eq!(fmu.set_u32(&[vr::LANE_COUNT], &[9]), fmi3::ERROR);
+    assert_eq!(fmu.set_u32(&[vr::LANE_COUNT], &[MAX_LANES as u32 + 1]), fmi3::ERROR);
     assert_eq!(fmu.set_f64(&[vr::DEADLINE], &[0.0]), fmi3::ERROR);
     assert_eq!(fmu.set_f64(&[vr::DEADLINE], &[f64::NAN]), fmi3::ERROR);
     assert_eq!(fmu.set_i64(&[vr::MODE], &[7]), fmi3::ERROR);
     assert!(fmu.last().contains("mode = 7 is not a Mode (1 service, 2 embedded)"), "{}", fmu.last());
-    assert_eq!(fmu.set_i64(&[vr::LANE_KIND], &[0, 1, 0, 0, 0, 0, 0, 5]), fmi3::ERROR);
+    let mut kinds = [0i64; MAX_LANES];
+    (kinds[1], kinds[7]) = (1, 5);
+    assert_eq!(fmu.set_i64(&[vr::LANE_KIND], &kinds), fmi3::ERROR);
     assert!(fmu.last().contains("lane_kind[7] = 5"), "{}", fmu.last());
     assert_eq!(fmu.set_string(vr::PREFIX, "no/slashes"), fmi3::ERROR);
     // Main lanes may end at infinity; a ramp's end is checked by the model.
@@ -264,7 +266,7 @@ fn embedded_steps_match_the_stepper_on_mock_traffic() {
 fn a_step_whose_snapshot_was_held_says_so_and_a_long_step_is_followed() {
     let mut fmu = Fmu::initialised(8, EMBEDDED, "unused", 0.001);
     let mut lanes = [Lane::default(); MAX_LANES];
-    lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
+    lanes[0] = Lane::main(0, 0.0, 3.5);
     let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
     let car =
         |id, s_m| AgentState::new(id, 0, s_m, 20.0).with_flags(mrldm_wire::AgentFlags::CONTROLLED).with_size(5.0, 1.8);
@@ -320,7 +322,7 @@ fn service_mode_falls_back_to_idm_at_the_deadline_and_recovers() {
     let mut fmu = fmu;
     // Two controlled cars in one lane, no merger: plain car-following.
     let mut lanes = [Lane::default(); MAX_LANES];
-    lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
+    lanes[0] = Lane::main(0, 0.0, 3.5);
     let header = SnapshotHeader { lane_count: 1, lanes, ..Default::default() };
     let car = |id, s_m, v_mps| {
         AgentState::new(id, 0, s_m, v_mps).with_flags(mrldm_wire::AgentFlags::CONTROLLED).with_size(5.0, 1.8)
@@ -527,6 +529,7 @@ fn fmpy_master_in_both_modes_matches_the_rust_host_client() {
             merges_into: j["merges_into"].as_i64().unwrap() as i32,
             center_d_m: j["center"].as_f64().unwrap(),
             width_m: j["width"].as_f64().unwrap(),
+            start_s_m: j["start"].as_f64().unwrap_or(0.0),
             end_s_m: j["end"].as_f64().unwrap_or(f64::INFINITY),
             reserved: 0,
         };

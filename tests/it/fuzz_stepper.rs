@@ -46,7 +46,7 @@ fn nasty_f64() -> impl Strategy<Value = f64> {
 /// Longer than 80 lines: one strategy per field of the wire, listed.
 #[allow(clippy::too_many_lines)]
 fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
-    let raw = (prop::collection::vec(any::<u8>(), 0..400), prop::collection::vec(any::<u8>(), 0..72 * 24)).prop_map(
+    let raw = (prop::collection::vec(any::<u8>(), 0..1600), prop::collection::vec(any::<u8>(), 0..72 * 24)).prop_map(
         |(h, a)| {
             let mut header: SnapshotHeader = from_bytes(&h);
             // Mostly the right version, so the rest is looked at.
@@ -57,10 +57,18 @@ fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
             (header, agents)
         },
     );
-    let lane =
-        (0..4i32, 0..3u32, -1..4i32, nasty_f64(), nasty_f64(), nasty_f64()).prop_map(|(id, kind, into, c, w, e)| {
-            mrldm_wire::Lane { id, kind, merges_into: into, reserved: 0, center_d_m: c, width_m: w, end_s_m: e }
-        });
+    let lane = (0..4i32, 0..4u32, -1..4i32, nasty_f64(), nasty_f64(), nasty_f64(), nasty_f64()).prop_map(
+        |(id, kind, into, c, w, b, e)| mrldm_wire::Lane {
+            id,
+            kind,
+            merges_into: into,
+            reserved: 0,
+            center_d_m: c,
+            width_m: w,
+            start_s_m: b,
+            end_s_m: e,
+        },
+    );
     let agent = (0..24u64, 0..4i32, 0..8u32, 0..3u32, prop::array::uniform6(nasty_f64())).prop_map(
         |(id, lane, flags, profile, [s, d, v, a, l, w])| AgentState {
             id,
@@ -140,7 +148,7 @@ fn snapshot() -> impl Strategy<Value = (SnapshotHeader, Vec<AgentState>)> {
             };
             header.lanes[0] = mrldm_wire::Lane::main(0, 0.0, 3.5);
             header.lanes[1] = mrldm_wire::Lane::main(1, 3.5, 3.5);
-            header.lanes[2] = mrldm_wire::Lane::ramp(9, 0, -3.5, 3.5, 150.0);
+            header.lanes[2] = mrldm_wire::Lane::ramp(9, 0, -3.5, 3.5, 0.0, 150.0);
             match poison {
                 0 => header.dt_s = nasty,
                 1 => header.lanes[2].end_s_m = nasty,

@@ -198,7 +198,7 @@ fn road_snapshot(sequence: u64) -> (SnapshotHeader, Vec<AgentState>) {
     let mut h =
         SnapshotHeader { lane_count: 2, sequence, time_s: sequence as f64 * 0.1, dt_s: 0.1, ..Default::default() };
     h.lanes[0] = Lane::main(0, 0.0, 3.5);
-    h.lanes[1] = Lane::ramp(10, 0, -3.5, 3.5, 400.0);
+    h.lanes[1] = Lane::ramp(10, 0, -3.5, 3.5, 0.0, 400.0);
     let car = |id, lane, s, flags| {
         AgentState::new(id, lane, s, 25.0)
             .with_flags(AgentFlags::from_bits_retain(flags))

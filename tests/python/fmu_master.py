@@ -67,6 +67,8 @@ def main():
 
     md = read_model_description(args.fmu)
     vr = {v.name: v.valueReference for v in md.modelVariables}
+    # The lane arrays' length, as the model description declares it.
+    n_lanes = int(next(v for v in md.modelVariables if v.name == "lane_id").dimensions[0].start)
     enums = {t.name: {i.name: int(i.value) for i in t.items} for t in md.typeDefinitions}
     unzipdir = extract(args.fmu)
     log = []
@@ -87,19 +89,19 @@ def main():
     fmu.exitInitializationMode()
 
     cap = args.capacity
-    lanes = [dict(id=0, kind=MAIN, merges_into=-1, center=0.0, width=3.5, end=float("inf")),
-             dict(id=1, kind=RAMP, merges_into=0, center=-3.5, width=3.5, end=260.0)]
+    lanes = [dict(id=0, kind=MAIN, merges_into=-1, center=0.0, width=3.5, start=0.0, end=float("inf")),
+             dict(id=1, kind=RAMP, merges_into=0, center=-3.5, width=3.5, start=0.0, end=260.0)]
 
     def pad(xs, fill, n):
         return xs + [fill] * (n - len(xs))
 
     fmu.setUInt32([vr["lane_count"]], [len(lanes)])
     fmu.setInt32([vr["lane_id"], vr["lane_merges_into"]],
-                 pad([ln["id"] for ln in lanes], 0, 8) + pad([ln["merges_into"] for ln in lanes], -1, 8))
-    fmu.setInt64([vr["lane_kind"]], pad([ln["kind"] for ln in lanes], MAIN, 8))
-    fmu.setFloat64([vr["lane_center_d"], vr["lane_width"], vr["lane_end_s"]],
-                   pad([ln["center"] for ln in lanes], 0.0, 8) + pad([ln["width"] for ln in lanes], 3.5, 8)
-                   + pad([ln["end"] for ln in lanes], 0.0, 8))
+                 pad([ln["id"] for ln in lanes], 0, n_lanes) + pad([ln["merges_into"] for ln in lanes], -1, n_lanes))
+    fmu.setInt64([vr["lane_kind"]], pad([ln["kind"] for ln in lanes], MAIN, n_lanes))
+    fmu.setFloat64([vr["lane_center_d"], vr["lane_width"], vr["lane_start_s"], vr["lane_end_s"]],
+                   pad([ln["center"] for ln in lanes], 0.0, n_lanes) + pad([ln["width"] for ln in lanes], 3.5, n_lanes)
+                   + pad([ln["start"] for ln in lanes], 0.0, n_lanes) + pad([ln["end"] for ln in lanes], 0.0, n_lanes))
 
     agents = scene(args.agents)
     n = len(agents)

@@ -32,10 +32,17 @@ use serde::{Deserialize, Serialize};
 
 /// Version of the wire protocol. Bumped on every change of a shared layout
 /// or of the meaning of a field.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
-/// Most lanes a road description carries.
-pub const MAX_LANES: usize = 8;
+/// Most lanes a road description carries: main lanes, ramps and auxiliary
+/// lanes together (for example 8 main lanes and 24 ramps).
+pub const MAX_LANES: usize = 32;
+
+/// The id mrldm's own hosts give their first ramp or auxiliary lane (the
+/// next ones get 101, 102, ...; main lanes are numbered from 0). A host may
+/// use any ids; these are a convention, so that logs and files of
+/// different hosts read alike.
+pub const FIRST_RAMP_LANE_ID: i32 = 100;
 
 /// Lane kinds ([`Lane::kind`]).
 #[repr(u32)]
@@ -46,8 +53,24 @@ pub const MAX_LANES: usize = 8;
 pub enum LaneKind {
     /// A main (through) lane.
     Main = 0,
-    /// An on-ramp or acceleration lane that ends at [`Lane::end_s_m`].
+    /// An on-ramp: an acceleration lane beside its main lane from
+    /// [`Lane::start_s_m`] to [`Lane::end_s_m`], or a ramp that joins at a
+    /// junction (start and end at the merge point). Its vehicles must merge
+    /// before its end.
     Ramp = 1,
+    /// An auxiliary lane from [`Lane::start_s_m`] to [`Lane::end_s_m`], entered
+    /// from an on-ramp and left either into its main lane (its merging
+    /// vehicles are served as on a ramp) or by the off-ramp at its end (its
+    /// other vehicles drive on): the lane of a weave.
+    Auxiliary = 2,
+}
+
+impl LaneKind {
+    /// True for the lanes whose vehicles merge into a main lane (ramps and
+    /// auxiliary lanes).
+    pub const fn merges(self) -> bool {
+        matches!(self, LaneKind::Ramp | LaneKind::Auxiliary)
+    }
 }
 
 bitflags::bitflags! {
@@ -162,7 +185,7 @@ bitflags::bitflags! {
         /// More agents than the service's capacity: the first `capacity` were
         /// served, the rest dropped (`dropped_agents`).
         const OVER_CAPACITY = 1 << 2;
-        /// A bad `dt_s`, `time_s` or road description: held.
+        /// A bad `dt_s` or `time_s`: held.
         const INVALID_HEADER = 1 << 3;
         /// `protocol_version` differs from the service's: nothing was computed.
         const PROTOCOL_MISMATCH = 1 << 4;
@@ -172,6 +195,11 @@ bitflags::bitflags! {
         /// holds (iceoryx2's element count was overwritten): nothing was
         /// read, no commands; held.
         const INVALID_LENGTH = 1 << 6;
+        /// The road description breaks a rule of the wire (a bad lane, a
+        /// ramp into no main lane, overlapping ramps, ...): held; the
+        /// service logs which lane and why, and hosts can check their road
+        /// beforehand.
+        const INVALID_ROAD = 1 << 7;
     }
 }
 
@@ -182,7 +210,8 @@ impl SnapshotStatus {
         .union(SnapshotStatus::REPEATED_SEQUENCE)
         .union(SnapshotStatus::INVALID_HEADER)
         .union(SnapshotStatus::PROTOCOL_MISMATCH)
-        .union(SnapshotStatus::INVALID_LENGTH);
+        .union(SnapshotStatus::INVALID_LENGTH)
+        .union(SnapshotStatus::INVALID_ROAD);
 }
 
 /// The wire value of a code, and the code of a wire value.
@@ -241,9 +270,10 @@ impl SnapshotStatus {
 pub struct Lane {
     /// The id agents refer to in [`AgentState::lane`].
     pub id: i32,
-    /// [`LaneKind`]: main or ramp.
+    /// [`LaneKind`]: main, ramp or auxiliary.
     pub kind: u32,
-    /// For a ramp: the id of the main lane it merges into; -1 otherwise.
+    /// For a ramp or an auxiliary lane: the id of the main lane it merges
+    /// into; -1 for a main lane.
     pub merges_into: i32,
     /// Padding, 0.
     pub reserved: u32,
@@ -251,19 +281,42 @@ pub struct Lane {
     pub center_d_m: f64,
     /// Lane width, m.
     pub width_m: f64,
-    /// For a ramp: where it ends along the road, m. Ignored for main lanes.
+    /// For a ramp or an auxiliary lane: where it begins beside its main
+    /// lane, m. 0 for a main lane.
+    pub start_s_m: f64,
+    /// For a ramp or an auxiliary lane: where it ends, m (no earlier than
+    /// `start_s_m`). 0 for a main lane.
     pub end_s_m: f64,
 }
 
 impl Lane {
     /// A main (through) lane.
     pub fn main(id: i32, center_d_m: f64, width_m: f64) -> Self {
-        Self { id, kind: LaneKind::Main.code(), merges_into: -1, reserved: 0, center_d_m, width_m, end_s_m: 0.0 }
+        Self {
+            id,
+            kind: LaneKind::Main.code(),
+            merges_into: -1,
+            reserved: 0,
+            center_d_m,
+            width_m,
+            start_s_m: 0.0,
+            end_s_m: 0.0,
+        }
     }
 
-    /// An on-ramp merging into main lane `merges_into`, ending at `end_s_m`.
-    pub fn ramp(id: i32, merges_into: i32, center_d_m: f64, width_m: f64, end_s_m: f64) -> Self {
-        Self { id, kind: LaneKind::Ramp.code(), merges_into, reserved: 0, center_d_m, width_m, end_s_m }
+    /// An on-ramp merging into main lane `merges_into`, beside it from
+    /// `start_s_m` to `end_s_m`.
+    pub fn ramp(id: i32, merges_into: i32, center_d_m: f64, width_m: f64, start_s_m: f64, end_s_m: f64) -> Self {
+        Self { id, kind: LaneKind::Ramp.code(), merges_into, reserved: 0, center_d_m, width_m, start_s_m, end_s_m }
+    }
+
+    /// An auxiliary lane (a weave's) beside main lane `merges_into` from
+    /// `start_s_m` to `end_s_m`.
+    pub fn auxiliary(id: i32, merges_into: i32, center_d_m: f64, width_m: f64, start_s_m: f64, end_s_m: f64) -> Self {
+        Self {
+            kind: LaneKind::Auxiliary.code(),
+            ..Self::ramp(id, merges_into, center_d_m, width_m, start_s_m, end_s_m)
+        }
     }
 }
 
@@ -456,9 +509,10 @@ pub const RESERVED_ID: u64 = NO_MERGER;
 // here is a protocol change: bump PROTOCOL_VERSION and the README.
 const _: () = {
     use core::mem::{align_of, offset_of, size_of};
-    assert!(size_of::<Lane>() == 40 && align_of::<Lane>() == 8);
-    assert!(offset_of!(Lane, center_d_m) == 16 && offset_of!(Lane, end_s_m) == 32);
-    assert!(size_of::<SnapshotHeader>() == 360 && align_of::<SnapshotHeader>() == 8);
+    assert!(size_of::<Lane>() == 48 && align_of::<Lane>() == 8);
+    assert!(offset_of!(Lane, center_d_m) == 16 && offset_of!(Lane, width_m) == 24);
+    assert!(offset_of!(Lane, start_s_m) == 32 && offset_of!(Lane, end_s_m) == 40);
+    assert!(size_of::<SnapshotHeader>() == 40 + 48 * MAX_LANES && align_of::<SnapshotHeader>() == 8);
     assert!(offset_of!(SnapshotHeader, session) == 8 && offset_of!(SnapshotHeader, sequence) == 16);
     assert!(offset_of!(SnapshotHeader, time_s) == 24 && offset_of!(SnapshotHeader, dt_s) == 32);
     assert!(offset_of!(SnapshotHeader, lanes) == 40);
@@ -488,7 +542,7 @@ pub fn layout() -> Vec<(&'static str, usize, usize)> {
             vec![(stringify!($t), 0, size_of::<$t>()), $((concat!(stringify!($t), ".", stringify!($f)), offset_of!($t, $f), 0)),*]
         };
     }
-    let mut out = fields!(Lane: id, kind, merges_into, reserved, center_d_m, width_m, end_s_m);
+    let mut out = fields!(Lane: id, kind, merges_into, reserved, center_d_m, width_m, start_s_m, end_s_m);
     out.extend(fields!(SnapshotHeader: protocol_version, lane_count, session, sequence, time_s, dt_s, lanes));
     out.extend(fields!(AgentState: id, lane, flags, profile, reserved, s_m, d_m, v_mps, a_mps2, length_m, width_m));
     out.extend(fields!(ResponseHeader: protocol_version, status, session, sequence, compute_ns, capacity, agent_count, invalid_agents, dropped_agents));
@@ -539,14 +593,14 @@ mod tests {
         assert_eq!(Decision::YieldBehind.name(), "yield_behind");
         let bits = SnapshotStatus::OVER_CAPACITY | SnapshotStatus::AGENT_FAULTS;
         assert_eq!(bits.names().collect::<Vec<_>>(), ["OVER_CAPACITY", "AGENT_FAULTS"]);
-        assert_eq!(SnapshotStatus::all().names().count(), 7);
+        assert_eq!(SnapshotStatus::all().names().count(), 8);
     }
 
     #[test]
     fn layout_lists_every_type() {
         let l = layout();
         for (name, size) in
-            [("Lane", 40), ("SnapshotHeader", 360), ("AgentState", 72), ("ResponseHeader", 48), ("AgentCommand", 64)]
+            [("Lane", 48), ("SnapshotHeader", 1576), ("AgentState", 72), ("ResponseHeader", 48), ("AgentCommand", 64)]
         {
             assert!(l.contains(&(name, 0, size)), "{name}");
         }

@@ -18,9 +18,9 @@ pub const MODEL_IDENTIFIER: &str = "mrldm";
 /// The instantiation token: an importer must pass it to
 /// `fmi3InstantiateCoSimulation`, so an FMU and a model description from
 /// different builds are refused.
-pub const INSTANTIATION_TOKEN: &str = concat!("{mrldm-fmu-", env!("CARGO_PKG_VERSION"), "-wire-", "1", "-vars-3}");
+pub const INSTANTIATION_TOKEN: &str = concat!("{mrldm-fmu-", env!("CARGO_PKG_VERSION"), "-wire-", "2", "-vars-4}");
 
-const _: () = assert!(PROTOCOL_VERSION == 1, "update INSTANTIATION_TOKEN with the protocol version");
+const _: () = assert!(PROTOCOL_VERSION == 2, "update INSTANTIATION_TOKEN with the protocol version");
 
 /// The default of the structural parameter `capacity`.
 pub const DEFAULT_CAPACITY: usize = 32;
@@ -81,6 +81,7 @@ pub mod vr {
     pub const LANE_CENTER_D: u32 = 14;
     pub const LANE_WIDTH: u32 = 15;
     pub const LANE_END_S: u32 = 16;
+    pub const LANE_START_S: u32 = 17;
     pub const AGENT_COUNT: u32 = 20;
     pub const ID: u32 = 21;
     pub const LANE: u32 = 22;
@@ -328,26 +329,29 @@ pub const VARIABLES: &[Variable] = &[
         "If > 0, every fmi3DoStep must have this communication step size; 0: any positive step size.",
         scalar!(Float64, params.step_size_s, access::non_negative)),
     var(vr::LANE_COUNT, "lane_count", UInt32, Input, Discrete, Scalar, None, "0",
-        "Lanes in the road description (0 to 8).",
+        "Lanes in the road description (1 to 32).",
         scalar!(UInt32, header.lane_count, access::lane_count)),
     var(vr::LANE_ID, "lane_id", Int32, Input, Discrete, Lanes, None, "0", "Lane id, unique in the road.",
         lane!(Int32, id, access::any)),
     var(vr::LANE_KIND, "lane_kind", Kind::Enum(EnumType::LaneKind), Input, Discrete, Lanes, None, "0",
-        "Main lane or ramp (acceleration lane).",
+        "Main lane, ramp (acceleration lane or a junction's merge) or auxiliary lane (a weave's).",
         Access::Int64(
             |i, o| access::get_each(&i.header.lanes, o, |l| i64::from(l.kind)),
             Some((access::item, |i, x| access::set_lanes(&mut i.header.lanes, x, |l, x| l.kind = x as u32))),
         )),
     var(vr::LANE_MERGES_INTO, "lane_merges_into", Int32, Input, Discrete, Lanes, None, "-1",
-        "For a ramp: the id of the main lane it merges into; -1 for a main lane.",
+        "For a ramp or an auxiliary lane: the id of the main lane it merges into; -1 for a main lane.",
         lane!(Int32, merges_into, access::any)),
     var(vr::LANE_CENTER_D, "lane_center_d", Float64, Input, Discrete, Lanes, M, "0",
         "Lateral position of the lane centre.",
         lane!(Float64, center_d_m, access::finite)),
     var(vr::LANE_WIDTH, "lane_width", Float64, Input, Discrete, Lanes, M, "3.5", "Lane width (> 0).",
         lane!(Float64, width_m, access::finite)),
+    var(vr::LANE_START_S, "lane_start_s", Float64, Input, Discrete, Lanes, M, "0",
+        "For a ramp or an auxiliary lane: where it begins beside its main lane (finite); not used for main lanes.",
+        lane!(Float64, start_s_m, access::not_nan)),
     var(vr::LANE_END_S, "lane_end_s", Float64, Input, Discrete, Lanes, M, "0",
-        "For a ramp: where it ends (finite); not used for main lanes (may be infinite).",
+        "For a ramp or an auxiliary lane: where it ends (finite, not before its start); not used for main lanes (may be infinite).",
         lane!(Float64, end_s_m, access::not_nan)),
     var(vr::AGENT_COUNT, "agent_count", UInt32, Input, Discrete, Scalar, None, "0",
         "Agent slots in use this step, from slot 0 (at most capacity).",

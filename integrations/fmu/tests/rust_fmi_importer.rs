@@ -44,8 +44,8 @@ fn rust_fmi_imports_the_fmu_and_steps_it_like_the_stepper() {
     inst.exit_initialization_mode().unwrap();
 
     let mut lanes = [Lane::default(); MAX_LANES];
-    lanes[0] = Lane { id: 0, kind: 0, merges_into: -1, center_d_m: 0.0, width_m: 3.5, end_s_m: 0.0, reserved: 0 };
-    lanes[1] = Lane { id: 1, kind: 1, merges_into: 0, center_d_m: -3.5, width_m: 3.5, end_s_m: 250.0, reserved: 0 };
+    lanes[0] = Lane::main(0, 0.0, 3.5);
+    lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 0.0, 250.0);
     inst.set_uint32(&[vr::LANE_COUNT], &[2]).unwrap();
     inst.set_int32(&[vr::LANE_ID, vr::LANE_MERGES_INTO], &[0, 1, 0, 0, 0, 0, 0, 0, -1, 0, -1, -1, -1, -1, -1, -1])
         .unwrap();

@@ -25,7 +25,7 @@ import mrldm as ipc
 TARGET_LANE = ("b", "c", 1)
 RAMP_END_LANE = ("b", "c", 2)
 RAMP_LANES = {("j", "k", 0), ("k", "b", 0), ("b", "c", 2)}
-RAMP_LANE_ID = 100
+RAMP_LANE_ID = ipc.FIRST_RAMP_LANE_ID
 
 
 # The main road's segments (from, to); each has main lanes 0 and 1.
@@ -49,6 +49,8 @@ class Frame:
     origin_s: float
     ramp_end_s: float
     width: float
+    # Where the acceleration lane begins beside the target lane.
+    ramp_start_s: float = 0.0
 
     @classmethod
     def of(cls, network: Any) -> Frame:
@@ -56,9 +58,10 @@ class Frame:
         target = network.get_lane(TARGET_LANE)
         ramp_end = network.get_lane(RAMP_END_LANE)
         origin_s = float(target.start[0])
-        end = ramp_end.position(ramp_end.length, 0)
+        start, end = ramp_end.position(0, 0), ramp_end.position(ramp_end.length, 0)
         frame = cls(target, origin_s, 0.0, float(target.width))
-        return cls(target, origin_s, frame.to_frame(end)[0], float(target.width))
+        s0, s1 = frame.to_frame(start)[0], frame.to_frame(end)[0]
+        return cls(target, origin_s, s1, float(target.width), s0)
 
     def to_frame(self, position: Any) -> tuple[float, float]:
         """(s, d) of a world position: along the target lane, left positive."""
@@ -76,9 +79,15 @@ class Frame:
         """A snapshot header with the road's three lanes."""
         h = ipc.SnapshotHeader(lane_count=3)
         w = self.width
-        h.lanes[0] = ipc.Lane(id=0, kind=ipc.LANE_MAIN, merges_into=-1, center_d_m=0.0, width_m=w, end_s_m=float("inf"))
-        h.lanes[1] = ipc.Lane(id=1, kind=ipc.LANE_MAIN, merges_into=-1, center_d_m=w, width_m=w, end_s_m=float("inf"))
+        h.lanes[0] = ipc.Lane(id=0, kind=ipc.LANE_MAIN, merges_into=-1, center_d_m=0.0, width_m=w)
+        h.lanes[1] = ipc.Lane(id=1, kind=ipc.LANE_MAIN, merges_into=-1, center_d_m=w, width_m=w)
         h.lanes[2] = ipc.Lane(
-            id=RAMP_LANE_ID, kind=ipc.LANE_RAMP, merges_into=0, center_d_m=-w, width_m=w, end_s_m=self.ramp_end_s
+            id=RAMP_LANE_ID,
+            kind=ipc.LANE_RAMP,
+            merges_into=0,
+            center_d_m=-w,
+            width_m=w,
+            start_s_m=self.ramp_start_s,
+            end_s_m=self.ramp_end_s,
         )
         return h

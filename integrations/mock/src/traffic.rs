@@ -55,7 +55,7 @@ impl RoadLayout {
         let w = self.lane_width_m;
         lanes[0] = Lane::main(MAIN_RIGHT, self.center_d(MAIN_RIGHT), w);
         lanes[1] = Lane::main(MAIN_LEFT, self.center_d(MAIN_LEFT), w);
-        lanes[2] = Lane::ramp(RAMP, MAIN_RIGHT, self.center_d(RAMP), w, self.ramp_end_s);
+        lanes[2] = Lane::ramp(RAMP, MAIN_RIGHT, self.center_d(RAMP), w, 0.0, self.ramp_end_s);
         (lanes, 3)
     }
 }

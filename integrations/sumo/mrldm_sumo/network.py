@@ -29,6 +29,7 @@ frame:
 from dataclasses import dataclass, field
 from typing import Any
 
+import mrldm as ipc
 import sumolib
 
 # sumolib's network objects (edges, lanes, connections) ship no types.
@@ -36,7 +37,7 @@ SumoObject = Any
 
 # Logical lane ids on the wire: the ramp, then the main lanes from the target
 # lane leftwards.
-RAMP_LANE_ID = 100
+RAMP_LANE_ID = ipc.FIRST_RAMP_LANE_ID
 MAIN_LANE_ID0 = 0
 
 
@@ -239,8 +240,10 @@ def _main_lanes(edge: SumoObject, t: int) -> tuple[list[LogicalLane], dict[int, 
             center += 0.5 * (lanes_e[t + k - 1].getWidth() + lane.getWidth())
         by_index[t + k] = len(logical)
         logical.append(LogicalLane(MAIN_LANE_ID0 + k, "main", center, lane.getWidth()))
-    if len(logical) + 1 > 8:
-        raise NetworkError(f"{edge.getID()}: {len(logical)} main lanes; the wire carries at most 8 lanes in all")
+    if len(logical) + 1 > ipc.MAX_LANES:
+        raise NetworkError(
+            f"{edge.getID()}: {len(logical)} main lanes; the wire carries at most {ipc.MAX_LANES} lanes in all"
+        )
     return logical, by_index
 
 

@@ -9,7 +9,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdlib.h>
-#define MAX_LANES 8 /* mrldm_wire::MAX_LANES */
+#define MAX_LANES 32 /* mrldm_wire::MAX_LANES */
 
 /**
  * Success.
@@ -62,7 +62,7 @@
 #define MRLDM_SNAPSHOT_OVER_CAPACITY (1 << 2)
 
 /**
- * Snapshot status bit: a bad dt, time or road; held.
+ * Snapshot status bit: a bad dt or time; held.
  */
 #define MRLDM_SNAPSHOT_INVALID_HEADER (1 << 3)
 
@@ -80,6 +80,11 @@
  * Snapshot status bit: the sample claims more agents than its shared memory holds; nothing read.
  */
 #define MRLDM_SNAPSHOT_INVALID_LENGTH (1 << 6)
+
+/**
+ * Snapshot status bit: the road description breaks a rule ([`mrldm_check_road`] says which); held.
+ */
+#define MRLDM_SNAPSHOT_INVALID_ROAD (1 << 7)
 
 /**
  * Wait modes for [`mrldm_connect`].
@@ -109,9 +114,19 @@ enum MRLDM_LANE_KIND
    */
   MRLDM_LANE_KIND_MAIN = 0,
   /**
-   * An on-ramp or acceleration lane that ends at [`Lane::end_s_m`].
+   * An on-ramp: an acceleration lane beside its main lane from
+   * [`Lane::start_s_m`] to [`Lane::end_s_m`], or a ramp that joins at a
+   * junction (start and end at the merge point). Its vehicles must merge
+   * before its end.
    */
   MRLDM_LANE_KIND_RAMP = 1,
+  /**
+   * An auxiliary lane from [`Lane::start_s_m`] to [`Lane::end_s_m`], entered
+   * from an on-ramp and left either into its main lane (its merging
+   * vehicles are served as on a ramp) or by the off-ramp at its end (its
+   * other vehicles drive on): the lane of a weave.
+   */
+  MRLDM_LANE_KIND_AUXILIARY = 2,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L
@@ -238,11 +253,12 @@ typedef struct {
    */
   int32_t id;
   /**
-   * [`LaneKind`]: main or ramp.
+   * [`LaneKind`]: main, ramp or auxiliary.
    */
   uint32_t kind;
   /**
-   * For a ramp: the id of the main lane it merges into; -1 otherwise.
+   * For a ramp or an auxiliary lane: the id of the main lane it merges
+   * into; -1 for a main lane.
    */
   int32_t merges_into;
   /**
@@ -258,7 +274,13 @@ typedef struct {
    */
   double width_m;
   /**
-   * For a ramp: where it ends along the road, m. Ignored for main lanes.
+   * For a ramp or an auxiliary lane: where it begins beside its main
+   * lane, m. 0 for a main lane.
+   */
+  double start_s_m;
+  /**
+   * For a ramp or an auxiliary lane: where it ends, m (no earlier than
+   * `start_s_m`). 0 for a main lane.
    */
   double end_s_m;
 } Lane;
@@ -473,6 +495,15 @@ int32_t mrldm_termination_requested(void);
 const char *mrldm_last_error(const MrldmHost *host);
 
 /**
+ * Checks the road of `header` (its `lane_count` and `lanes`) by the
+ * service's rules, without a service: [`MRLDM_OK`] when the service will
+ * take it, else [`MRLDM_INVALID`] with the first broken rule in
+ * `mrldm_last_error(NULL)` (the lane, its id and why). Check a road once,
+ * when you build it.
+ */
+int32_t mrldm_check_road(const SnapshotHeader *header);
+
+/**
  * Closes a connection (null is ignored).
  */
 void mrldm_close(MrldmHost *host);
@@ -496,8 +527,8 @@ const char *mrldm_version(void);
 
 /* The Rust layout (wire/src/lib.rs), checked by the C compiler. */
 #ifndef __cplusplus
-_Static_assert(sizeof(Lane) == 40, "Lane layout");
-_Static_assert(sizeof(SnapshotHeader) == 360, "SnapshotHeader layout");
+_Static_assert(sizeof(Lane) == 48, "Lane layout");
+_Static_assert(sizeof(SnapshotHeader) == 1576, "SnapshotHeader layout");
 _Static_assert(sizeof(AgentState) == 72, "AgentState layout");
 _Static_assert(sizeof(ResponseHeader) == 48, "ResponseHeader layout");
 _Static_assert(sizeof(AgentCommand) == 64, "AgentCommand layout");

@@ -8,7 +8,7 @@
 //! its own. The wire structs are those of `mrldm-wire` (wire/README.md), laid
 //! out identically in `include/mrldm_host.h`.
 //!
-//! What it may depend on: `mrldm-wire` and `mrldm-shm` alone (and bitflags for its
+//! What it may depend on: `mrldm-wire`, `mrldm-road` (the road's rules) and `mrldm-shm` alone (and bitflags for its
 //! compile-time checks); a C host links nothing of the model or the
 //! service.
 
@@ -42,7 +42,7 @@ pub const MRLDM_SNAPSHOT_TIME_BACKWARDS: u32 = 1 << 0;
 pub const MRLDM_SNAPSHOT_REPEATED_SEQUENCE: u32 = 1 << 1;
 /// Snapshot status bit: more agents than the capacity; the rest dropped.
 pub const MRLDM_SNAPSHOT_OVER_CAPACITY: u32 = 1 << 2;
-/// Snapshot status bit: a bad dt, time or road; held.
+/// Snapshot status bit: a bad dt or time; held.
 pub const MRLDM_SNAPSHOT_INVALID_HEADER: u32 = 1 << 3;
 /// Snapshot status bit: another protocol version; nothing computed.
 pub const MRLDM_SNAPSHOT_PROTOCOL_MISMATCH: u32 = 1 << 4;
@@ -50,6 +50,8 @@ pub const MRLDM_SNAPSHOT_PROTOCOL_MISMATCH: u32 = 1 << 4;
 pub const MRLDM_SNAPSHOT_AGENT_FAULTS: u32 = 1 << 5;
 /// Snapshot status bit: the sample claims more agents than its shared memory holds; nothing read.
 pub const MRLDM_SNAPSHOT_INVALID_LENGTH: u32 = 1 << 6;
+/// Snapshot status bit: the road description breaks a rule ([`mrldm_check_road`] says which); held.
+pub const MRLDM_SNAPSHOT_INVALID_ROAD: u32 = 1 << 7;
 
 // The bits above are the wire contract's (cbindgen cannot evaluate the
 // bitflags): a change there fails to compile here.
@@ -64,7 +66,8 @@ const _: () = {
     assert!(MRLDM_SNAPSHOT_PROTOCOL_MISMATCH == S::PROTOCOL_MISMATCH.bits());
     assert!(MRLDM_SNAPSHOT_AGENT_FAULTS == S::AGENT_FAULTS.bits());
     assert!(MRLDM_SNAPSHOT_INVALID_LENGTH == S::INVALID_LENGTH.bits());
-    assert!(S::all().bits() == (1 << 7) - 1);
+    assert!(MRLDM_SNAPSHOT_INVALID_ROAD == S::INVALID_ROAD.bits());
+    assert!(S::all().bits() == (1 << 8) - 1);
 };
 
 /// Wait modes for [`mrldm_connect`].
@@ -226,6 +229,27 @@ pub unsafe extern "C" fn mrldm_last_error(host: *const MrldmHost) -> *const c_ch
     match unsafe { host.as_ref() } {
         Some(h) => h.error.as_ptr(),
         None => CONNECT_ERROR.with(|e| e.borrow().as_ptr()),
+    }
+}
+
+/// Checks the road of `header` (its `lane_count` and `lanes`) by the
+/// service's rules, without a service: [`MRLDM_OK`] when the service will
+/// take it, else [`MRLDM_INVALID`] with the first broken rule in
+/// `mrldm_last_error(NULL)` (the lane, its id and why). Check a road once,
+/// when you build it.
+#[no_mangle]
+pub unsafe extern "C" fn mrldm_check_road(header: *const SnapshotHeader) -> i32 {
+    // SAFETY: null-checked; the caller passes a SnapshotHeader.
+    let Some(header) = (unsafe { header.as_ref() }) else {
+        set_error(None, "mrldm_check_road: header must not be null".into());
+        return MRLDM_INVALID;
+    };
+    match mrldm_road::SoundRoad::of_header(header).error() {
+        None => MRLDM_OK,
+        Some(e) => {
+            set_error(None, format!("mrldm_check_road: {e}"));
+            MRLDM_INVALID
+        }
     }
 }
 

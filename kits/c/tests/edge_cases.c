@@ -74,6 +74,20 @@ int main(int argc, char **argv) {
     expect(rc, MRLDM_OK, "a command and room for it");
     expect((int)count, 1, "one command");
 
+    /* The road is checked without the service, with the rule it breaks. */
+    expect(mrldm_check_road(&header), MRLDM_OK, "one main lane is a road");
+    expect(mrldm_check_road(NULL), MRLDM_INVALID, "NULL header to check");
+    header.lane_count = 2;
+    header.lanes[1] = (Lane){ .id = 100, .kind = MRLDM_LANE_KIND_RAMP, .merges_into = 7, .center_d_m = -3.5,
+                              .width_m = 3.5, .start_s_m = 0.0, .end_s_m = 250.0 };
+    expect(mrldm_check_road(&header), MRLDM_INVALID, "a ramp into no main lane");
+    expect(strstr(mrldm_last_error(NULL), "lane 1 (id 100) merges into lane 7") != NULL, 1, "the rule is named");
+    header.sequence = 4;
+    header.time_s = 0.3;
+    rc = mrldm_step(host, &header, &agent, 1, deadline_ns, &response, &command, 1, &count);
+    expect(rc, MRLDM_OK, "a step with a bad road is answered");
+    expect((response.status & MRLDM_SNAPSHOT_INVALID_ROAD) != 0, 1, "as INVALID_ROAD");
+
     mrldm_close(host);
     mrldm_close(NULL); /* harmless */
     printf("%d failures\n", failures);

@@ -8,6 +8,7 @@ import ctypes
 __all__ = [
     "PROTOCOL_VERSION",
     "MAX_LANES",
+    "FIRST_RAMP_LANE_ID",
     "NO_MERGER",
     "SNAPSHOT_SERVICE",
     "RESPONSE_SERVICE",
@@ -20,6 +21,7 @@ __all__ = [
     "MERGING",
     "LANE_MAIN",
     "LANE_RAMP",
+    "LANE_AUXILIARY",
     "DECISIONS",
     "DECISION_RGB",
     "AGENT_STATUSES",
@@ -41,8 +43,11 @@ __all__ = [
     "AgentCommand",
 ]
 
-PROTOCOL_VERSION = 1
-MAX_LANES = 8
+PROTOCOL_VERSION = 2
+MAX_LANES = 32
+# The id mrldm's own hosts give their first ramp or auxiliary lane (then
+# 101, 102, ...; main lanes from 0): a convention, any ids work.
+FIRST_RAMP_LANE_ID = 100
 NO_MERGER = 2**64 - 1
 
 # The services and events of a prefix, and their limits (transports/shm/src/channels.rs).
@@ -63,6 +68,7 @@ MERGING = 1 << 1
 # Lane kinds.
 LANE_MAIN = 0
 LANE_RAMP = 1
+LANE_AUXILIARY = 2
 # Decisions.
 DECISIONS = {0: "none", 1: "yield_behind", 2: "yield_ahead", 3: "block", 4: "do_nothing"}
 # The colour of each decision in every mrldm picture (the plots, sumo-gui,
@@ -98,10 +104,11 @@ SNAPSHOT_STATUS_BITS = {
     1 << 4: "PROTOCOL_MISMATCH",
     1 << 5: "AGENT_FAULTS",
     1 << 6: "INVALID_LENGTH",
+    1 << 7: "INVALID_ROAD",
 }
 # Agent flag bits (AgentState.flags) and lane kinds, by name.
 AGENT_FLAG_BITS = {CONTROLLED: "CONTROLLED", MERGING: "MERGING"}
-LANE_KINDS = {LANE_MAIN: "main", LANE_RAMP: "ramp"}
+LANE_KINDS = {LANE_MAIN: "main", LANE_RAMP: "ramp", LANE_AUXILIARY: "auxiliary"}
 
 
 # The snapshot statuses of a held snapshot: nothing advanced, the answer
@@ -109,7 +116,8 @@ LANE_KINDS = {LANE_MAIN: "main", LANE_RAMP: "ramp"}
 HELD_SNAPSHOT = sum(
     bit
     for bit, name in SNAPSHOT_STATUS_BITS.items()
-    if name in ("TIME_BACKWARDS", "REPEATED_SEQUENCE", "INVALID_HEADER", "PROTOCOL_MISMATCH", "INVALID_LENGTH")
+    if name
+    in ("TIME_BACKWARDS", "REPEATED_SEQUENCE", "INVALID_HEADER", "PROTOCOL_MISMATCH", "INVALID_LENGTH", "INVALID_ROAD")
 )
 
 
@@ -166,6 +174,7 @@ class Lane(WireStruct):
         ("reserved", ctypes.c_uint32),
         ("center_d_m", ctypes.c_double),
         ("width_m", ctypes.c_double),
+        ("start_s_m", ctypes.c_double),
         ("end_s_m", ctypes.c_double),
     ]
 

@@ -30,7 +30,7 @@ impl SyntheticScene {
         let mergers = n / MERGER_EVERY;
         let main = n - mergers;
         let road_m = (main as f64 / 3.0).ceil() * MAIN_SPACING_M + 200.0;
-        lanes[3] = Lane::ramp(10, 0, -3.5, 3.5, road_m);
+        lanes[3] = Lane::ramp(10, 0, -3.5, 3.5, 0.0, road_m);
         let header = SnapshotHeader {
             protocol_version: PROTOCOL_VERSION,
             lane_count: 4,

@@ -43,8 +43,9 @@ pub const MAGIC: [u8; 8] = *b"MRLDMREC";
 /// Version of the recording format (2: step indices and an end marker; 3:
 /// framed entries with checksums; 4: the same frames, from a service whose
 /// lags draw from a counter-based generator, so a replay of an older
-/// recording would not match).
-pub const FORMAT_VERSION: u32 = 4;
+/// recording would not match; 5: snapshots of wire protocol 2, whose road
+/// has up to 32 lanes with a start each).
+pub const FORMAT_VERSION: u32 = 5;
 /// A frame's length, complement and checksum, bytes.
 const FRAME_HEADER: usize = 12;
 
@@ -475,14 +476,14 @@ mod tests {
         };
         // The format before this one: its lags drew from another generator.
         let e = with_version(FORMAT_VERSION - 1);
-        assert!(matches!(e, RecordError::Format { why: FormatError::Version { found: 3 }, .. }), "{e:?}");
+        assert!(matches!(e, RecordError::Format { why: FormatError::Version { found: 4 }, .. }), "{e:?}");
         assert!(
-            e.to_string().contains("format version 3 (this mrldm reads 4); it was recorded by an older mrldm"),
+            e.to_string().contains("format version 4 (this mrldm reads 5); it was recorded by an older mrldm"),
             "{e}"
         );
         assert!(with_version(2).to_string().contains("older mrldm"));
-        assert!(with_version(5)
+        assert!(with_version(6)
             .to_string()
-            .contains("format version 5 (this mrldm reads 4); it was recorded by a newer"));
+            .contains("format version 6 (this mrldm reads 5); it was recorded by a newer"));
     }
 }

@@ -117,7 +117,7 @@ impl Plain for ResponseHeader {}
 impl Plain for AgentCommand {}
 
 const _: () = {
-    assert!(std::mem::size_of::<SnapshotHeader>() == 360);
+    assert!(std::mem::size_of::<SnapshotHeader>() == 40 + 48 * mrldm_wire::MAX_LANES);
     assert!(std::mem::size_of::<AgentState>() == 72);
     assert!(std::mem::size_of::<ResponseHeader>() == 48);
     assert!(std::mem::size_of::<AgentCommand>() == 64);
@@ -308,7 +308,7 @@ mod tests {
         let mut bytes = Vec::new();
         encode(&mut bytes, &[h]);
         encode(&mut bytes, &agents);
-        assert_eq!(bytes.len(), 360 + 2 * 72);
+        assert_eq!(bytes.len(), 1576 + 2 * 72);
         let mut back = Vec::new();
         assert_eq!(decode::<SnapshotHeader, AgentState>(&bytes, &mut back), Some(h));
         assert_eq!(back, agents);

@@ -91,7 +91,7 @@ fn a_mock_host_over_the_gateway_matches_shared_memory_bit_for_bit() {
 fn scene() -> (SnapshotHeader, Vec<AgentState>) {
     let header = SnapshotHeader {
         lane_count: 1,
-        lanes: [mrldm_wire::Lane::main(0, 0.0, 3.5); 8],
+        lanes: [mrldm_wire::Lane::main(0, 0.0, 3.5); mrldm_wire::MAX_LANES],
         dt_s: 0.05,
         ..Default::default()
     };
@@ -308,17 +308,9 @@ fn a_python_host_over_the_gateway_gets_the_answers_of_shared_memory() {
     // The same inputs over shared memory (a new session: the service starts afresh).
     let mut client = mrldm_shm::HostClient::connect(&service.prefix, Default::default()).unwrap();
     client.wait_for_service(Duration::from_secs(10)).unwrap();
-    let mut lanes = [mrldm_wire::Lane::default(); 8];
+    let mut lanes = [mrldm_wire::Lane::default(); mrldm_wire::MAX_LANES];
     lanes[0] = mrldm_wire::Lane::main(0, 0.0, 3.5);
-    lanes[1] = mrldm_wire::Lane {
-        id: 1,
-        kind: 1,
-        merges_into: 0,
-        center_d_m: -3.5,
-        width_m: 3.5,
-        end_s_m: 260.0,
-        reserved: 0,
-    };
+    lanes[1] = mrldm_wire::Lane::ramp(1, 0, -3.5, 3.5, 0.0, 260.0);
     let mut decisions = std::collections::BTreeSet::new();
     for (k, step) in record["steps"].as_array().unwrap().iter().enumerate() {
         let agents = common::agents_from_json(&step["agents"]);

@@ -84,7 +84,7 @@ struct Candidate {
 }
 
 /// Reusable neighbour search over a snapshot.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Scene {
     /// The entries' keys in snapshot order (each agent's own lane, then the
     /// lanes a merging vehicle also overlaps).
@@ -123,27 +123,54 @@ impl Road<'_> {
         self.lanes.iter().position(|l| l.id == id)
     }
 
-    /// True when a vehicle at `d` of `width` overlaps lane `slot` laterally.
-    fn overlaps(&self, slot: usize, d: f64, width: f64) -> bool {
+    /// True when vehicle `a` overlaps lane `slot`: laterally, and for a
+    /// ramp or an auxiliary lane also along the road (the vehicle, from
+    /// rear to front, meets the lane's extent), so that a merger never
+    /// occupies another ramp on its side of the road.
+    pub fn overlaps(&self, slot: usize, a: &AgentState) -> bool {
         let lane = &self.lanes[slot];
-        (d - lane.center_d_m).abs() < 0.5 * (lane.width_m + width)
+        let across = (a.d_m - lane.center_d_m).abs() < 0.5 * (lane.width_m + a.width_m);
+        let along =
+            lane.lane_kind() == Some(LaneKind::Main) || (a.s_m >= lane.start_s_m && a.s_m - a.length_m <= lane.end_s_m);
+        across && along
     }
 
     /// The main lane a merger in lane `slot` merges into: the target of a
-    /// ramp; none for a main lane (lane changes between main lanes are not
-    /// modelled, so a vehicle merging from a main lane gets no lag).
+    /// ramp or an auxiliary lane; none for a main lane (lane changes between
+    /// main lanes are not modelled, so a vehicle merging from a main lane
+    /// gets no lag).
     pub fn target_of(&self, slot: usize) -> Option<usize> {
         let lane = &self.lanes[slot];
         match lane.lane_kind() {
-            Some(LaneKind::Ramp) => self.slot_of(lane.merges_into),
+            Some(kind) if kind.merges() => self.slot_of(lane.merges_into),
             _ => None,
         }
     }
 
-    /// Where ramp `slot` ends, m; `None` when the lane is not a ramp.
+    /// Where ramp or auxiliary lane `slot` ends, m: a merger must be in its
+    /// main lane by then. `None` for a main lane.
     pub fn ramp_end(&self, slot: usize) -> Option<f64> {
         let lane = &self.lanes[slot];
-        (lane.kind == LaneKind::Ramp.code()).then_some(lane.end_s_m)
+        lane.lane_kind().is_some_and(LaneKind::merges).then_some(lane.end_s_m)
+    }
+
+    /// Where a vehicle in lane `slot` must stop if it has not left the
+    /// lane: the end of a ramp for every vehicle on it, the end of an
+    /// auxiliary lane only for a merging one (the others drive on to the
+    /// off-ramp). `None` for a main lane.
+    pub fn stop_at(&self, slot: usize, merging: bool) -> Option<f64> {
+        let lane = &self.lanes[slot];
+        match lane.lane_kind() {
+            Some(LaneKind::Ramp) => Some(lane.end_s_m),
+            Some(LaneKind::Auxiliary) if merging => Some(lane.end_s_m),
+            _ => None,
+        }
+    }
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Self::with_capacity(0)
     }
 }
 
@@ -196,7 +223,7 @@ impl Scene {
             if a.agent_flags().contains(AgentFlags::MERGING) {
                 // A merging vehicle also occupies every other lane it overlaps.
                 for other in 0..road.lanes.len() {
-                    if other != slot as usize && road.overlaps(other, a.d_m, a.width_m) {
+                    if other != slot as usize && road.overlaps(other, a) {
                         self.keys.push(sort_key(other, a.s_m, i));
                     }
                 }
@@ -343,7 +370,7 @@ mod tests {
     use super::*;
 
     fn lanes() -> [Lane; 3] {
-        [Lane::main(0, 0.0, 3.5), Lane::main(1, 3.5, 3.5), Lane::ramp(9, 0, -3.5, 3.5, 400.0)]
+        [Lane::main(0, 0.0, 3.5), Lane::main(1, 3.5, 3.5), Lane::ramp(9, 0, -3.5, 3.5, 0.0, 400.0)]
     }
 
     fn agent(id: u64, lane: i32, s: f64, d: f64, merging: bool) -> AgentState {
@@ -402,6 +429,67 @@ mod tests {
         scene.build(&road, &agents, |i| i != 4);
         assert_eq!(scene.relations(0).leader, 1);
         assert_eq!(scene.slot(4), None);
+    }
+
+    /// A corridor: two main lanes, an acceleration lane and a weave on the
+    /// right of lane 0, a ramp on the left of lane 1.
+    fn corridor() -> [Lane; 5] {
+        [
+            Lane::main(0, 0.0, 3.5),
+            Lane::main(1, 3.5, 3.5),
+            Lane::ramp(100, 0, -3.5, 3.5, 0.0, 300.0),
+            Lane::auxiliary(101, 0, -3.5, 3.5, 1000.0, 1600.0),
+            Lane::ramp(102, 1, 7.0, 3.5, 500.0, 800.0),
+        ]
+    }
+
+    #[test]
+    fn every_ramp_of_a_corridor_gets_its_lags() {
+        let lanes = corridor();
+        let road = Road { lanes: &lanes };
+        let agents = [
+            agent(1, 0, 100.0, 0.0, false),     // 0: lag of the first ramp's merger
+            agent(2, 100, 120.0, -2.0, true),   // 1: entering lane 0 from the first ramp
+            agent(3, 0, 1190.0, 0.0, false),    // 2: lag of the weave's merger
+            agent(4, 101, 1200.0, -3.5, true),  // 3: on the weave
+            agent(5, 101, 1300.0, -3.5, false), // 4: on the weave, bound for the exit
+            agent(6, 1, 600.0, 3.5, false),     // 5: lag of the left ramp's merger
+            agent(7, 102, 610.0, 7.0, true),    // 6: on the left ramp
+        ];
+        let mut scene = Scene::with_capacity(8);
+        scene.build(&road, &agents, |_| true);
+        assert_eq!(scene.relations(0).merger, 1);
+        assert_eq!(scene.relations(0).leader, 1, "the entering merger leads its lag");
+        assert_eq!(scene.relations(2).merger, 3);
+        assert_eq!(scene.relations(5).merger, 6);
+        assert_eq!(scene.relations(4).merger, NONE, "an exiting vehicle lags no one");
+        assert_eq!(scene.relations(3).leader, 4, "a weave's merger follows the exiting vehicle ahead");
+    }
+
+    #[test]
+    fn a_merger_occupies_no_other_ramp_on_its_side() {
+        // Two ramps on the right of lane 0 at the same d; a merger of the
+        // first, at the second's lateral place, is nowhere near it.
+        let lanes = [
+            Lane::main(0, 0.0, 3.5),
+            Lane::ramp(100, 0, -3.5, 3.5, 0.0, 300.0),
+            Lane::ramp(101, 0, -3.5, 3.5, 900.0, 1200.0),
+        ];
+        let road = Road { lanes: &lanes };
+        let agents =
+            [agent(1, 100, 200.0, -3.5, true), agent(2, 101, 150.0, -3.5, false), agent(3, 101, 950.0, -3.5, false)];
+        let mut scene = Scene::with_capacity(8);
+        scene.build(&road, &agents, |_| true);
+        assert_eq!(scene.relations(1).leader, 2, "the second ramp's vehicles follow each other, not the merger");
+        assert!(road.overlaps(1, &agents[0]) && !road.overlaps(2, &agents[0]));
+        assert_eq!(road.stop_at(1, false), Some(300.0));
+        let weave = corridor();
+        let road = Road { lanes: &weave };
+        assert_eq!(
+            (road.stop_at(3, false), road.stop_at(3, true), road.ramp_end(3)),
+            (None, Some(1600.0), Some(1600.0))
+        );
+        assert_eq!((road.stop_at(0, true), road.target_of(3), road.target_of(4)), (None, Some(0), Some(1)));
     }
 
     #[test]
