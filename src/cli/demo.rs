@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use mrldm::mock::{self, MockHostOptions};
+use mrldm::mock::{self, MockHostOptions, Scene};
 use mrldm_wire::WaitMode;
 
 #[derive(Debug, Args)]
@@ -19,12 +19,16 @@ pub struct DemoArgs {
     /// Steps of 0.1 s to run.
     #[arg(long, default_value_t = 1200)]
     steps: u64,
-    /// Most vehicles at once.
-    #[arg(long, default_value_t = 40)]
-    agents: usize,
+    /// Most vehicles at once [default: 40, on the corridor 60].
+    #[arg(long)]
+    agents: Option<usize>,
     /// Seed of the traffic and of the decisions.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The road: one on-ramp merge, or a corridor of three ramps (one on
+    /// the left, one a weave) drawn a panel per ramp.
+    #[arg(long, value_enum, default_value_t = Scene::Merge)]
+    scene: Scene,
 }
 
 pub fn run(args: DemoArgs) -> Result<()> {
@@ -50,12 +54,13 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let options = MockHostOptions {
         prefix: prefix.clone(),
         steps: args.steps,
-        agents: args.agents,
+        agents: args.agents.unwrap_or(if args.scene == Scene::Corridor { 60 } else { 40 }),
         seed: args.seed,
         deadline: Duration::from_millis(5),
         csv: Some(csv.clone()),
         summary: Some(summary_path.clone()),
         wait_mode: WaitMode::Hybrid,
+        scene: args.scene,
         ..MockHostOptions::default()
     };
     let summary = mock::run(&options, |s| println!("{}", super::mock_host::line(s)))?;
@@ -64,8 +69,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
         bail!("mrldm serve exited with {status} (see {})", log_path.display());
     }
     let png = args.out.join("demo.png");
-    mrldm_plot::host::space_time(&csv, &png, 500.0)?;
+    mrldm_plot::host::space_time(&csv, &png, &args.scene.layout())?;
     println!("{}", super::mock_host::line(&summary));
+    if summary.merged_by_ramp.len() > 1 {
+        let by_ramp: Vec<String> = summary.merged_by_ramp.iter().map(|(id, n)| format!("ramp {id}: {n}")).collect();
+        println!("merged by ramp: {}; {} left by the weave's exit", by_ramp.join(", "), summary.exited);
+    }
     println!(
         "{} mergers merged; {} of the {} that met a lag got a lag decision; {} collisions; the longest a merger stood \
          on the ramp: {:.1} s",

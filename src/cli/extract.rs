@@ -18,7 +18,7 @@ pub struct ExtractArgs {
     #[arg(long)]
     out: PathBuf,
     /// Where the mock road's ramp ends, m.
-    #[arg(long, default_value_t = RoadLayout::default().ramp_end_s)]
+    #[arg(long, default_value_t = RoadLayout::default().ramps()[0].end_s)]
     ramp_end_s: f64,
 }
 

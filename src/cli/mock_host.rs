@@ -6,7 +6,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use mrldm::mock::{self, faults, MockHostOptions, Summary};
+use mrldm::mock::{self, faults, MockHostOptions, Scene, Summary};
 use mrldm_wire::{Decision, WaitMode};
 
 #[derive(Debug, Args)]
@@ -50,6 +50,10 @@ pub struct MockHostArgs {
     /// How long to wait for the service at start, s.
     #[arg(long, default_value_t = 10.0)]
     pub connect_timeout_s: f64,
+    /// The road: one on-ramp merge, or a corridor of three ramps (one on
+    /// the left, one a weave).
+    #[arg(long, value_enum, default_value_t = Scene::Merge)]
+    pub scene: Scene,
 }
 
 impl MockHostArgs {
@@ -69,6 +73,7 @@ impl MockHostArgs {
             wait_mode: self.wait_mode,
             profiles: self.profiles.max(1),
             connect_timeout: Duration::try_from_secs_f64(self.connect_timeout_s).context("--connect-timeout-s")?,
+            scene: self.scene,
         })
     }
 }

@@ -402,6 +402,49 @@ fn a_new_service_cleans_up_after_a_crashed_one() {
     assert_eq!(rig.shm_files(), Vec::<String>::new());
 }
 
+/// The corridor: every ramp's mergers meet lags that decide, on the left
+/// and in the weave too, and the weave's exit is used.
+#[test]
+fn the_demo_corridor_serves_every_ramp_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(BIN)
+        .args(["demo", "--scene", "corridor", "--steps", "1500", "--seed", "3", "--out"])
+        .arg(dir.path())
+        .stdin(Stdio::null())
+        .output()
+        .expect("mrldm demo runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("merged by ramp: ramp 100: "), "{text}");
+    let s = summary(&dir.path().join("demo_summary.json"));
+    assert_eq!(n(&s, "collisions"), 0, "{s}");
+    assert!(n(&s, "exited") >= 1, "{s}");
+    let by_ramp = s["merged_by_ramp"].as_object().unwrap();
+    assert_eq!(by_ramp.keys().map(String::as_str).collect::<Vec<_>>(), ["100", "101", "102"], "{s}");
+    assert!(by_ramp.values().all(|v| v.as_u64().unwrap() >= 3), "{s}");
+    // Per ramp, the kinds of decision its mergers' lags took.
+    let mut rows = csv::Reader::from_path(dir.path().join("demo.csv")).unwrap();
+    let head = rows.headers().unwrap().clone();
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let (id, kind, lane, decision, merger) = (col("id"), col("kind"), col("lane"), col("decision"), col("merger_id"));
+    let mut ramp_of = std::collections::HashMap::new();
+    let mut decided: std::collections::BTreeMap<String, std::collections::BTreeSet<String>> = Default::default();
+    for r in rows.records() {
+        let r = r.unwrap();
+        if &r[kind] == "merger" {
+            ramp_of.insert(r[id].to_string(), r[lane].to_string());
+        }
+        if let Some(ramp) = (!r[decision].is_empty()).then(|| ramp_of.get(&r[merger])).flatten() {
+            decided.entry(ramp.clone()).or_default().insert(r[decision].to_string());
+        }
+    }
+    for ramp in ["100", "101", "102"] {
+        assert!(decided.get(ramp).is_some_and(|d| d.len() >= 2), "ramp {ramp}: {decided:?}");
+    }
+    let png = std::fs::read(dir.path().join("demo.png")).unwrap();
+    assert_eq!(&png[..4], b"\x89PNG");
+}
+
 #[test]
 fn demo_runs_a_service_and_a_host_and_writes_its_files() {
     let dir = tempfile::tempdir().unwrap();

@@ -9,7 +9,7 @@ use std::time::Duration;
 use mrldm_engine::in_process::InProcess;
 use mrldm_engine::ServiceConfig;
 
-use crate::traffic::{RoadLayout, Traffic, TrafficConfig};
+use crate::traffic::{Traffic, TrafficConfig};
 use crate::{HostError, MockHostOptions};
 
 /// What an in-process run did.
@@ -42,7 +42,7 @@ pub fn run(traffic: TrafficConfig, seed: u64, steps: u64) -> Result<InProcessRun
         deadline: Duration::from_secs(1),
         ..MockHostOptions::default()
     };
-    let layout = RoadLayout::default();
+    let layout = options.scene.layout();
     let s = crate::drive(&mut transport, &options, layout, Traffic::new(layout, traffic), |_| {})?;
     Ok(InProcessRun {
         mergers: s.mergers,

@@ -34,6 +34,7 @@ use mrldm_wire::{
 };
 
 use faults::{Expected, Fault};
+pub use traffic::Scene;
 use traffic::{RoadLayout, Traffic, TrafficConfig};
 
 /// How a mock-host run is set up.
@@ -65,6 +66,8 @@ pub struct MockHostOptions {
     pub profiles: u32,
     /// How long to wait for the service at start.
     pub connect_timeout: Duration,
+    /// The road: one merge or a corridor of three.
+    pub scene: Scene,
 }
 
 impl Default for MockHostOptions {
@@ -83,6 +86,7 @@ impl Default for MockHostOptions {
             wait_mode: WaitMode::Spin,
             profiles: 5,
             connect_timeout: Duration::from_secs(10),
+            scene: Scene::Merge,
         }
     }
 }
@@ -142,10 +146,14 @@ pub struct Summary {
     pub mergers: u64,
     /// Mergers that completed their lane change.
     pub merged: u64,
+    /// ... of them by ramp (its lane id).
+    pub merged_by_ramp: BTreeMap<String, u64>,
+    /// Vehicles that left by a weave's exit.
+    pub exited: u64,
     /// The longest any merger stood on the ramp (below 1 m/s) without a
     /// break, s.
     pub merger_longest_standing_s: f64,
-    /// Courtesy lane changes of main-lane vehicles to the left lane.
+    /// Courtesy lane changes of main-lane vehicles out of the lane a ramp merges into.
     pub main_lane_changes: u64,
     /// Mergers that, while merging, were at some step the nearest merger of
     /// a controlled main-lane vehicle behind them (a lag for the service to
@@ -296,13 +304,13 @@ pub fn run_with<C: Transport>(
     progress: impl FnMut(&Summary),
 ) -> Result<Summary, HostError> {
     check(options)?;
-    let layout = RoadLayout::default();
-    let traffic_config = TrafficConfig {
+    let layout = options.scene.layout();
+    let traffic_config = options.scene.traffic(TrafficConfig {
         max_agents: options.agents,
         seed: options.seed,
         profiles: options.profiles,
         ..Default::default()
-    };
+    });
     let traffic = Traffic::new(layout, traffic_config);
     drive(client, options, layout, traffic, progress)
 }
@@ -531,6 +539,10 @@ impl Tally {
         let summary = &mut self.summary;
         summary.mergers = traffic.mergers_spawned;
         summary.merged = traffic.merged;
+        for (r, n) in traffic.layout.ramps().iter().zip(traffic.merged_by_ramp) {
+            *summary.merged_by_ramp.entry(r.id.to_string()).or_default() = n;
+        }
+        summary.exited = traffic.exited;
         summary.merger_longest_standing_s = traffic.longest_standing_s;
         summary.main_lane_changes = traffic.main_lane_changes;
         let now_colliding: BTreeSet<(u64, u64)> = traffic.collisions().into_iter().collect();

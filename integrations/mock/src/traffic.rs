@@ -1,11 +1,12 @@
-//! The mock host's road and traffic: an on-ramp merge with two main lanes,
-//! seeded demand, host-driven mergers and an external ego; controlled
-//! vehicles move by the accelerations the service returns.
+//! The mock host's road and traffic: two main lanes with one on-ramp (the
+//! default scene) or a corridor of three (an acceleration lane, a ramp on
+//! the left, a weave), seeded demand, host-driven mergers and an external
+//! ego; controlled vehicles move by the accelerations the service returns.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use mrldm_wire::{AgentCommand, AgentFlags, AgentState, Decision, Lane, MAX_LANES};
+use mrldm_wire::{AgentCommand, AgentFlags, AgentState, Decision, Lane, LaneKind, MAX_LANES};
 
 use mrldm_model::dynamics::{
     integrate, lateral_progress, Body, Gap, GapAcceptance, GapSeeking, IdmParams, LeaderGap, MergerDriver,
@@ -17,8 +18,31 @@ use mrldm_model::lag::decision::mix64;
 pub const MAIN_RIGHT: i32 = 0;
 /// The left main lane.
 pub const MAIN_LEFT: i32 = 1;
-/// The on-ramp (acceleration lane), right of `MAIN_RIGHT`.
-pub const RAMP: i32 = 10;
+/// The on-ramp of the default scene (acceleration lane), right of
+/// `MAIN_RIGHT`; a corridor's ramps are numbered from it.
+pub const RAMP: i32 = mrldm_wire::FIRST_RAMP_LANE_ID;
+/// Most ramps and auxiliary lanes a mock road has.
+pub const MAX_RAMPS: usize = 4;
+
+/// A ramp or an auxiliary lane of the mock road.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RampLayout {
+    /// Its lane id.
+    pub id: i32,
+    /// [`LaneKind::Ramp`] or [`LaneKind::Auxiliary`] (a weave).
+    pub kind: LaneKind,
+    /// The main lane it merges into: [`MAIN_RIGHT`] (the ramp lies on the
+    /// right) or [`MAIN_LEFT`] (on the left).
+    pub target: i32,
+    /// Where it begins beside its main lane: mergers may change lanes from
+    /// here, m.
+    pub gore_s: f64,
+    /// Where it ends, m.
+    pub end_s: f64,
+    /// The share of its arrivals that leave by the exit at its end instead
+    /// of merging (an auxiliary lane's; 0 for a ramp).
+    pub exit_share: f64,
+}
 
 /// The road's geometry.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,25 +51,114 @@ pub struct RoadLayout {
     pub lane_width_m: f64,
     /// Where vehicles leave the road, m.
     pub length_m: f64,
-    /// Where mergers may begin to change lanes, m.
-    pub gore_s: f64,
-    /// Where the ramp ends, m.
-    pub ramp_end_s: f64,
+    /// The ramps and auxiliary lanes, the first `ramp_count` of them, in
+    /// order along the road.
+    pub ramps: [RampLayout; MAX_RAMPS],
+    /// How many of `ramps` the road has.
+    pub ramp_count: usize,
 }
 
 impl Default for RoadLayout {
+    /// The default scene: one acceleration lane.
     fn default() -> Self {
-        Self { lane_width_m: 3.5, length_m: 900.0, gore_s: 120.0, ramp_end_s: 420.0 }
+        let ramp = RampLayout {
+            id: RAMP,
+            kind: LaneKind::Ramp,
+            target: MAIN_RIGHT,
+            gore_s: 120.0,
+            end_s: 420.0,
+            exit_share: 0.0,
+        };
+        Self { lane_width_m: 3.5, length_m: 900.0, ramps: [ramp; MAX_RAMPS], ramp_count: 1 }
     }
 }
 
+/// The other of the two main lanes.
+fn other_main_lane(lane: i32) -> i32 {
+    if lane == MAIN_LEFT {
+        MAIN_RIGHT
+    } else {
+        MAIN_LEFT
+    }
+}
+
+/// The mock host's scenes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum), value(rename_all = "snake_case"))]
+#[serde(rename_all = "snake_case")]
+pub enum Scene {
+    /// Two main lanes and one acceleration lane ([`RoadLayout::default`]).
+    #[default]
+    Merge,
+    /// A corridor of three ramps, one a weave ([`RoadLayout::corridor`]).
+    Corridor,
+}
+
+impl Scene {
+    /// Its road.
+    pub fn layout(self) -> RoadLayout {
+        match self {
+            Scene::Merge => RoadLayout::default(),
+            Scene::Corridor => RoadLayout::corridor(),
+        }
+    }
+
+    /// Its demand, from `base` (whose limits and seed it keeps): the
+    /// corridor's three ramps feed the main lanes less densely than the
+    /// single merge does, about 2,400 vehicles an hour on the two main
+    /// lanes and 450 on each ramp, with an even lane split, as the lanes
+    /// of a corridor with ramps on both sides carry it.
+    pub fn traffic(self, base: TrafficConfig) -> TrafficConfig {
+        match self {
+            Scene::Merge => base,
+            Scene::Corridor => {
+                TrafficConfig { main_headway_s: 3.0, right_lane_share: 0.5, ramp_headway_s: 8.0, ..base }
+            }
+        }
+    }
+}
+
+/// Upstream of its gore, a ramp's approach is this long, m: vehicles enter
+/// it there.
+pub const APPROACH_M: f64 = 120.0;
+
 impl RoadLayout {
-    /// Lateral centre of a lane.
+    /// A corridor of three: an acceleration lane on the right, a ramp on
+    /// the left, and a weave (an on-ramp running into an auxiliary lane
+    /// that ends at an exit) on the right.
+    pub fn corridor() -> Self {
+        let ramp =
+            |id, kind, target, gore_s, end_s, exit_share| RampLayout { id, kind, target, gore_s, end_s, exit_share };
+        let ramps = [
+            ramp(RAMP, LaneKind::Ramp, MAIN_RIGHT, 150.0, 450.0, 0.0),
+            ramp(RAMP + 1, LaneKind::Ramp, MAIN_LEFT, 700.0, 1000.0, 0.0),
+            ramp(RAMP + 2, LaneKind::Auxiliary, MAIN_RIGHT, 1300.0, 1800.0, 0.3),
+            ramp(RAMP + 3, LaneKind::Ramp, MAIN_RIGHT, 0.0, 0.0, 0.0),
+        ];
+        Self { lane_width_m: 3.5, length_m: 2100.0, ramps, ramp_count: 3 }
+    }
+
+    /// The ramps and auxiliary lanes.
+    pub fn ramps(&self) -> &[RampLayout] {
+        &self.ramps[..self.ramp_count.min(MAX_RAMPS)]
+    }
+
+    /// Ramp or auxiliary lane `id`.
+    pub fn ramp(&self, id: i32) -> Option<&RampLayout> {
+        self.ramps().iter().find(|r| r.id == id)
+    }
+
+    /// Lateral centre of a lane: main lanes at 0 and one width left of it;
+    /// a ramp beside its main lane, on the outside.
     pub fn center_d(&self, lane: i32) -> f64 {
+        let w = self.lane_width_m;
         match lane {
             MAIN_RIGHT => 0.0,
-            MAIN_LEFT => self.lane_width_m,
-            _ => -self.lane_width_m,
+            MAIN_LEFT => w,
+            _ => match self.ramp(lane) {
+                Some(r) if r.target == MAIN_LEFT => 2.0 * w,
+                _ => -w,
+            },
         }
     }
 
@@ -55,8 +168,19 @@ impl RoadLayout {
         let w = self.lane_width_m;
         lanes[0] = Lane::main(MAIN_RIGHT, self.center_d(MAIN_RIGHT), w);
         lanes[1] = Lane::main(MAIN_LEFT, self.center_d(MAIN_LEFT), w);
-        lanes[2] = Lane::ramp(RAMP, MAIN_RIGHT, self.center_d(RAMP), w, 0.0, self.ramp_end_s);
-        (lanes, 3)
+        for (k, r) in self.ramps().iter().enumerate() {
+            let d = self.center_d(r.id);
+            lanes[2 + k] = match r.kind {
+                LaneKind::Auxiliary => Lane::auxiliary(r.id, r.target, d, w, r.gore_s, r.end_s),
+                _ => Lane::ramp(r.id, r.target, d, w, r.gore_s, r.end_s),
+            };
+        }
+        (lanes, 2 + self.ramps().len() as u32)
+    }
+
+    /// The lanes vehicles enter on: the main lanes, then each ramp's approach.
+    fn spawn_lanes(&self) -> impl Iterator<Item = i32> + '_ {
+        [MAIN_RIGHT, MAIN_LEFT].into_iter().chain(self.ramps().iter().map(|r| r.id))
     }
 }
 
@@ -70,6 +194,8 @@ pub enum Kind {
     Ego,
     /// The host: a merging vehicle on the ramp.
     Merger,
+    /// The service (controlled): on an auxiliary lane, bound for its exit.
+    Exiting,
 }
 
 impl Kind {
@@ -79,6 +205,7 @@ impl Kind {
             Kind::Controlled => "controlled",
             Kind::Ego => "ego",
             Kind::Merger => "merger",
+            Kind::Exiting => "exiting",
         }
     }
 }
@@ -179,12 +306,16 @@ pub struct Traffic {
     config: TrafficConfig,
     rng: ChaCha8Rng,
     next_id: u64,
-    next_arrival_s: [f64; 3],
+    next_arrival_s: [f64; 2 + MAX_RAMPS],
     host_idm: IdmParams,
     merger: MergerDriver,
     gap_seeking: GapSeeking,
     /// Vehicles that merged (lane change completed) so far.
     pub merged: u64,
+    /// ... of them, by ramp (the order of [`RoadLayout::ramps`]).
+    pub merged_by_ramp: [u64; MAX_RAMPS],
+    /// Vehicles that left by a weave's exit so far.
+    pub exited: u64,
     /// Mergers that entered so far.
     pub mergers_spawned: u64,
     /// The longest a merger stood on the ramp without a break, s.
@@ -207,7 +338,6 @@ const COURTESY_FROM_M: f64 = 50.0;
 const COURTESY_MERGER_AHEAD_M: f64 = 120.0;
 /// ... or this far behind it, m.
 const COURTESY_MERGER_BEHIND_M: f64 = 20.0;
-const SPAWN_LANES: [i32; 3] = [MAIN_RIGHT, MAIN_LEFT, RAMP];
 const SPAWN_CLEARANCE_M: f64 = 30.0;
 const LENGTH_M: f64 = 4.8;
 const WIDTH_M: f64 = 1.9;
@@ -225,7 +355,7 @@ impl Traffic {
             config,
             rng: ChaCha8Rng::seed_from_u64(mix64(config.seed)),
             next_id: 1,
-            next_arrival_s: [0.0; 3],
+            next_arrival_s: [0.0; 2 + MAX_RAMPS],
             host_idm,
             merger: MergerDriver {
                 idm: merger_idm,
@@ -234,13 +364,16 @@ impl Traffic {
             },
             gap_seeking: GapSeeking::default(),
             merged: 0,
+            merged_by_ramp: [0; MAX_RAMPS],
+            exited: 0,
             mergers_spawned: 0,
             longest_standing_s: 0.0,
             main_lane_changes: 0,
         };
         t.prefill();
-        for (i, lane) in SPAWN_LANES.iter().enumerate() {
-            t.next_arrival_s[i] = t.arrival_gap(*lane);
+        let lanes: Vec<i32> = t.layout.spawn_lanes().collect();
+        for (i, lane) in lanes.into_iter().enumerate() {
+            t.next_arrival_s[i] = t.arrival_gap(lane);
         }
         t
     }
@@ -249,7 +382,8 @@ impl Traffic {
         // The main lanes share 2 / main_headway_s vehicles per second: the
         // right lane, which the ramp merges into, its right_lane_share.
         let share = if lane == MAIN_RIGHT { self.config.right_lane_share } else { 1.0 - self.config.right_lane_share };
-        let mean = if lane == RAMP { self.config.ramp_headway_s } else { self.config.main_headway_s / (2.0 * share) };
+        let on_ramp = self.layout.ramp(lane).is_some();
+        let mean = if on_ramp { self.config.ramp_headway_s } else { self.config.main_headway_s / (2.0 * share) };
         let u: f64 = self.rng.random();
         (-mean * (1.0 - u).ln()).max(1.2)
     }
@@ -300,8 +434,11 @@ impl Traffic {
                 s[k] += self.rng.random_range(45.0..80.0);
             }
         }
-        if self.vehicles.len() < max {
-            self.add(Kind::Merger, RAMP, 30.0, 21.0);
+        for k in 0..self.layout.ramps().len() {
+            let r = self.layout.ramps()[k];
+            if self.vehicles.len() < max {
+                self.add(Kind::Merger, r.id, r.gore_s - 90.0, 21.0);
+            }
         }
     }
 
@@ -311,7 +448,7 @@ impl Traffic {
             id: v.id,
             lane: v.lane,
             flags: match v.kind {
-                Kind::Controlled => AgentFlags::CONTROLLED.bits(),
+                Kind::Controlled | Kind::Exiting => AgentFlags::CONTROLLED.bits(),
                 Kind::Ego => 0,
                 Kind::Merger => AgentFlags::MERGING.bits(),
             },
@@ -326,9 +463,19 @@ impl Traffic {
         }));
     }
 
-    /// True when `o` occupies `lane`: it drives in it, or overlaps it laterally.
+    /// True when `o` occupies `lane`: it drives in it, or, for a main lane,
+    /// overlaps it laterally (no main-lane vehicle changes into a ramp, and
+    /// ramps on one side of the road share their lateral place).
     fn occupies(&self, o: &Vehicle, lane: i32) -> bool {
-        o.lane == lane || (o.d - self.layout.center_d(lane)).abs() < 0.5 * (self.layout.lane_width_m + o.width)
+        o.lane == lane
+            || (self.layout.ramp(lane).is_none()
+                && (o.d - self.layout.center_d(lane)).abs() < 0.5 * (self.layout.lane_width_m + o.width))
+    }
+
+    /// The ramp of merger or exiting vehicle `v` (the default scene's ramp
+    /// for a vehicle on none, which does not happen).
+    fn ramp_of(&self, v: &Vehicle) -> RampLayout {
+        self.layout.ramp(v.lane).copied().unwrap_or(self.layout.ramps[0])
     }
 
     /// The nearest vehicle ahead of `me` occupying `lane`.
@@ -356,18 +503,19 @@ impl Traffic {
 
     /// The lag pairs `(lag id, merger id)` of this moment, found by brute
     /// force as an oracle for the service: a merger's lag is the controlled
-    /// main-lane vehicle nearest behind it (its rear not past the merger's
-    /// front); a vehicle that is the lag of several mergers plays against the
-    /// nearest.
+    /// vehicle of its ramp's main lane nearest behind it (its rear not past
+    /// the merger's front); a vehicle that is the lag of several mergers
+    /// plays against the nearest.
     pub fn lag_pairs(&self) -> Vec<(u64, u64)> {
         let mut best: Vec<(u64, u64, f64)> = Vec::new();
         for m in self.vehicles.iter().filter(|v| v.kind == Kind::Merger) {
+            let target = self.ramp_of(m).target;
             let lag = self
                 .vehicles
                 .iter()
                 .filter(|o| {
                     o.kind == Kind::Controlled
-                        && o.lane == MAIN_RIGHT
+                        && o.lane == target
                         && o.lane_change_at.is_none()
                         && o.s - o.length <= m.s
                 })
@@ -394,7 +542,7 @@ impl Traffic {
         for (i, a) in accel.iter_mut().enumerate() {
             let v = self.vehicles[i];
             *a = match v.kind {
-                Kind::Controlled => match next_command.as_mut().and_then(|it| it.next()) {
+                Kind::Controlled | Kind::Exiting => match next_command.as_mut().and_then(|it| it.next()) {
                     Some(cmd) => {
                         let vm = &mut self.vehicles[i];
                         vm.decision = cmd.decision;
@@ -416,7 +564,7 @@ impl Traffic {
         }
         // Lateral motion and completed merges.
         let t_next = t_s + dt_s;
-        let (d_ramp, d_main) = (self.layout.center_d(RAMP), self.layout.center_d(MAIN_RIGHT));
+        let layout = self.layout;
         for v in self.vehicles.iter_mut() {
             if v.kind == Kind::Merger {
                 v.standing_s = if v.v < STANDING_MPS { v.standing_s + dt_s } else { 0.0 };
@@ -424,11 +572,12 @@ impl Traffic {
             }
             if let (Kind::Controlled, Some(t0)) = (v.kind, v.lane_change_at) {
                 let p = lateral_progress(t_next - t0, self.config.lane_change_s);
-                let (from, to) = (self.layout.center_d(v.from_lane), self.layout.center_d(MAIN_LEFT));
+                let into = other_main_lane(v.from_lane);
+                let (from, to) = (self.layout.center_d(v.from_lane), self.layout.center_d(into));
                 v.d = from + (to - from) * p;
                 // Half way across it is in the new lane (as SUMO does it).
                 if p >= 0.5 {
-                    v.lane = MAIN_LEFT;
+                    v.lane = into;
                 }
                 if p >= 1.0 {
                     v.lane_change_at = None;
@@ -437,12 +586,17 @@ impl Traffic {
                 }
             }
             if let (Kind::Merger, Some(t0)) = (v.kind, v.lane_change_at) {
+                let target = layout.ramp(v.lane).map_or(MAIN_RIGHT, |r| r.target);
+                let (d_ramp, d_main) = (layout.center_d(v.lane), layout.center_d(target));
                 let p = lateral_progress(t_next - t0, self.config.lane_change_s);
                 v.d = d_ramp + (d_main - d_ramp) * p;
                 if p >= 1.0 {
                     // Merged: a main-lane vehicle now, handed to the service.
+                    if let Some(k) = layout.ramps().iter().position(|r| r.id == v.lane) {
+                        self.merged_by_ramp[k] += 1;
+                    }
                     v.kind = Kind::Controlled;
-                    v.lane = MAIN_RIGHT;
+                    v.lane = target;
                     v.d = d_main;
                     v.lane_change_at = None;
                     self.merged += 1;
@@ -451,19 +605,23 @@ impl Traffic {
         }
         self.courtesy_lane_changes(t_next);
         let length = self.layout.length_m;
-        self.vehicles.retain(|v| v.s <= length);
+        // Off the road's end, or by a weave's exit.
+        let exits = |v: &Vehicle| v.kind == Kind::Exiting && layout.ramp(v.lane).is_some_and(|r| v.s > r.end_s);
+        self.exited += self.vehicles.iter().filter(|v| exits(v)).count() as u64;
+        self.vehicles.retain(|v| v.s <= length && !exits(v));
         self.spawn(t_next);
     }
 
     fn merger_accel(&mut self, i: usize, t_s: f64) -> f64 {
         let v = self.vehicles[i];
+        let ramp = self.ramp_of(&v);
         let situation = MergerSituation {
             v_mps: v.v,
-            to_ramp_end_m: self.layout.ramp_end_s - v.s,
-            past_gore: v.s >= self.layout.gore_s,
-            main_lead: self.ahead_in(i, MAIN_RIGHT),
-            main_follower: self.behind_in(i, MAIN_RIGHT),
-            ramp_lead: self.ahead_in(i, RAMP),
+            to_ramp_end_m: ramp.end_s - v.s,
+            past_gore: v.s >= ramp.gore_s,
+            main_lead: self.ahead_in(i, ramp.target),
+            main_follower: self.behind_in(i, ramp.target),
+            ramp_lead: self.ahead_in(i, v.lane),
         };
         if v.lane_change_at.is_none() && self.merger.takes_gap(&situation) {
             self.vehicles[i].lane_change_at = Some(t_s);
@@ -477,14 +635,15 @@ impl Traffic {
 
     /// The speed a merger on the ramp aims for: gap seeking
     /// ([`GapSeeking`]) over the gaps between the vehicles that occupy the
-    /// right main lane.
+    /// main lane its ramp merges into.
     fn gap_seeking_speed(&self, i: usize) -> f64 {
         let me = &self.vehicles[i];
+        let ramp = self.ramp_of(me);
         let mut occupants: Vec<(f64, f64, f64)> = self
             .vehicles
             .iter()
             .enumerate()
-            .filter(|(j, o)| *j != i && self.occupies(o, MAIN_RIGHT))
+            .filter(|(j, o)| *j != i && self.occupies(o, ramp.target))
             .map(|(_, o)| (o.s - o.length, o.s, o.v))
             .collect();
         occupants.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -494,7 +653,7 @@ impl Traffic {
         // ahead, or blocking); near the end of the ramp neither can one whose
         // follower sits close behind and keeps up. Give such a gap up and aim
         // behind that follower instead.
-        let urgent = self.layout.ramp_end_s - me.s < self.merger.urgency.within_m;
+        let urgent = ramp.end_s - me.s < self.merger.urgency.within_m;
         let blocked = |follower: Option<(f64, f64, f64)>| {
             follower.is_some_and(|(_, front, v)| {
                 let behind = me.s - me.length - front;
@@ -514,54 +673,76 @@ impl Traffic {
         self.gap_seeking.aim(me.s, me.length, v0, gaps).map_or(v0, |(_, v)| v)
     }
 
-    /// Courtesy lane changes: a controlled vehicle in the right lane near the
-    /// ramp, with a merger on the ramp beside it or just ahead, moves to the
-    /// left lane when the gap rule accepts the left lane and the left lane is
-    /// not much slower, as drivers near an on-ramp do. The right
-    /// lane, which receives every merger, then keeps room for them.
+    /// Courtesy lane changes: a controlled vehicle in the main lane a ramp
+    /// merges into, near the ramp, with a merger on it beside it or just
+    /// ahead, moves to the other main lane when the gap rule accepts it and
+    /// that lane is not much slower, as drivers near an on-ramp do. The lane
+    /// that receives the mergers then keeps room for them.
     fn courtesy_lane_changes(&mut self, t_s: f64) {
-        let zone = (self.layout.gore_s - COURTESY_UPSTREAM_M).max(COURTESY_FROM_M)..self.layout.ramp_end_s;
+        let zone = |r: &RampLayout| (r.gore_s - COURTESY_UPSTREAM_M).max(COURTESY_FROM_M)..r.end_s;
         for i in 0..self.vehicles.len() {
             let v = self.vehicles[i];
-            if v.kind != Kind::Controlled || v.lane != MAIN_RIGHT || v.lane_change_at.is_some() || !zone.contains(&v.s)
-            {
+            let near_ramp = |r: &&RampLayout| r.target == v.lane && zone(r).contains(&v.s);
+            let Some(ramp) = self.layout.ramps().iter().find(near_ramp).map(|r| r.id) else { continue };
+            if v.kind != Kind::Controlled || v.lane_change_at.is_some() {
                 continue;
             }
+            let into = other_main_lane(v.lane);
             let merger_near = self.vehicles.iter().any(|m| {
                 m.kind == Kind::Merger
+                    && m.lane == ramp
                     && m.lane_change_at.is_none()
                     && (-COURTESY_MERGER_BEHIND_M..COURTESY_MERGER_AHEAD_M).contains(&(m.s - v.s))
             });
             if !merger_near {
                 continue;
             }
-            let (lead, follower) = (self.ahead_in(i, MAIN_LEFT), self.behind_in(i, MAIN_LEFT));
+            let (lead, follower) = (self.ahead_in(i, into), self.behind_in(i, into));
             let not_much_slower = lead.is_none_or(|l| l.v_mps >= v.v - COURTESY_SLOWER_MPS);
             if not_much_slower && self.merger.gap_rule.accepts(v.v, lead, follower) {
                 let vm = &mut self.vehicles[i];
                 vm.lane_change_at = Some(t_s);
-                vm.from_lane = MAIN_RIGHT;
+                vm.from_lane = v.lane;
             }
         }
     }
 
     fn spawn(&mut self, t_s: f64) {
-        for (k, lane) in SPAWN_LANES.iter().copied().enumerate() {
+        let lanes: [Option<i32>; 2 + MAX_RAMPS] = {
+            let mut out = [None; 2 + MAX_RAMPS];
+            for (o, lane) in out.iter_mut().zip(self.layout.spawn_lanes()) {
+                *o = Some(lane);
+            }
+            out
+        };
+        for (k, lane) in lanes.into_iter().enumerate() {
+            let Some(lane) = lane else { continue };
             if t_s < self.next_arrival_s[k] || self.vehicles.len() >= self.config.max_agents {
                 continue;
             }
+            let ramp = self.layout.ramp(lane).copied();
+            let entry_s = ramp.map_or(0.0, |r| r.gore_s - APPROACH_M);
             // Vehicles changing into the lane count too.
-            let first =
-                self.vehicles.iter().filter(|v| self.occupies(v, lane)).min_by(|a, b| a.s.total_cmp(&b.s)).copied();
-            if first.is_some_and(|f| f.s - f.length < SPAWN_CLEARANCE_M) {
+            let first = self
+                .vehicles
+                .iter()
+                .filter(|v| self.occupies(v, lane) && v.s >= entry_s)
+                .min_by(|a, b| a.s.total_cmp(&b.s))
+                .copied();
+            if first.is_some_and(|f| f.s - f.length - entry_s < SPAWN_CLEARANCE_M) {
                 continue; // blocked: try again next step
             }
-            let (lo, hi) = if lane == RAMP { (18.0, 23.0) } else { (24.0, 29.0) };
+            let (lo, hi) = if ramp.is_some() { (18.0, 23.0) } else { (24.0, 29.0) };
             let mut v: f64 = self.rng.random_range(lo..hi);
             if let Some(f) = first {
                 v = v.min(f.v + 2.0);
             }
-            self.add(if lane == RAMP { Kind::Merger } else { Kind::Controlled }, lane, 0.0, v);
+            let kind = match ramp {
+                None => Kind::Controlled,
+                Some(r) if r.exit_share > 0.0 && self.rng.random::<f64>() < r.exit_share => Kind::Exiting,
+                Some(_) => Kind::Merger,
+            };
+            self.add(kind, lane, entry_s, v);
             self.next_arrival_s[k] = t_s + self.arrival_gap(lane);
         }
     }
@@ -569,12 +750,15 @@ impl Traffic {
     /// Pairs of vehicles overlapping in a lane (own lane or lateral overlap).
     pub fn collisions(&self) -> Vec<(u64, u64)> {
         let mut out = Vec::new();
-        for lane in SPAWN_LANES {
+        for lane in self.layout.spawn_lanes() {
             let d = self.layout.center_d(lane);
+            let main = self.layout.ramp(lane).is_none();
             let mut occ: Vec<&Vehicle> = self
                 .vehicles
                 .iter()
-                .filter(|o| o.lane == lane || (o.d - d).abs() < 0.5 * (self.layout.lane_width_m + o.width) - 0.5)
+                .filter(|o| {
+                    o.lane == lane || (main && (o.d - d).abs() < 0.5 * (self.layout.lane_width_m + o.width) - 0.5)
+                })
                 .collect();
             occ.sort_by(|a, b| a.s.total_cmp(&b.s).then(a.id.cmp(&b.id)));
             for w in occ.windows(2) {
@@ -615,6 +799,29 @@ mod tests {
         }
         assert!(t.merged >= 3, "only {} merges", t.merged);
         assert!(t.mergers_spawned >= t.merged);
+    }
+
+    #[test]
+    fn a_corridor_merges_on_every_ramp_exits_by_the_weave_and_does_not_collide() {
+        let layout = RoadLayout::corridor();
+        let (lanes, count) = layout.lanes();
+        assert_eq!(mrldm_road::check_road(&lanes[..count as usize]), Ok(()));
+        let config = Scene::Corridor.traffic(TrafficConfig { max_agents: 80, seed: 2, ..Default::default() });
+        let mut t = Traffic::new(layout, config);
+        for k in 0..3000 {
+            t.advance(k as f64 * 0.1, 0.1, None);
+            assert!(t.collisions().is_empty(), "step {k}: {:?}", t.collisions());
+            assert!(t.vehicles.iter().all(|v| v.v >= 0.0 && v.s.is_finite()));
+            // A merger is on its own ramp, a merged vehicle on that ramp's main lane.
+            for v in t.vehicles.iter().filter(|v| matches!(v.kind, Kind::Merger | Kind::Exiting)) {
+                assert!(layout.ramp(v.lane).is_some(), "{v:?}");
+            }
+        }
+        for (k, r) in layout.ramps().iter().enumerate() {
+            assert!(t.merged_by_ramp[k] >= 3, "ramp {}: {} merges", r.id, t.merged_by_ramp[k]);
+        }
+        assert!(t.exited >= 3, "{} left by the exit", t.exited);
+        assert_eq!(t.merged, t.merged_by_ramp.iter().sum::<u64>());
     }
 
     #[test]

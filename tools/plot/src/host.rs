@@ -1,14 +1,15 @@
 //! The mock host's figures: the space-time diagram of a run, drawn from its
-//! trajectory file (every vehicle of the merge lane and the ramp as a trace
-//! of position over time, coloured by the lag decision in force), and the
+//! trajectory file (every vehicle of each ramp's main lane and the ramp as a
+//! trace of position over time, coloured by the lag decision in force, a
+//! panel per ramp), and the
 //! benchmark's latency percentiles against agent count.
 
 use std::path::Path;
 
 use mrldm_bench::BenchRun;
-use mrldm_mock::traffic::Kind;
+use mrldm_mock::traffic::{Kind, RampLayout, RoadLayout, APPROACH_M, MAIN_LEFT};
 use mrldm_mock::trajectory;
-use mrldm_wire::Decision;
+use mrldm_wire::{Decision, LaneKind};
 use plotters::prelude::*;
 
 use crate::PlotError;
@@ -23,53 +24,77 @@ fn colour(d: Decision) -> RGBColor {
 const DECISIONS: [Decision; 4] = [Decision::YieldBehind, Decision::YieldAhead, Decision::Block, Decision::DoNothing];
 
 /// Draws `png` from the mock host's `csv` (columns as written by
-/// [`crate::run`]): right main lane and ramp, `s` up to `s_max`.
-pub fn space_time(csv: &Path, png: &Path, s_max: f64) -> Result<(), PlotError> {
-    // (t, s) points; decided lags on top.
-    let mut plain = Vec::new();
-    let mut mergers = Vec::new();
-    let mut decided: Vec<Vec<(f64, f64)>> = vec![Vec::new(); DECISIONS.len()];
+/// [`mrldm_mock::run`]) on the road `layout`: one panel per ramp, stacked,
+/// each with the main lane the ramp merges into and the ramp's mergers,
+/// from the ramp's approach to just past its end.
+pub fn space_time(csv: &Path, png: &Path, layout: &RoadLayout) -> Result<(), PlotError> {
+    let ramps = layout.ramps();
+    // Per panel: (t, s) points of the main lane, the mergers, each decision.
+    type Panel = (Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<Vec<(f64, f64)>>);
+    let mut panels: Vec<Panel> = ramps.iter().map(|_| (Vec::new(), Vec::new(), vec![Vec::new(); 4])).collect();
+    let range = |r: &RampLayout| (r.gore_s - APPROACH_M).max(0.0)..=r.end_s + 80.0;
     let mut t_max: f64 = 1.0;
     for row in trajectory::read(csv)? {
-        let merger = row.kind == Kind::Merger;
-        if (row.lane != 0 && !merger) || !(0.0..=s_max).contains(&row.s) {
-            continue;
-        }
         t_max = t_max.max(row.t);
-        let point = (row.t, row.s);
-        match row.decision.and_then(|d| DECISIONS.iter().position(|x| *x == d)) {
-            _ if merger => mergers.push(point),
-            Some(k) => decided[k].push(point),
-            None => plain.push(point),
+        for (r, (plain, mergers, decided)) in ramps.iter().zip(panels.iter_mut()) {
+            let merger = row.kind == Kind::Merger && row.lane == r.id;
+            if !(merger || (row.lane == r.target && row.kind != Kind::Merger)) || !range(r).contains(&row.s) {
+                continue;
+            }
+            let point = (row.t, row.s);
+            match row.decision.and_then(|d| DECISIONS.iter().position(|x| *x == d)) {
+                _ if merger => mergers.push(point),
+                Some(k) => decided[k].push(point),
+                None => plain.push(point),
+            }
         }
     }
 
-    crate::png(png, (1200, 800), |root| {
+    let height = 800.max(420 * ramps.len() as u32);
+    crate::png(png, (1200, height), |root| {
         root.fill(&WHITE)?;
-        let mut chart = ChartBuilder::on(root)
-            .caption("on-ramp merge: position over time (right main lane and ramp)", ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..t_max, 0.0..s_max)?;
-        chart.configure_mesh().x_desc("t (s)").y_desc("s (m)").draw()?;
-        let gray = colour(Decision::None);
-        chart
-            .draw_series(plain.iter().map(|p| Circle::new(*p, 1, gray.filled())))?
-            .label("main lane, no merger to react to")
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, gray.filled()));
-        chart
-            .draw_series(mergers.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))?
-            .label("merger (on the ramp or changing lanes)")
-            .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
-        for (d, points) in DECISIONS.iter().zip(&decided) {
-            let (name, color) = (d.name(), colour(*d));
+        for (k, (area, r)) in root.split_evenly((ramps.len().max(1), 1)).iter().zip(ramps).enumerate() {
+            let (plain, mergers, decided) = &panels[k];
+            let side = if r.target == MAIN_LEFT { "left" } else { "right" };
+            let what = match r.kind {
+                LaneKind::Auxiliary => "weave (auxiliary lane to an exit)",
+                _ => "on-ramp",
+            };
+            let caption = if ramps.len() == 1 {
+                "on-ramp merge: position over time (right main lane and ramp)".to_string()
+            } else {
+                format!(
+                    "ramp {} ({what}, {side}, {:.0} to {:.0} m): its main lane and its mergers",
+                    r.id, r.gore_s, r.end_s
+                )
+            };
+            let (lo, hi) = (*range(r).start(), *range(r).end());
+            let mut chart = ChartBuilder::on(area)
+                .caption(caption, ("sans-serif", 22))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..t_max, lo..hi)?;
+            chart.configure_mesh().x_desc("t (s)").y_desc("s (m)").draw()?;
+            let gray = colour(Decision::None);
             chart
-                .draw_series(points.iter().map(|p| Circle::new(*p, 2, color.filled())))?
-                .label(format!("lag: {name}"))
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+                .draw_series(plain.iter().map(|p| Circle::new(*p, 1, gray.filled())))?
+                .label("main lane, no merger to react to")
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, gray.filled()));
+            chart
+                .draw_series(mergers.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))?
+                .label("merger (on the ramp or changing lanes)")
+                .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+            for (d, points) in DECISIONS.iter().zip(decided) {
+                let (name, color) = (d.name(), colour(*d));
+                chart
+                    .draw_series(points.iter().map(|p| Circle::new(*p, 2, color.filled())))?
+                    .label(format!("lag: {name}"))
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            }
+            legend(&mut chart)?;
         }
-        legend(&mut chart)
+        Ok(())
     })
 }
 
