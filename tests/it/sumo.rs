@@ -92,6 +92,38 @@ fn sumo_with_mrldm_lags_merges_everyone_safely_on_four_networks() {
     }
 }
 
+/// corridor4: an acceleration lane on the right, one on the left, a weave
+/// to an off-ramp and a junction merge along one road, found without a
+/// flag and paired in one run; SUMO alone on the same seed beside it.
+#[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
+fn a_corridor_pairs_every_ramp_in_one_run_and_keeps_sumos_throughput() {
+    let dir = tempfile::tempdir().unwrap();
+    // Demand for 150 s; 300 s let every vehicle reach the end of the road.
+    let cfg = example("corridor4", dir.path(), "150");
+    let prefix = format!("mrldmtest_sumo_corridor_{}", std::process::id());
+    let common = ["--steps", "3000", "--seed", "4", "--deadline-ms", "100", "--prefix", &prefix];
+    let with = run_summary(&cfg, &dir.path().join("mrldm"), &common);
+    let alone = run_summary(&cfg, &dir.path().join("sumo"), &[&common[..], &["--sumo-only"]].concat());
+    let n = |s: &serde_json::Value, k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
+    assert_eq!((n(&with, "collisions"), n(&with, "teleports")), (0, 0), "{with}");
+    assert_eq!((n(&with, "timeouts"), n(&with, "not_ok_agent_steps")), (0, 0), "{with}");
+    let ramps = with["ramps"].as_array().unwrap();
+    let kinds: Vec<(&str, &str)> =
+        ramps.iter().map(|r| (r["kind"].as_str().unwrap(), r["side"].as_str().unwrap())).collect();
+    assert_eq!(kinds, [("ramp", "right"), ("ramp", "left"), ("auxiliary", "right"), ("junction", "right")]);
+    for r in ramps {
+        let m = |k: &str| r[k].as_u64().unwrap();
+        assert!(m("ramp_vehicles") >= 5, "{r}");
+        assert_eq!((m("merges"), m("never_merged")), (m("ramp_vehicles"), 0), "every ramp vehicle merges: {r}");
+        assert!(r["decision_share"].as_object().unwrap().len() >= 2, "two kinds of lag decision: {r}");
+    }
+    assert!(ramps[2]["leaving_by_exit"].as_u64().unwrap() > 0, "the weave's exit is used: {}", ramps[2]);
+    let (a, b) = (with["throughput_veh_per_h"].as_f64().unwrap(), alone["throughput_veh_per_h"].as_f64().unwrap());
+    assert!(b > 0.0 && (a - b).abs() <= 0.05 * b, "throughput with mrldm {a} veh/h, SUMO alone {b}");
+    assert_eq!(shm_files(&prefix), Vec::<String>::new(), "shared memory left behind");
+}
+
 #[test]
 #[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_frame_mapping_matches_sumo_geometry() {

@@ -40,10 +40,17 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--traci", action="store_true", help="TraCI to a sumo process instead of libsumo in process")
     p.add_argument("--gui", action="store_true", help="run sumo-gui (implies --traci)")
-    p.add_argument("--ramp-lane", default=None, help="the acceleration lane (SUMO lane id) when several exist")
-    p.add_argument("--main-lane", default=None, help="the lane the ramp merges into (default: its left neighbour)")
-    p.add_argument("--upstream-m", type=float, default=400.0, help="zone before the merge edge, m")
-    p.add_argument("--downstream-m", type=float, default=200.0, help="zone after the acceleration lane, m")
+    p.add_argument(
+        "--ramp-lane",
+        action="append",
+        default=None,
+        help="pair only this merge (its ramp lane's SUMO id; repeatable; default: every merge found)",
+    )
+    p.add_argument(
+        "--main-lane", default=None, help="with one --ramp-lane: the lane it merges into, to pair a lane not detected"
+    )
+    p.add_argument("--upstream-m", type=float, default=400.0, help="zone before each ramp, m")
+    p.add_argument("--downstream-m", type=float, default=200.0, help="zone after the last ramp, m")
     p.add_argument(
         "--apply",
         default="lags",
@@ -80,7 +87,7 @@ def _options(a: argparse.Namespace, **over: Any) -> RunOptions:
         wait_mode=a.wait_mode,
         traci=a.traci or a.gui,
         gui=a.gui,
-        ramp_lane=a.ramp_lane,
+        ramp_lanes=a.ramp_lane,
         main_lane=a.main_lane,
         upstream_m=a.upstream_m,
         downstream_m=a.downstream_m,
@@ -164,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 # Stopped part way: the merges completed so far are exported.
                 s, host = t.partial  # type: ignore[misc]
                 stopped = t
-            found, without_lag = export.interactions(host.rows, set(host.merged_at), host.merge.end_s)
+            found, without_lag = export.interactions(host.rows, set(host.merged_at), host.road)
             rows = export.write(a.out, found)
             if a.decisions:
                 export.write_decisions(a.decisions, found)

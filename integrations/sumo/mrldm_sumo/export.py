@@ -23,6 +23,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from .host import Row
+from .network import Road
 from .run import by_time, lags_of
 
 # One interaction: its id, its sample rows (COLUMNS) and its decision rows.
@@ -47,15 +48,18 @@ COLUMNS = [
 ]
 
 
-def interactions(rows: list[Row], merged: set[str], end_s: float) -> tuple[list[Interaction], int]:
+def interactions(rows: list[Row], merged: set[str], road: Road) -> tuple[list[Interaction], int]:
     """(id, [sample rows]) per merge with a lag, and the number of merges
     without one; ``rows`` are a run's zone rows, ``merged`` the SUMO ids
-    that completed their merge."""
+    that completed their merge, ``road`` the road they ran on (each
+    sample's ``ramp_end_s`` is its merger's ramp's end)."""
     steps = by_time(rows)
+    targets = road.targets()
+    ends = {lane.id: lane.end_s for lane in road.lanes}
     # Per merger, the steps it was merging, with its lag and leader.
     track: dict[str, list[tuple[float, Row, Row | None, Row | None]]] = {}
     for t, rs in steps:
-        lags = lags_of(rs)
+        lags = lags_of(rs, targets)
         for m in (r for r in rs if r.kind == "merging" and r.vehicle in merged):
             lag = lags.get(m.vehicle)
             leader = None
@@ -83,7 +87,7 @@ def interactions(rows: list[Row], merged: set[str], end_s: float) -> tuple[list[
             return [r.s, r.d, r.v, r.length] if r is not None else ["", "", "", ""]
 
         iid = f"{mid}|{final.vehicle}"
-        samples = [[iid, t] + veh(lag) + veh(m) + veh(leader) + [end_s] for t, m, lag, leader in window]
+        samples = [[iid, t] + veh(lag) + veh(m) + veh(leader) + [ends.get(m.lane, 0.0)] for t, m, lag, leader in window]
         # The lag's decision answered for that step ("" when none yet, or in SUMO-only runs).
         decisions = [[iid, t, lag.decision or ""] for t, m, lag, leader in window]
         out.append((iid, samples, decisions))

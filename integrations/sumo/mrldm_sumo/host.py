@@ -4,11 +4,13 @@ Each step (docs/SUMO.md, "One step"):
 
 1. SUMO advances one step (libsumo in process, or TraCI to a ``sumo`` or
    ``sumo-gui`` process: the same calls).
-2. One context subscription around the merge junction returns every
-   vehicle near the merge with the variables the wire needs.
-3. Vehicles on the road of the merge (``network.Merge``) within the zone
-   become agents: ramp vehicles (and vehicles still moving over from the
-   ramp) ``MERGING``; main-lane vehicles ``CONTROLLED``.
+2. One context subscription around each merge's junction returns every
+   vehicle near the merges with the variables the wire needs.
+3. Vehicles on the road (``network.Road``: every merge of the network in
+   one frame) within the zone become agents: ramp vehicles (and vehicles
+   still moving over from a ramp) ``MERGING``; main-lane vehicles
+   ``CONTROLLED``; a weave's vehicles bound for its exit ``CONTROLLED`` on
+   its auxiliary lane.
 4. The snapshot goes to ``mrldm serve`` with a deadline; the answer's
    accelerations are applied with ``vehicle.setAcceleration(id, a, dt)``
    for one step, to the lags (vehicles reacting to a merger) or, with
@@ -33,7 +35,7 @@ import numpy as np
 import traci.constants as tc
 from numpy.typing import DTypeLike
 
-from .network import RAMP_LANE_ID, Merge
+from .network import Ramp, Road
 
 # SUMO's Python API (libsumo or traci) ships no types.
 Sim = Any
@@ -126,7 +128,7 @@ class SumoHost:
     def __init__(
         self,
         sim: Sim,
-        merge: Merge,
+        road: Road,
         client: ipc.Host | None = None,
         profile: int = 0,
         deadline_s: float = 0.005,
@@ -137,11 +139,10 @@ class SumoHost:
         speed_mode: int | None = None,
     ) -> None:
         self.sim = sim
-        self.merge = merge
+        self.road = road
         self.client = client
         self.profile = profile
         self.deadline_s = deadline_s
-        self.zone = (-upstream_m, merge.end_s + downstream_m)
         self.apply_all = apply == "all"
         # SUMO's speed mode for the vehicles mrldm commands (None: SUMO's
         # default, 31, safe speed included), set once per vehicle.
@@ -149,16 +150,27 @@ class SumoHost:
         self.speed_mode_set: set[str] = set()
         self.record_every = max(1, record_every)
         self.dt: float = sim.simulation.getDeltaT()
-        radius = max(upstream_m, merge.end_s + downstream_m) + 50.0
-        sim.junction.subscribeContext(merge.junction, tc.CMD_GET_VEHICLE_VARIABLE, radius, VARS)
+        # One context subscription per merge junction, wide enough for its
+        # ramp's zone (a junction several ramps share is subscribed once).
+        radii: dict[str, float] = {}
+        for r in road.ramps:
+            radius = upstream_m + (r.end_s - r.start_s) + downstream_m + 50.0
+            radii[r.junction] = max(radii.get(r.junction, 0.0), radius)
+        for junction, radius in radii.items():
+            sim.junction.subscribeContext(junction, tc.CMD_GET_VEHICLE_VARIABLE, radius, VARS)
+        self.junctions = list(radii)
         self.ids: dict[str, int] = {}  # SUMO id -> wire id
         self.names: dict[int, str] = {}  # wire id -> SUMO id
-        self.merging: set[str] = set()  # SUMO ids that entered from the ramp and have not finished
+        self.merging: dict[
+            str, int
+        ] = {}  # SUMO id -> ramp lane id, for those that entered from a ramp and have not finished
+        self.ramp_of: dict[str, int] = {}  # SUMO id -> the ramp lane id it was first seen merging from
         self.merged_at: dict[str, tuple[float, float]] = {}  # SUMO id -> (t, s) of the end of its lane change
-        self.ramp_seen: dict[str, float] = {}  # SUMO id -> first time on the ramp
-        # SUMO ids on the ramp lane whose route leaves by a weave's exit
+        self.ramp_seen: dict[str, float] = {}  # SUMO id -> first time on a ramp
+        # SUMO ids on a ramp lane whose route leaves by a weave's exit
         # (True) or goes on along the road (False), asked once per vehicle.
         self.leaving: dict[str, bool] = {}
+        self.leaving_from: dict[str, int] = {}  # SUMO id -> the ramp lane id it left the road from
         self.decision: dict[str, str] = {}  # SUMO id -> decision name in force
         self.counts = Counters()
         self.timing: dict[str, list[float]] = {"sumo": [], "host": [], "service": []}
@@ -172,22 +184,26 @@ class SumoHost:
 
     def _lanes(self) -> None:
         h = self.lead_header
-        h.lane_count = len(self.merge.lanes)
-        for k, lane in enumerate(self.merge.lanes):
+        h.lane_count = len(self.road.lanes)
+        kinds = {"main": ipc.LANE_MAIN, "ramp": ipc.LANE_RAMP, "auxiliary": ipc.LANE_AUXILIARY}
+        for k, lane in enumerate(self.road.lanes):
             w = h.lanes[k]
             w.id = lane.id
-            w.kind = ipc.LANE_RAMP if lane.kind == "ramp" else ipc.LANE_MAIN
+            w.kind = kinds[lane.kind]
             w.merges_into = lane.merges_into
             w.center_d_m = lane.center_d
             w.width_m = lane.width
-            w.end_s_m = lane.end_s if lane.kind == "ramp" else 0.0
+            w.start_s_m = lane.start_s if lane.kind != "main" else 0.0
+            w.end_s_m = lane.end_s if lane.kind != "main" else 0.0
 
-    def _leaves(self, vid: str) -> bool:
-        """Whether vehicle ``vid``, on the ramp lane, leaves by a weave's
+    def _leaves(self, vid: str, ramp: Ramp) -> bool:
+        """Whether vehicle ``vid``, on ``ramp``'s lane, leaves by a weave's
         exit rather than merging (its route, asked once)."""
         leaving = self.leaving.get(vid)
         if leaving is None:
-            leaving = self.leaving[vid] = self.merge.leaves(self.sim.vehicle.getRoute(vid))
+            leaving = self.leaving[vid] = ramp.leaves(self.sim.vehicle.getRoute(vid))
+            if leaving:
+                self.leaving_from[vid] = ramp.lane_id
         return leaving
 
     def wire_id(self, vid: str) -> int:
@@ -197,12 +213,21 @@ class SumoHost:
             self.names[n] = vid
         return n
 
+    def _results(self) -> dict[str, Any]:
+        """This step's vehicles of every subscription, each once."""
+        if len(self.junctions) == 1:
+            return cast(dict[str, Any], self.sim.junction.getContextSubscriptionResults(self.junctions[0]))
+        out: dict[str, Any] = {}
+        for j in self.junctions:
+            out.update(self.sim.junction.getContextSubscriptionResults(j))
+        return out
+
     def observe(self) -> tuple[np.ndarray[Any, np.dtype[Any]], list[Meta]]:
         """The agents of this step (a numpy array of AgentState) and, in the
         same order, (SUMO id, flags, wire lane, s, d, v, length) per agent."""
-        results = self.sim.junction.getContextSubscriptionResults(self.merge.junction)
-        lo, hi = self.zone
-        lane_map, lanes = self.merge.lane_map, self.merge.lanes
+        results = self._results()
+        road = self.road
+        lane_map, lanes, zone = road.lane_map, road.lanes, road.zone
         now = self.sim.simulation.getTime()
         meta: list[Meta] = []
         rows: list[tuple[Any, ...]] = []
@@ -212,23 +237,28 @@ class SumoHost:
                 continue
             lane = lanes[m[0]]
             s = m[1] + r[tc.VAR_LANEPOSITION]
+            lo, hi = zone[m[0]]
             if not lo <= s <= hi:
                 continue
             lat = r[tc.VAR_LANEPOSITION_LAT]
             d = lane.center_d + lat
-            if lane.kind == "ramp" and self._leaves(vid):
-                # Bound for the weave's exit: on the ramp lane, not merging.
-                flags, lane_id = 0, RAMP_LANE_ID
-            elif lane.kind == "ramp":
-                if vid not in self.merging:
-                    self.merging.add(vid)
-                    self.ramp_seen.setdefault(vid, now)
-                flags, lane_id = ipc.MERGING, RAMP_LANE_ID
+            if lane.kind != "main":
+                ramp = road.ramp(lane.id)
+                if ramp is not None and self._leaves(vid, ramp):
+                    # Bound for the weave's exit: its auxiliary lane's through traffic.
+                    flags = ipc.CONTROLLED if lane.kind == "auxiliary" else 0
+                else:
+                    if vid not in self.merging:
+                        self.merging[vid] = lane.id
+                        self.ramp_of.setdefault(vid, lane.id)
+                        self.ramp_seen.setdefault(vid, now)
+                    flags = ipc.MERGING
+                lane_id = lane.id
             elif vid in self.merging and abs(lat) > LANE_CHANGE_DONE_M:
-                flags, lane_id = ipc.MERGING, RAMP_LANE_ID  # still moving over
+                flags, lane_id = ipc.MERGING, self.merging[vid]  # still moving over
             else:
                 if vid in self.merging:
-                    self.merging.discard(vid)
+                    del self.merging[vid]
                     self.merged_at[vid] = (now, s)
                 flags, lane_id = ipc.CONTROLLED, lane.id
             v, length = r[tc.VAR_SPEED], r[tc.VAR_LENGTH]

@@ -12,7 +12,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from .host import COLOURS, SumoHost  # noqa: E402
-from .network import MAIN_LANE_ID0  # noqa: E402
 from .run import lag_gaps  # noqa: E402
 
 
@@ -21,45 +20,56 @@ def _rgb(c: tuple[int, int, int, int]) -> tuple[float, float, float]:
 
 
 def space_time(path: str, host: SumoHost, title: str) -> None:
-    """Target main lane and ramp: position over time, lags coloured by
-    their decision, mergers black, other vehicles grey."""
-    fig, ax = plt.subplots(figsize=(10, 6))
-    groups: dict[str, tuple[list[float], list[float]]] = {"other": ([], []), "merger": ([], [])}
-    for d in COLOURS:
-        groups[d] = ([], [])
-    for t, _vid, kind, lane, s, _d, _v, _len, decision in host.rows:
-        if kind == "merging":
-            key = "merger"
-        elif lane != MAIN_LANE_ID0:
-            continue
-        else:
-            key = decision or "other"
-        groups[key][0].append(t)
-        groups[key][1].append(s)
-    ax.scatter(*groups["other"], s=1, color=(0.75, 0.75, 0.75), label="target lane, no merger to react to")
-    ax.scatter(*groups["merger"], s=1, color="black", label="merger (ramp, or moving over)")
-    for d, c in COLOURS.items():
-        if groups[d][0]:
-            ax.scatter(*groups[d], s=2, color=_rgb(c), label=f"lag: {d}")
-    ax.axhline(host.merge.end_s, color="black", lw=0.8, ls="--")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("s (m, 0 at the start of the merge edge)")
-    ax.set_title(title)
-    ax.legend(loc="upper left", markerscale=6, fontsize=8)
+    """Per ramp, a panel of its target main lane and its mergers: position
+    over time, lags coloured by their decision, mergers black, other
+    vehicles grey."""
+    road = host.road
+    ramps = road.ramps
+    fig, axes = plt.subplots(len(ramps), 1, figsize=(10, 4.2 * len(ramps)), squeeze=False)
+    for ax, r in zip((a[0] for a in axes), ramps, strict=True):
+        lo, hi = r.start_s - 300.0, r.end_s + 100.0
+        groups: dict[str, tuple[list[float], list[float]]] = {"other": ([], []), "merger": ([], [])}
+        for d in COLOURS:
+            groups[d] = ([], [])
+        for t, _vid, kind, lane, s, _d, _v, _len, decision in host.rows:
+            if not lo <= s <= hi:
+                continue
+            if kind == "merging" and lane == r.lane_id:
+                key = "merger"
+            elif kind == "merging" or lane != r.target:
+                continue
+            else:
+                key = decision or "other"
+            groups[key][0].append(t)
+            groups[key][1].append(s)
+        ax.scatter(*groups["other"], s=1, color=(0.75, 0.75, 0.75), label="target lane, no merger to react to")
+        ax.scatter(*groups["merger"], s=1, color="black", label="merger (ramp, or moving over)")
+        for d, c in COLOURS.items():
+            if groups[d][0]:
+                ax.scatter(*groups[d], s=2, color=_rgb(c), label=f"lag: {d}")
+        ax.axhline(r.end_s, color="black", lw=0.8, ls="--")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("s (m)")
+        what = {"ramp": "acceleration lane", "auxiliary": "weave", "junction": "junction merge"}[r.kind]
+        ax.set_title(f"{title}: ramp {r.lane_id}, {r.ramp_lane} ({what}, {r.side}) into {r.main_lane}")
+        ax.legend(loc="upper left", markerscale=6, fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def histograms(path: str, runs: dict[str, tuple[dict[str, Any], SumoHost]]) -> None:
-    """Merge position and the lag's minimum time gap, one line per run."""
+    """Merge position (from the start of its ramp) and the lag's minimum
+    time gap, one line per run, every ramp together."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
     for name, (_summary, host) in runs.items():
-        pos = [s for (_, s) in host.merged_at.values()]
-        gaps = [g for g in lag_gaps(host.rows, host.merge, host.merged_at)[0].values() if g < 10]
-        a1.hist(pos, bins=20, range=(0, host.merge.end_s), histtype="step", lw=1.5, label=name)
+        starts = {r.lane_id: r for r in host.road.ramps}
+        pos = [s - starts[host.ramp_of[v]].start_s for v, (_, s) in host.merged_at.items() if v in host.ramp_of]
+        longest = max((r.end_s - r.start_s for r in host.road.ramps), default=0.0)
+        gaps = [g for g in lag_gaps(host.rows, host.road, host.merged_at, host.ramp_of)[0].values() if g < 10]
+        a1.hist(pos, bins=20, range=(0, max(longest, 1.0)), histtype="step", lw=1.5, label=name)
         a2.hist(gaps, bins=20, range=(0, 5), histtype="step", lw=1.5, label=name)
-    a1.set_xlabel("merge position along the acceleration lane (m)")
+    a1.set_xlabel("merge position from the start of its ramp (m)")
     a1.set_ylabel("merges")
     a2.set_xlabel("lag's minimum time gap to the merger (s)")
     a2.set_ylabel("mergers")
@@ -92,6 +102,18 @@ ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
 ]
 
 
+RAMP_ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
+    ("ramp vehicles", lambda r: r["ramp_vehicles"]),
+    ("merges completed", lambda r: r["merges"]),
+    ("merges in the last 10 m", lambda r: r["merges_at_end"]),
+    ("never merged", lambda r: r["never_merged"]),
+    ("left by the exit", lambda r: r["leaving_by_exit"]),
+    ("lag min time gap p50 (s)", lambda r: r["min_time_gap_s"]["p50"]),
+    ("throughput past it (veh/h)", lambda r: r["throughput_veh_per_h"]),
+    ("lag decisions", lambda r: ", ".join(f"{k} {v:.0%}" for k, v in r["decision_share"].items()) or "-"),
+]
+
+
 def _fmt(x: object) -> str:
     if x is None:
         return "-"
@@ -107,10 +129,10 @@ def write(out_dir: str, scenario: str, runs: dict[str, tuple[dict[str, Any], Sum
     names = list(runs)
     lines = [f"# SUMO alone and with mrldm lags: {scenario}", ""]
     first = runs[names[0]][0]
+    ramps = first["ramps"]
     lines.append(
-        f"Seed {first['seed']}, {first['steps']} steps of {first['dt_s']} s; merge edge `{first['merge']['edge']}`, "
-        f"acceleration lane `{first['merge']['ramp_lane']}` ({first['merge']['end_s']:.0f} m) into "
-        f"`{first['merge']['main_lane']}`. Every number below was measured in this run."
+        f"Seed {first['seed']}, {first['steps']} steps of {first['dt_s']} s; {len(ramps)} merge(s) paired at once "
+        "(below, each on its own). Every number below was measured in this run."
     )
     lines += ["", "| | " + " | ".join(names) + " |", "| --- |" + " ---: |" * len(names)]
     for label, get in ROWS:
@@ -121,6 +143,21 @@ def write(out_dir: str, scenario: str, runs: dict[str, tuple[dict[str, Any], Sum
             except (KeyError, TypeError):
                 vals.append("-")
         lines.append(f"| {label} | " + " | ".join(vals) + " |")
+    lines += ["", "Per ramp:", ""]
+    lines += ["| ramp | kind, side | SUMO lane into | | " + " | ".join(names) + " |"]
+    lines += ["| --- | --- | --- | --- |" + " ---: |" * len(names)]
+    for k, r in enumerate(ramps):
+        for label, get in RAMP_ROWS:
+            vals = []
+            for n in names:
+                try:
+                    vals.append(_fmt(get(runs[n][0]["ramps"][k])))
+                except (KeyError, TypeError, IndexError):
+                    vals.append("-")
+            lines.append(
+                f"| {r['lane_id']} | {r['kind']}, {r['side']} | `{r['ramp_lane']}` into `{r['main_lane']}` "
+                f"| {label} | " + " | ".join(vals) + " |"
+            )
     lines.append("")
     histograms(os.path.join(out_dir, "histograms.png"), runs)
     lines += ["![merge position and minimum time gap](histograms.png)", ""]

@@ -35,7 +35,8 @@ class RunOptions:
     wait_mode: str = "event"
     traci: bool = False
     gui: bool = False
-    ramp_lane: str | None = None
+    # The merges to pair (their SUMO ramp lanes); None: every merge found.
+    ramp_lanes: list[str] | None = None
     main_lane: str | None = None
     upstream_m: float = 400.0
     downstream_m: float = 200.0
@@ -92,23 +93,29 @@ def by_time(rows: list[Row]) -> list[tuple[float, list[Row]]]:
     return sorted(steps.items())
 
 
-def lags_of(rows_at_t: list[Row]) -> dict[str, Row]:
+def lags_of(rows_at_t: list[Row], targets: dict[int, int] | None = None) -> dict[str, Row]:
     """Each merging vehicle's lag among one step's rows, by the service's
-    rule (wire/README.md, under `AgentState`): the vehicle of the target main lane,
-    not merging itself, that is frontmost among those whose rear has not
-    passed the merger's front (a lag driving alongside its merger counts);
-    a vehicle that several mergers would claim lags the nearest of them
-    (front to front; the first in row order on a tie). Mergers without a
-    lag are absent."""
-    # The target lane's vehicles in front order (then row order, as the
-    # service breaks ties by snapshot index).
-    candidates = sorted(
-        (r for r in rows_at_t if r.kind == "main" and r.lane == network.MAIN_LANE_ID0), key=lambda r: r.s
-    )
+    rule (wire/README.md, under `AgentState`): the vehicle of the main lane
+    its ramp merges into (``targets``: ramp lane id -> main lane id; main
+    lane 0 for every ramp when not given), not merging itself, that is
+    frontmost among those whose rear has not passed the merger's front (a
+    lag driving alongside its merger counts); a vehicle that several
+    mergers would claim, from any ramps, lags the nearest of them (front to
+    front; the first in row order on a tie). Mergers without a lag are
+    absent."""
+    # Each lane's vehicles in front order (then row order, as the service
+    # breaks ties by snapshot index).
+    by_lane: dict[int, list[Row]] = {}
+    for r in rows_at_t:
+        if r.kind == "main":
+            by_lane.setdefault(r.lane, []).append(r)
+    for lane_rows in by_lane.values():
+        lane_rows.sort(key=lambda r: r.s)
     claimed: dict[str, tuple[Row, Row]] = {}  # lag id -> (lag, merger)
     for m in (r for r in rows_at_t if r.kind == "merging"):
+        target = (targets or {}).get(m.lane, network.MAIN_LANE_ID0)
         lag = None
-        for c in candidates:
+        for c in by_lane.get(target, []):
             if c.s - c.length <= m.s:
                 lag = c
         if lag is None:
@@ -119,10 +126,10 @@ def lags_of(rows_at_t: list[Row]) -> dict[str, Row]:
     return {m.vehicle: lag for lag, m in claimed.values()}
 
 
-def lag_of(rows_at_t: list[Row], merger: Row) -> Row | None:
+def lag_of(rows_at_t: list[Row], merger: Row, targets: dict[int, int] | None = None) -> Row | None:
     """The lag of ``merger`` (a merging vehicle) among one step's rows, by
     the service's rule (:func:`lags_of`); None without one."""
-    return lags_of(rows_at_t).get(merger.vehicle)
+    return lags_of(rows_at_t, targets).get(merger.vehicle)
 
 
 def follower_of(rows_at_t: list[Row], vehicle: Row) -> Row | None:
@@ -137,29 +144,39 @@ AFTER_MERGE_S = 5.0
 
 
 def lag_gaps(
-    rows: list[Row], merge: network.Merge, merged_at: dict[str, tuple[float, float]]
+    rows: list[Row], road: network.Road, merged_at: dict[str, tuple[float, float]], ramp_of: dict[str, int]
 ) -> tuple[dict[str, float], dict[str, float]]:
     """Per merger: the minimum time gap and time-to-collision of its lag
     from the moment it starts moving over until ``AFTER_MERGE_S`` after its
     lane change (on the ramp, alongside, the two do not interact). The lag
     at a step is :func:`lags_of`'s (the service's rule) while it merges, its
-    follower (:func:`follower_of`) once it has merged; the time gap is the gap
-    from the lag's front to the merger's rear over the lag's speed (0 when
-    they overlap); TTC that gap over the closing speed, when closing."""
-    ramp = next(lane for lane in merge.lanes if lane.kind == "ramp")
-    moving = ramp.center_d + 0.2 * ramp.width
+    follower (:func:`follower_of`) in the lane it merged into once it has
+    merged; the time gap is the gap from the lag's front to the merger's
+    rear over the lag's speed (0 when they overlap); TTC that gap over the
+    closing speed, when closing. ``ramp_of`` is each merger's ramp lane id."""
+    targets = road.targets()
+    lanes = {lane.id: lane for lane in road.lanes}
+
+    def moving(m: Row) -> bool:
+        # A fifth of a lane width from the ramp's centre towards its main lane.
+        ramp = lanes.get(m.lane)
+        if ramp is None or ramp.kind == "main":
+            return True
+        toward = 1.0 if lanes[targets.get(m.lane, network.MAIN_LANE_ID0)].center_d > ramp.center_d else -1.0
+        return (m.d - ramp.center_d) * toward >= 0.2 * ramp.width
+
     gaps: dict[str, float] = {}
     ttcs: dict[str, float] = {}
     for t, rs in by_time(rows):
-        lags = lags_of(rs)
+        lags = lags_of(rs, targets)
         for m in rs:
             if m.kind == "merging":
-                if m.d < moving:
+                if not moving(m):
                     continue
                 lag = lags.get(m.vehicle)
             elif not (
                 m.vehicle in merged_at
-                and m.lane == network.MAIN_LANE_ID0
+                and m.lane == targets.get(ramp_of.get(m.vehicle, -1), network.MAIN_LANE_ID0)
                 and t <= merged_at[m.vehicle][0] + AFTER_MERGE_S
             ):
                 continue
@@ -188,7 +205,7 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     raises it again, with the summary and the host in its ``partial``
     attribute for a caller that writes outputs of its own."""
     sumocfg = config_for(sumocfg, opts.routes, opts.out)
-    merge = network.find_merge(net_file(sumocfg), opts.ramp_lane, opts.main_lane, opts.upstream_m, opts.downstream_m)
+    road = network.find_road(net_file(sumocfg), opts.ramp_lanes, opts.upstream_m, opts.downstream_m, opts.main_lane)
     out = opts.out
     if out:
         os.makedirs(out, exist_ok=True)
@@ -217,7 +234,7 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
         sim.start(args)
         host = SumoHost(
             sim,
-            merge,
+            road,
             client,
             profile,
             opts.deadline_ms / 1e3,
@@ -242,7 +259,7 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
             client.close()
         if service is not None:
             service.close()
-    summary = summarize(host, merge, opts, wall, still_merging, log)
+    summary = summarize(host, road, opts, wall, still_merging, log)
     summary["stopped_by"] = str(stopped) if stopped is not None else None
     if out:
         write_outputs(out, host, summary)
@@ -252,29 +269,82 @@ def run(sumocfg: str, opts: RunOptions) -> tuple[dict[str, Any], SumoHost]:
     return summary, host
 
 
-def summarize(
-    host: SumoHost, merge: network.Merge, opts: RunOptions, wall: float, still_merging: set[str], log: str
-) -> dict[str, Any]:
-    """The run's summary: merges, safety, throughput, decisions and timings."""
-    c = host.counts
-    merged = host.merged_at
-    end_merges = sum(1 for (_, s) in merged.values() if s >= merge.end_s - END_MERGE_M)
-    never = [v for v in host.ramp_seen if v not in merged and v not in still_merging]
-    gaps, ttcs = lag_gaps(host.rows, merge, host.merged_at)
-    emergency = 0
-    if log != os.devnull and os.path.exists(log):
-        with open(log, errors="replace") as f:
-            emergency = sum(1 for line in f if "emergency braking" in line)
-    cross = merge.end_s + 0.5 * opts.downstream_m
+def _throughput(host: SumoHost, lanes: set[int], cross: float) -> float:
+    """Vehicles an hour in ``lanes`` that passed ``cross`` (seen before it,
+    then at or after it)."""
     passed: set[str] = set()
     seen_before: set[str] = set()
     for r in host.rows:
-        if r.kind == "main":
+        if r.kind == "main" and r.lane in lanes:
             if r.s < cross:
                 seen_before.add(r.vehicle)
             elif r.vehicle in seen_before:
                 passed.add(r.vehicle)
     duration_s = host.step_index * host.dt
+    return len(passed) / duration_s * 3600 if duration_s > 0 else 0.0
+
+
+def _ramp_rows(
+    host: SumoHost, road: network.Road, opts: RunOptions, still_merging: set[str], gaps: dict[str, float]
+) -> list[dict[str, Any]]:
+    """One summary row per ramp: what it is and what its mergers did."""
+    merged = host.merged_at
+    out = []
+    for r in road.ramps:
+        vehicles = [v for v, rid in host.ramp_of.items() if rid == r.lane_id]
+        done = [v for v in vehicles if v in merged]
+        mains = {lane.id for lane in road.lanes if lane.kind == "main" and lane.id // 10 == r.target // 10}
+        decisions: dict[str, int] = {}
+        for c in host.commands:
+            if host.ramp_of.get(c["merger"]) == r.lane_id and c["decision"] != "none":
+                decisions[c["decision"]] = decisions.get(c["decision"], 0) + 1
+        total = sum(decisions.values())
+        out.append(
+            {
+                "lane_id": r.lane_id,
+                "kind": r.kind,
+                "side": r.side,
+                "edge": r.edge,
+                "ramp_lane": r.ramp_lane,
+                "main_lane": r.main_lane,
+                "start_s": r.start_s,
+                "end_s": r.end_s,
+                "ramp_vehicles": len(vehicles),
+                "merges": len(done),
+                "merges_at_end": sum(1 for v in done if merged[v][1] >= r.end_s - END_MERGE_M),
+                "still_merging_at_end": sum(1 for v in vehicles if v in still_merging),
+                "never_merged": sum(1 for v in vehicles if v not in merged and v not in still_merging),
+                "leaving_by_exit": sum(1 for rid in host.leaving_from.values() if rid == r.lane_id),
+                "min_time_gap_s": _percentiles([gaps[v] for v in vehicles if v in gaps]),
+                "merge_position_m": _percentiles([merged[v][1] - r.start_s for v in done]),
+                "throughput_veh_per_h": _throughput(host, mains, r.end_s + 0.5 * opts.downstream_m),
+                "decision_share": {k: v / total for k, v in sorted(decisions.items())} if total else {},
+            }
+        )
+    return out
+
+
+def summarize(
+    host: SumoHost, road: network.Road, opts: RunOptions, wall: float, still_merging: set[str], log: str
+) -> dict[str, Any]:
+    """The run's summary: merges, safety, throughput, decisions and timings,
+    in all and per ramp (``ramps``)."""
+    c = host.counts
+    merged = host.merged_at
+    ends = {r.lane_id: r.end_s for r in road.ramps}
+    end_merges = sum(1 for v, (_, s) in merged.items() if s >= ends.get(host.ramp_of.get(v, -1), 0.0) - END_MERGE_M)
+    never = [v for v in host.ramp_seen if v not in merged and v not in still_merging]
+    gaps, ttcs = lag_gaps(host.rows, road, host.merged_at, host.ramp_of)
+    emergency = 0
+    if log != os.devnull and os.path.exists(log):
+        with open(log, errors="replace") as f:
+            emergency = sum(1 for line in f if "emergency braking" in line)
+    # Throughput: past each corridor's last ramp, summed over the corridors.
+    throughput = 0.0
+    for corridor in sorted({r.target // 10 for r in road.ramps}):
+        mains = {lane.id for lane in road.lanes if lane.kind == "main" and lane.id // 10 == corridor}
+        last = max(r.end_s for r in road.ramps if r.target // 10 == corridor)
+        throughput += _throughput(host, mains, last + 0.5 * opts.downstream_m)
     decisions = {k[len("decision_") :]: v for k, v in c.items() if k.startswith("decision_")}
     total_dec = sum(decisions.values())
 
@@ -289,7 +359,7 @@ def summarize(
         "seed": opts.seed,
         "steps": host.step_index,
         "dt_s": host.dt,
-        "merge": {"edge": merge.edge, "ramp_lane": merge.ramp_lane, "main_lane": merge.main_lane, "end_s": merge.end_s},
+        "ramps": _ramp_rows(host, road, opts, still_merging, gaps),
         "ramp_vehicles": len(host.ramp_seen),
         "merges": len(merged),
         "merges_at_end": end_merges,
@@ -303,8 +373,13 @@ def summarize(
         "min_time_gap_s": _percentiles(list(gaps.values())),
         "min_time_gap_below_1s": sum(1 for g in gaps.values() if g < 1.0),
         "min_ttc_s": _percentiles([x for x in ttcs.values() if x != float("inf")]),
-        "merge_position_m": _percentiles([s for (_, s) in merged.values()]),
-        "throughput_veh_per_h": len(passed) / duration_s * 3600 if duration_s > 0 else 0.0,
+        "merge_position_m": _percentiles(
+            [
+                s - {r.lane_id: r.start_s for r in road.ramps}.get(host.ramp_of.get(v, -1), 0.0)
+                for v, (_, s) in merged.items()
+            ]
+        ),
+        "throughput_veh_per_h": throughput,
         "decision_share": {k: v / total_dec for k, v in sorted(decisions.items())} if total_dec else {},
         "timeouts": c["timeouts"],
         "snapshot_not_ok": c["snapshot_not_ok"],

@@ -11,7 +11,9 @@ runs on as an auxiliary lane that ends at an off-ramp, so some ramp
 vehicles merge and some leave, and some main-road vehicles cross it to
 leave. ``junction2`` has no acceleration lane: the ramp joins the main
 road's rightmost lane at the junction, where it yields (netconvert's
-result for a ramp imported without ``--ramps.guess``).
+result for a ramp imported without ``--ramps.guess``). ``corridor4`` is a
+5 km corridor with all of them: an acceleration lane on the right, one on
+the left, a weave to an off-ramp and a ramp that joins at a junction.
 """
 
 import math
@@ -32,6 +34,8 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "weave2": dict(
         lanes=2, acc_m=300.0, angle=0.0, origin=(0.0, 0.0), bend_m=0.0, main_vph=3000, ramp_vph=900, exit_share=0.2
     ),
+    # Four merges along two main lanes: right, left, a weave, a junction.
+    "corridor4": dict(lanes=2, corridor=True, main_vph=1800, ramp_vph=300, exit_share=0.2),
 }
 
 # Heterogeneous drivers: car-following and LC2013 cooperation differ.
@@ -89,6 +93,8 @@ def write(
     (route, lane, position) inserted at t = 0, replaces the flows."""
     p = {**SCENARIOS[name], "main_len": 1200.0, "out_len": 1200.0, **(params or {})}
     os.makedirs(out_dir, exist_ok=True)
+    if p.get("corridor"):
+        return _write_corridor(name, out_dir, p, netconvert, demand_scale, end_s)
     ang, org = p["angle"], p["origin"]
 
     def pt(x: float, y: float) -> str:
@@ -190,6 +196,126 @@ def write(
             for flow, route, vph in flows:
                 rate = vph * share * demand_scale / 3600.0
                 # Poisson arrivals (exponential headways), so the seed changes the demand too.
+                f.write(
+                    f'  <flow id="{flow}_{vt}" type="{vt}" route="{route}" begin="0" end="{end_s}" '
+                    f'period="exp({rate:.6f})" departLane="best" departSpeed="desired"/>\n'
+                )
+        f.write("</routes>\n")
+    return write_sumocfg(os.path.join(out_dir, f"{name}.sumocfg"), f"{name}.net.xml", f"{name}.rou.xml")
+
+
+def _netconvert(name: str, out_dir: str, netconvert: str | None) -> None:
+    subprocess.run(
+        [
+            netconvert or tool("netconvert"),
+            "-n",
+            f"{name}.nod.xml",
+            "-e",
+            f"{name}.edg.xml",
+            "-x",
+            f"{name}.con.xml",
+            "-o",
+            f"{name}.net.xml",
+            "--no-warnings",
+            "true",
+            "--offset.disable-normalization",
+            "true",
+        ],
+        cwd=out_dir,
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+
+
+def _write_corridor(
+    name: str, out_dir: str, p: dict[str, Any], netconvert: str | None, demand_scale: float, end_s: float
+) -> str:
+    """``corridor4``: two main lanes from x = -1200 to 5200 m with, in turn,
+    an acceleration lane on the right (ramp ``r1``, 0 to 250 m), one on the
+    left (``r2``, 1000 to 1250 m), a weave (``r3``'s lane runs on from 2000
+    to 2300 m and leaves by ``exit``) and a ramp that joins at a junction
+    (``r4``, at 3000 m, of lower priority)."""
+    nodes = {
+        "A": (-1200.0, 0.0),
+        "J1": (0.0, 0.0),
+        "J2": (250.0, 0.0),
+        "J3": (1000.0, 0.0),
+        "J4": (1250.0, 0.0),
+        "J5": (2000.0, 0.0),
+        "J6": (2300.0, 0.0),
+        "J7": (3000.0, 0.0),
+        "B": (5200.0, 0.0),
+        "R1": (-400.0, -60.0),
+        "R2": (600.0, 60.0),
+        "R3": (1600.0, -60.0),
+        "R4": (2600.0, -60.0),
+        "X": (2700.0, -80.0),
+    }
+    n = p["lanes"]
+    # (id, from, to, lanes, priority)
+    edges = [
+        ("main_in", "A", "J1", n, 3),
+        ("acc1", "J1", "J2", n + 1, 3),
+        ("m2", "J2", "J3", n, 3),
+        ("acc2", "J3", "J4", n + 1, 3),
+        ("m3", "J4", "J5", n, 3),
+        ("weave", "J5", "J6", n + 1, 3),
+        ("m4", "J6", "J7", n, 3),
+        ("main_out", "J7", "B", n, 3),
+        ("r1", "R1", "J1", 1, 1),
+        ("r2", "R2", "J3", 1, 1),
+        ("r3", "R3", "J5", 1, 1),
+        ("r4", "R4", "J7", 1, 1),
+        ("exit", "J6", "X", 1, 1),
+    ]
+    cons = [("r1", "acc1", 0, 0), ("r2", "acc2", 0, n), ("r3", "weave", 0, 0), ("r4", "main_out", 0, 0)]
+    cons += [("weave", "exit", 0, 0)]
+    for i in range(n):
+        cons += [("main_in", "acc1", i, i + 1), ("acc1", "m2", i + 1, i), ("m2", "acc2", i, i)]
+        cons += [("acc2", "m3", i, i), ("m3", "weave", i, i + 1), ("weave", "m4", i + 1, i)]
+        cons += [("m4", "main_out", i, i)]
+    with open(os.path.join(out_dir, f"{name}.nod.xml"), "w") as f:
+        f.write("<nodes>\n")
+        for k, (x, y) in nodes.items():
+            f.write(f'  <node id="{k}" x="{x:.2f}" y="{y:.2f}"/>\n')
+        f.write("</nodes>\n")
+    with open(os.path.join(out_dir, f"{name}.edg.xml"), "w") as f:
+        f.write("<edges>\n")
+        for eid, a, b, lanes, prio in edges:
+            speed = "33.33" if prio == 3 else "25"
+            f.write(f'  <edge id="{eid}" from="{a}" to="{b}" numLanes="{lanes}" speed="{speed}" priority="{prio}"/>\n')
+        f.write("</edges>\n")
+    with open(os.path.join(out_dir, f"{name}.con.xml"), "w") as f:
+        f.write("<connections>\n")
+        for a, b, fl, tl in cons:
+            f.write(f'  <connection from="{a}" to="{b}" fromLane="{fl}" toLane="{tl}"/>\n')
+        f.write("</connections>\n")
+    _netconvert(name, out_dir, netconvert)
+    main = "main_in acc1 m2 acc2 m3 weave m4 main_out"
+    routes = {
+        "r_main": main,
+        "r_main_exit": "main_in acc1 m2 acc2 m3 weave exit",
+        "r_r1": "r1 " + main.split(" ", 1)[1],
+        "r_r2": "r2 acc2 m3 weave m4 main_out",
+        "r_r3": "r3 weave m4 main_out",
+        "r_r3_exit": "r3 weave exit",
+        "r_r4": "r4 main_out",
+    }
+    x = p["exit_share"]
+    m, r = p["main_vph"] * demand_scale, p["ramp_vph"] * demand_scale
+    flows = [("main", "r_main", m * (1 - x)), ("main_exit", "r_main_exit", m * x)]
+    flows += [("r1", "r_r1", r), ("r2", "r_r2", r), ("r3", "r_r3", r * (1 - x)), ("r3_exit", "r_r3_exit", r * x)]
+    flows += [("r4", "r_r4", r)]
+    share = 1.0 / len(VTYPES)
+    with open(os.path.join(out_dir, f"{name}.rou.xml"), "w") as f:
+        f.write("<routes>\n")
+        for vt, attrs in VTYPES:
+            f.write(f'  <vType id="{vt}" length="4.8" width="1.9" maxSpeed="36" {attrs}/>\n')
+        for rid, route in routes.items():
+            f.write(f'  <route id="{rid}" edges="{route}"/>\n')
+        for vt, _ in VTYPES:
+            for flow, route, vph in flows:
+                rate = vph * share / 3600.0
                 f.write(
                     f'  <flow id="{flow}_{vt}" type="{vt}" route="{route}" begin="0" end="{end_s}" '
                     f'period="exp({rate:.6f})" departLane="best" departSpeed="desired"/>\n'

@@ -40,10 +40,11 @@ def main() -> int:
         cfg = scenarios.write(name, d, end_s=1)
         netf = cfg.replace(".sumocfg", ".net.xml")
         net = sumolib.net.readNet(netf, withInternal=True)
-        merge = network.find_merge(netf)
+        road = network.find_road(netf)
+        (merge,) = road.ramps
         sim.start(["sumo", "-c", cfg, "--no-step-log", "true", "--begin", "0", "--end", "100"])
-        host = SumoHost(sim, merge, None)
-        lanes = merge.lanes
+        host = SumoHost(sim, road, None)
+        lanes = road.lanes
         main_lanes = list(net.getEdge("merge").getLanes())
         probes = [
             ("main_in", 0, 900.0),
@@ -79,9 +80,9 @@ def main() -> int:
                 want_s = -sim.simulation.getDistanceRoad(edge, pos, "merge", 0.0, isDriving=True)
             elif edge == "main_out":
                 want_s = sim.simulation.getDistanceRoad("merge", 0.0, "main_out", pos, isDriving=True)
-            logical = merge.logical(lane_id)
+            logical = road.logical(lane_id)
             assert logical is not None, f"{lane_id} is on the chain"
-            want_lane = network.RAMP_LANE_ID if logical.kind == "ramp" else logical.id
+            want_lane = network.RAMP_LANE_ID if logical.kind != "main" else logical.id
             ok = a is not None
             got: dict[str, Any] = {}
             if a is not None:

@@ -1,14 +1,16 @@
-"""Finding the merge of a network: the acceleration lane of an on-ramp, the
-auxiliary lane of a weave (an on-ramp lane that runs on to an exit) and a
-ramp that joins at a junction, on networks netconvert builds from the
-bundled scenarios."""
+"""Finding the merges of a network: the acceleration lane of an on-ramp, on
+the right or the left, the auxiliary lane of a weave (an on-ramp lane that
+runs on to an exit) and a ramp that joins at a junction, one by one and all
+at once along a corridor, on networks netconvert builds from the bundled
+scenarios."""
 
 import subprocess
 from pathlib import Path
 
+import mrldm
 import pytest
 from mrldm_sumo import scenarios
-from mrldm_sumo.network import RAMP_LANE_ID, NetworkError, find_merge
+from mrldm_sumo.network import RAMP_LANE_ID, NetworkError, Road, find_road
 
 
 def net(name: str, tmp_path: Path) -> str:
@@ -18,33 +20,37 @@ def net(name: str, tmp_path: Path) -> str:
 
 @pytest.mark.parametrize("name", ["ramp2", "ramp3", "weave2"])
 def test_each_scenario_has_one_merge_found_without_lane_flags(name: str, tmp_path: Path) -> None:
-    merge = find_merge(net(name, tmp_path))
+    road = find_road(net(name, tmp_path))
+    (merge,) = road.ramps
     assert (merge.edge, merge.ramp_lane, merge.main_lane) == ("merge", "merge_0", "merge_1")
-    lanes = {lane.id: lane for lane in merge.lanes}
-    assert lanes[RAMP_LANE_ID].kind == "ramp" and lanes[RAMP_LANE_ID].end_s == merge.end_s > 0
+    lanes = {lane.id: lane for lane in road.lanes}
+    kind = "auxiliary" if name == "weave2" else "ramp"
+    assert lanes[RAMP_LANE_ID].kind == kind and lanes[RAMP_LANE_ID].end_s == merge.end_s > 0
     assert merge.continues_to == {"main_out"}
 
 
 def test_a_ramp_joining_at_a_junction_ends_there_beside_the_lane_it_joins(tmp_path: Path) -> None:
-    merge = find_merge(net("junction2", tmp_path))
+    road = find_road(net("junction2", tmp_path))
+    (merge,) = road.ramps
     assert (merge.edge, merge.ramp_lane, merge.main_lane, merge.end_s) == ("merge", "ramp_0", "merge_0", 0.0)
-    ramp = {lane.id: lane for lane in merge.lanes}[RAMP_LANE_ID]
+    ramp = {lane.id: lane for lane in road.lanes}[RAMP_LANE_ID]
     assert ramp.end_s == 0.0 and ramp.center_d < 0 and ramp.merges_into == 0
     # The ramp's lane and the junction lane it drives through lie before
     # s = 0, on the ramp; the main road's lanes keep their own.
-    k, start = merge.lane_map["ramp_0"]
-    assert merge.lanes[k].id == RAMP_LANE_ID and start < -300
-    assert merge.lanes[merge.lane_map["main_in_0"][0]].id == 0
-    assert merge.lanes[merge.lane_map["merge_1"][0]].id == 1
+    k, start = road.lane_map["ramp_0"]
+    assert road.lanes[k].id == RAMP_LANE_ID and start < -300
+    assert road.lanes[road.lane_map["main_in_0"][0]].id == 0
+    assert road.lanes[road.lane_map["merge_1"][0]].id == 1
 
 
 def test_a_weave_tells_the_vehicles_that_merge_from_those_that_leave(tmp_path: Path) -> None:
-    merge = find_merge(net("weave2", tmp_path))
+    road = find_road(net("weave2", tmp_path))
+    (merge,) = road.ramps
     assert not merge.leaves(["ramp", "merge", "main_out"])
     assert merge.leaves(["ramp", "merge", "exit"])
     assert merge.leaves(["main_in", "merge", "exit"])
     # The exit is not mapped: a vehicle that took it has left the frame.
-    assert not any(lane.startswith("exit") for lane in merge.lane_map)
+    assert not any(lane.startswith("exit") for lane in road.lane_map)
 
 
 def diverge(tmp_path: Path) -> str:
@@ -76,4 +82,46 @@ def test_a_lane_the_main_road_feeds_towards_an_exit_is_no_merge(tmp_path: Path) 
     # Its vehicles came from the main road and need not change left: no
     # merge, and the message says what was looked for.
     with pytest.raises(NetworkError, match="no acceleration lane .* no weave .* no ramp joining at a junction"):
-        find_merge(diverge(tmp_path))
+        find_road(diverge(tmp_path))
+
+
+def corridor(tmp_path: Path) -> Road:
+    return find_road(net("corridor4", tmp_path))
+
+
+def test_a_corridor_pairs_every_merge_in_one_frame(tmp_path: Path) -> None:
+    road = corridor(tmp_path)
+    got = [(r.lane_id, r.kind, r.side, r.ramp_lane, r.main_lane, r.target) for r in road.ramps]
+    assert got == [
+        (100, "ramp", "right", "acc1_0", "acc1_1", 0),
+        (101, "ramp", "left", "acc2_2", "acc2_1", 1),
+        (102, "auxiliary", "right", "weave_0", "weave_1", 0),
+        (103, "junction", "right", "r4_0", "main_out_0", 0),
+    ]
+    # Along the road, in order, each beside its main lane on its side.
+    starts = [r.start_s for r in road.ramps]
+    assert starts == sorted(starts) and starts[0] == 0.0
+    lanes = {lane.id: lane for lane in road.lanes}
+    assert lanes[101].center_d > lanes[1].center_d > lanes[0].center_d > lanes[100].center_d
+    assert lanes[103].start_s == lanes[103].end_s == road.ramps[3].start_s
+    # Every main-road lane is mapped once, the exit is not.
+    for edge in ["main_in", "acc1", "m2", "acc2", "m3", "weave", "m4", "main_out"]:
+        assert f"{edge}_0" in road.lane_map and f"{edge}_1" in road.lane_map, edge
+    assert not any(lane.startswith("exit") for lane in road.lane_map)
+    assert road.lanes[road.lane_map["m3_0"][0]].id == 0 and road.lanes[road.lane_map["acc2_0"][0]].id == 0
+    # The wire takes the road as it is.
+    kinds = {"main": mrldm.LANE_MAIN, "ramp": mrldm.LANE_RAMP, "auxiliary": mrldm.LANE_AUXILIARY}
+    assert {lane.kind for lane in road.lanes} <= set(kinds)
+
+
+def test_ramp_lane_flags_restrict_and_name_what_is_not_a_merge(tmp_path: Path) -> None:
+    path = net("corridor4", tmp_path)
+    road = find_road(path, ["acc2_2", "r4_0"])
+    assert [(r.lane_id, r.ramp_lane) for r in road.ramps] == [(100, "acc2_2"), (101, "r4_0")]
+    assert road.ramps[0].start_s == 0.0
+    with pytest.raises(NetworkError, match="--ramp-lane m2_0 is not the ramp lane of a merge"):
+        find_road(path, ["m2_0"])
+    with pytest.raises(NetworkError, match="--ramp-lane nope: no such lane"):
+        find_road(path, ["nope"])
+    with pytest.raises(NetworkError, match="--main-lane pairs one --ramp-lane"):
+        find_road(path, None, main_lane="acc1_1")
