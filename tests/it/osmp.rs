@@ -285,6 +285,125 @@ fn the_fmu_and_the_shared_memory_service_answer_the_same_scene_alike() {
     assert!(decisions.contains("yield_behind"), "{decisions:?}");
 }
 
+/// Two on-ramps in one view: a straight entry lane on the right of lane 1,
+/// and an on-ramp on the left of lane 2 that curves in (named by its right
+/// neighbour only). Lanes 1 and 2 run on as lanes 11 and 12 (paired).
+fn two_ramps() -> Vec<osi::Lane> {
+    use osi::lane::classification::{Subtype, Type};
+    let ident = |i: u64| osi::Identifier { value: Some(i) };
+    let lane =
+        |id: u64, points: Vec<osi::Vector3d>, subtype: Subtype, left: Option<u64>, right: Option<u64>| osi::Lane {
+            id: Some(ident(id)),
+            classification: Some(osi::lane::Classification {
+                r#type: Some(Type::Driving as i32),
+                subtype: Some(subtype as i32),
+                centerline: points,
+                left_adjacent_lane_id: left.map(ident).into_iter().collect(),
+                right_adjacent_lane_id: right.map(ident).into_iter().collect(),
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+    let straight = |y: f64, from: f64, to: f64| {
+        (0..=((to - from) / 10.0) as usize).map(|k| vector(from + 10.0 * k as f64, y)).collect()
+    };
+    // The left ramp comes in along a parabola and runs beside lane 2 at y = 7.
+    let curved = (0..=50).map(|k| {
+        let x = 600.0 + 8.0 * f64::from(k);
+        let y = if x < 800.0 { 7.0 + 30.0 * ((800.0 - x) / 200.0).powi(2) } else { 7.0 };
+        vector(x, y)
+    });
+    let pair = |l: &mut osi::Lane, succ: u64| {
+        l.classification.as_mut().unwrap().lane_pairing = vec![osi::lane::classification::LanePairing {
+            antecessor_lane_id: None,
+            successor_lane_id: Some(ident(succ)),
+        }];
+    };
+    let mut lanes = vec![
+        lane(1, straight(0.0, -200.0, 500.0), Subtype::Normal, Some(2), None),
+        lane(2, straight(3.5, -200.0, 500.0), Subtype::Normal, None, Some(1)),
+        lane(11, straight(0.0, 500.0, 1400.0), Subtype::Normal, Some(12), None),
+        lane(12, straight(3.5, 500.0, 1400.0), Subtype::Normal, None, Some(11)),
+        lane(100, straight(-3.5, 0.0, 250.0), Subtype::Entry, Some(1), None),
+        lane(200, curved.collect(), Subtype::Onramp, None, Some(12)),
+    ];
+    pair(&mut lanes[0], 11);
+    pair(&mut lanes[1], 12);
+    lanes
+}
+
+#[test]
+fn a_view_with_two_on_ramps_gets_both_merges_decided() {
+    let road = Road::from_lanes(&two_ramps(), None).unwrap();
+    let ids: Vec<(i32, u32, i32)> = road.lanes.iter().map(|l| (l.id, l.kind, l.merges_into)).collect();
+    assert_eq!(ids, [(0, 0, -1), (1, 0, -1), (100, 1, 0), (101, 1, 1)]);
+    let (right, left) = (&road.lanes[2], &road.lanes[3]);
+    assert!(right.center_d_m < 0.0 && left.center_d_m > road.lanes[1].center_d_m, "{right:?} {left:?}");
+    assert!((right.start_s_m - 200.0).abs() < 1e-6 && (right.end_s_m - 450.0).abs() < 1e-6, "{right:?}");
+    // The left ramp curves in: it lies beside lane 2 from x = 768 m (within 1 m of y = 7).
+    assert!((left.center_d_m - 7.0).abs() < 1e-9 && (left.width_m - 3.5).abs() < 1e-9, "{left:?}");
+    assert!((left.start_s_m - 968.0).abs() < 1e-6 && (left.end_s_m - 1200.0).abs() < 1e-6, "{left:?}");
+
+    let resources = common::scratch("osmp-resources-two");
+    std::fs::write(resources.join("mrldm.toml"), mrldm_engine::ServiceConfig::default().to_toml().unwrap()).unwrap();
+    let mut fmu = Instance::new("two", &resources);
+    fmu.params.driven_ids = "1, 5".into();
+    fmu.initialise().expect("the ids parse");
+    // Lag 1 behind merger 3 on the right ramp; lag 5 behind merger 6 on the left one.
+    let (mut lag1, mut lag5, dt) = ((90.0, 25.0), (590.0, 25.0), 0.1);
+    let mut decided: std::collections::BTreeMap<u64, std::collections::BTreeSet<String>> = Default::default();
+    for k in 0..100 {
+        let t = k as f64 * dt;
+        let (m3, m6) = (110.0 + 23.0 * t, 610.0 + 23.0 * t);
+        let m6_y = if m6 < 800.0 { 7.0 + 30.0 * ((800.0 - m6) / 200.0).powi(2) } else { 7.0 };
+        let view = osi::SensorView {
+            host_vehicle_id: Some(osi::Identifier { value: Some(1) }),
+            global_ground_truth: Some(osi::GroundTruth {
+                timestamp: Some(mrldm_osmp::instance::timestamp(t)),
+                lane: two_ramps(),
+                moving_object: vec![
+                    vehicle(1, lag1.0, 0.0, lag1.1),
+                    vehicle(3, m3, -3.5, 23.0),
+                    vehicle(5, lag5.0, 3.5, lag5.1),
+                    vehicle(6, m6, m6_y, 23.0),
+                ],
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        assert!(fmu.step(t, dt, Input::Bytes(&view.encode_to_vec())).is_empty(), "step {k}");
+        let (address, size) = fmu.output();
+        // SAFETY: the instance's output buffer, valid until its next step.
+        let out = unsafe { std::slice::from_raw_parts(address as usize as *const u8, size as usize) };
+        let update = osi::TrafficUpdate::decode(out).unwrap();
+        let mut seen = Vec::new();
+        for u in &update.update {
+            let vid = u.id.as_ref().and_then(|i| i.value).unwrap();
+            let fields: std::collections::HashMap<&str, &str> =
+                u.source_reference[0].identifier.iter().filter_map(|i| i.split_once('=')).collect();
+            let base = u.base.as_ref().unwrap();
+            let (p, v) = (base.position.as_ref().unwrap(), base.velocity.as_ref().unwrap());
+            assert!(p.x.unwrap().is_finite() && v.x.unwrap().is_finite(), "step {k}: {u:?}");
+            // Each lag plays against its own ramp's merger.
+            let want_merger = if vid == 1 { "3" } else { "6" };
+            if fields["decision"] != "none" {
+                assert_eq!(fields["merger_id"], want_merger, "step {k}, vehicle {vid}");
+                decided.entry(vid).or_default().insert(fields["decision"].to_string());
+            }
+            let next = (p.x.unwrap() + 2.25, v.x.unwrap());
+            if vid == 1 {
+                lag1 = next;
+            } else {
+                lag5 = next;
+            }
+            seen.push(vid);
+        }
+        seen.sort_unstable();
+        assert_eq!(seen, [1, 5], "step {k}: an update per driven vehicle");
+    }
+    assert_eq!(decided.keys().copied().collect::<Vec<_>>(), [1, 5], "both lags decided: {decided:?}");
+}
+
 #[test]
 fn one_instance_drives_the_vehicles_it_is_given_and_writes_no_other() {
     let resources = common::scratch("osmp-resources-many");

@@ -1,21 +1,31 @@
-//! The OSI road seen as the wire's road: the merge found in the ground
-//! truth's lanes, and the frame around it.
+//! The OSI road seen as the wire's road: every merge found in the ground
+//! truth's lanes, and the frame around them.
 //!
-//! - The **ramp** is a driving lane whose subtype is `ENTRY` or `ONRAMP`
-//!   (OSI's acceleration-lane and on-ramp subtypes); the lanes it continues
-//!   from (its antecessors, by lane pairing) belong to it too.
-//! - The **target main lane** is the ramp's left neighbour
-//!   (`left_adjacent_lane_id`), or when none is given the nearest driving
-//!   lane to its left; the other **main lanes** are that lane's left
-//!   neighbours, in turn.
-//! - The **frame** is the target main lane's centre line, extended by its
+//! - A **ramp** is a driving lane whose subtype is `ENTRY` or `ONRAMP`
+//!   (OSI's acceleration-lane and on-ramp subtypes) and that continues into
+//!   no other such lane; the lanes it continues from (its antecessors, by
+//!   lane pairing) belong to it too. Every ramp of the view is served
+//!   (`ramp_lane_id` restricts to one). A ramp that continues into a
+//!   driving lane (an exit) is the auxiliary lane of a weave.
+//! - A ramp's **target main lane** is its left neighbour
+//!   (`left_adjacent_lane_id`: a ramp on the right), else its right
+//!   neighbour (`right_adjacent_lane_id`: a ramp on the left), else the
+//!   nearest driving lane beside the ramp's end, on either side.
+//! - The **main lanes** are the first ramp's target lane, its right
+//!   neighbours in turn down to the rightmost (wire lane 0), and from there
+//!   its left neighbours (1, 2, ...); each with the chain of its
+//!   antecessors and successors.
+//! - The **frame** is the rightmost main lane's centre line, extended by its
 //!   antecessors and successors: `s` is the arc length along it (from its
 //!   first point), `d` the signed distance from it, positive to the left of
 //!   the direction of travel. A straight road and a curved one are the same
 //!   to it.
-//! - A lane's `center_d` is the mean `d` of its centre line's points, its
-//!   width the distance to its neighbour's centre (3.5 m when it has none);
-//!   the ramp ends where its centre line ends.
+//! - A main lane's `center_d` is the mean `d` of its centre line's points,
+//!   a ramp's the median (a ramp that curves in keeps most of its points
+//!   beside the road); a lane's width is the distance to its neighbour's
+//!   centre (3.5 m when it has none); a ramp lies beside its main lane
+//!   from its first point within 1 m of its `center_d` to its last point. The wire road is checked by the service's rules
+//!   (`mrldm_road::check_road`): overlapping ramps are refused by name.
 
 use std::collections::HashMap;
 
@@ -24,7 +34,8 @@ use mrldm_wire::{Lane, LaneKind, MAX_LANES};
 
 use crate::osi;
 
-/// The wire's id of the ramp lane.
+/// The wire's id of the first ramp lane (the next ones: 101, 102, ...
+/// along the road).
 pub const RAMP_LANE: i32 = mrldm_wire::FIRST_RAMP_LANE_ID;
 /// A lane's width when nothing says it, m.
 pub const DEFAULT_WIDTH_M: f64 = 3.5;
@@ -38,9 +49,12 @@ pub enum RoadError {
     /// No lane is an on-ramp or an entry lane.
     #[error("no lane is an on-ramp or entry lane (Lane.Classification.subtype ENTRY or ONRAMP)")]
     NoRamp,
-    /// Several are, and none was chosen.
-    #[error("{0} lanes are on-ramp or entry lanes ({1}); name one with the ramp_lane_id parameter")]
-    SeveralRamps(usize, String),
+    /// A ramp's target lane is not a main lane of the first ramp's road.
+    #[error("ramp lane {0}: its target lane {1} is not on the road of the other ramps; name one ramp with the ramp_lane_id parameter")]
+    OtherRoad(u64, u64),
+    /// The wire road breaks a rule of the wire (overlapping ramps, ...).
+    #[error("the road as the wire carries it: {0}")]
+    Wire(mrldm_road::RoadError),
     /// The chosen ramp lane is not in the ground truth.
     #[error("ramp lane {0}: no such lane")]
     UnknownRamp(u64),
@@ -99,12 +113,34 @@ pub fn fingerprint(lanes: &[osi::Lane]) -> u64 {
 pub struct Road {
     /// The frame: the target main lane's centre line and its continuations.
     pub frame: Polyline,
-    /// The wire's lanes: main lanes from the target lane leftwards (ids 0,
-    /// 1, ...), then the ramp ([`RAMP_LANE`]).
+    /// The wire's lanes: main lanes from the rightmost leftwards (ids 0,
+    /// 1, ...), then the ramps ([`RAMP_LANE`], 101, ... along the road).
     pub lanes: Vec<Lane>,
     /// OSI lane id -> index into `lanes`.
     pub lane_of: HashMap<u64, usize>,
 }
+
+/// Where a ramp's centre line lies beside the frame: the median distance
+/// of its points from the frame (a ramp that curves in from afar keeps
+/// most of its points beside the road), and the `s` of its first point
+/// within [`BESIDE_M`] of that.
+fn beside(frame: &Polyline, line: &Polyline) -> (f64, f64) {
+    let points = line.points();
+    let step = points.len().div_ceil(MEAN_SAMPLES).max(1);
+    let mut ds: Vec<f64> = points.iter().step_by(step).map(|&p| frame.project(p).d).collect();
+    ds.sort_by(f64::total_cmp);
+    let centre = ds[ds.len() / 2];
+    let start = points
+        .iter()
+        .map(|&p| frame.project(p))
+        .find(|f| (f.d - centre).abs() <= BESIDE_M)
+        .map_or_else(|| frame.project(points[0]).s, |f| f.s);
+    (centre, start)
+}
+
+/// A ramp's point this close to the ramp's lateral place lies beside the
+/// road, m.
+const BESIDE_M: f64 = 1.0;
 
 /// The mean distance of `line`'s points from `frame`.
 /// over at most [`MEAN_SAMPLES`] of them, evenly spaced by index.
@@ -144,6 +180,13 @@ fn is_ramp(lane: &osi::Lane) -> bool {
             .is_some_and(|s| s == Subtype::Entry as i32 || s == Subtype::Onramp as i32)
 }
 
+/// The lane named as `lane`'s left (`left`) or right neighbour.
+fn neighbour<'a>(lane: &osi::Lane, left: bool, by_id: &HashMap<u64, &'a osi::Lane>) -> Option<&'a osi::Lane> {
+    let c = lane.classification.as_ref()?;
+    let ids = if left { &c.left_adjacent_lane_id } else { &c.right_adjacent_lane_id };
+    ids.first().and_then(|i| i.value).and_then(|i| by_id.get(&i).copied())
+}
+
 /// The lanes a lane continues into (`forward`) or from, by lane pairing.
 fn paired(lane: &osi::Lane, forward: bool) -> Vec<u64> {
     let Some(c) = &lane.classification else { return Vec::new() };
@@ -154,31 +197,97 @@ fn paired(lane: &osi::Lane, forward: bool) -> Vec<u64> {
 }
 
 impl Road {
-    /// The merge of `lanes` (a ground truth's), with `ramp` naming the ramp
-    /// lane when several qualify.
+    /// The merges of `lanes` (a ground truth's): every ramp, or only
+    /// `ramp` when given.
     pub fn from_lanes(lanes: &[osi::Lane], ramp: Option<u64>) -> Result<Self, RoadError> {
         let by_id: HashMap<u64, &osi::Lane> = lanes.iter().filter_map(|l| Some((id(&l.id)?, l))).collect();
-        let ramp_lane = match ramp {
-            Some(r) => *by_id.get(&r).ok_or(RoadError::UnknownRamp(r))?,
-            None => {
-                let ramps: Vec<&osi::Lane> = lanes.iter().filter(|l| is_ramp(l)).collect();
-                match ramps[..] {
-                    [] => return Err(RoadError::NoRamp),
-                    [one] => one,
-                    _ => {
-                        let ids: Vec<String> = ramps.iter().filter_map(|l| id(&l.id)).map(|i| i.to_string()).collect();
-                        return Err(RoadError::SeveralRamps(ramps.len(), ids.join(", ")));
-                    }
+        let ramps: Vec<&osi::Lane> = match ramp {
+            Some(r) => vec![*by_id.get(&r).ok_or(RoadError::UnknownRamp(r))?],
+            None => lanes
+                .iter()
+                .filter(|l| is_ramp(l) && !paired(l, true).iter().any(|n| by_id.get(n).is_some_and(|n| is_ramp(n))))
+                .collect(),
+        };
+        if ramps.is_empty() {
+            return Err(RoadError::NoRamp);
+        }
+        let mut lines = Vec::with_capacity(ramps.len());
+        let mut targets = Vec::with_capacity(ramps.len());
+        for r in &ramps {
+            let line = centre_line(r)?;
+            targets.push(Self::target_lane(r, &line, lanes, &by_id)?);
+            lines.push(line);
+        }
+        // The main lanes, from the rightmost: the first target's right
+        // neighbours, in turn.
+        let mut rightmost = targets[0];
+        let mut walked = vec![rightmost.id];
+        while let Some(right) =
+            neighbour(rightmost, false, &by_id).filter(|l| is_driving(l) && !is_ramp(l) && !walked.contains(&l.id))
+        {
+            walked.push(right.id);
+            rightmost = right;
+        }
+
+        let frame = Self::frame_along(rightmost, &by_id)?;
+        let (mut wire, mut lane_of) = Self::main_lanes(rightmost, &lines[0], &frame, &by_id)?;
+        if wire.len() + ramps.len() > MAX_LANES {
+            return Err(RoadError::TooManyLanes(wire.len() + ramps.len()));
+        }
+        // The ramps, in order along the road.
+        let mut placed: Vec<(f64, usize)> =
+            lines.iter().enumerate().map(|(k, l)| (frame.project(l.points()[0]).s, k)).collect();
+        placed.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (n, &(_, k)) in placed.iter().enumerate() {
+            let (ramp_lane, line, target) = (ramps[k], &lines[k], targets[k]);
+            let ramp_id = id(&ramp_lane.id).unwrap_or(0);
+            let target_id = id(&target.id).unwrap_or(0);
+            let Some(&t) =
+                lane_of.get(&target_id).filter(|&&t| t < wire.len() && wire[t].lane_kind() == Some(LaneKind::Main))
+            else {
+                return Err(RoadError::OtherRoad(ramp_id, target_id));
+            };
+            let (centre, start) = beside(&frame, line);
+            let width = (wire[t].center_d_m - centre).abs();
+            let end = frame.project(*line.points().last().expect("two points")).s;
+            let weave = paired(ramp_lane, true).iter().any(|n| by_id.get(n).is_some_and(|l| is_driving(l)));
+            let kind = if weave { LaneKind::Auxiliary } else { LaneKind::Ramp };
+            wire.push(Lane {
+                id: RAMP_LANE + n as i32,
+                kind: kind.code(),
+                merges_into: wire[t].id,
+                center_d_m: centre,
+                width_m: if width.is_finite() && width > 0.5 { width } else { DEFAULT_WIDTH_M },
+                start_s_m: start.min(end),
+                end_s_m: end,
+                ..Lane::default()
+            });
+            let ramp_index = wire.len() - 1;
+            // The ramp, and the lanes that lead into it (unless they are main).
+            lane_of.insert(ramp_id, ramp_index);
+            let mut upstream = paired(ramp_lane, false);
+            let mut seen = vec![ramp_id];
+            while let Some(i) = upstream.pop() {
+                if seen.contains(&i) {
+                    continue;
+                }
+                seen.push(i);
+                lane_of.entry(i).or_insert(ramp_index);
+                if let Some(l) = by_id.get(&i) {
+                    upstream.extend(paired(l, false));
                 }
             }
-        };
-        let ramp_id = id(&ramp_lane.id).unwrap_or(0);
-        let ramp_line = centre_line(ramp_lane)?;
-        let target = Self::target_lane(ramp_lane, &ramp_line, lanes, &by_id)?;
-        let target_id = id(&target.id).unwrap_or(0);
+        }
+        mrldm_road::check_road(&wire).map_err(RoadError::Wire)?;
+        Ok(Self { frame, lanes: wire, lane_of })
+    }
 
-        // The frame: the target lane with its antecessors and successors.
-        let chain = Self::chain(target, &by_id);
+    /// The frame: `lane`'s centre line with its antecessors' and
+    /// successors', refused when it winds more than half a turn.
+    fn frame_along(lane: &osi::Lane, by_id: &HashMap<u64, &osi::Lane>) -> Result<Polyline, RoadError> {
+        let frame_id = id(&lane.id).unwrap_or(0);
+        // The frame: the rightmost main lane with its antecessors and successors.
+        let chain = Self::chain(lane, by_id);
         // Where one lane's line starts behind the end of the one before it
         // (an overlap where they meet), its points up to that end are left
         // out: the frame runs forwards.
@@ -195,62 +304,27 @@ impl Road {
                 }
             }
         }
-        let frame = Polyline::new(points).map_err(|e| RoadError::BadCentreLine(target_id, e))?;
+        let frame = Polyline::new(points).map_err(|e| RoadError::BadCentreLine(frame_id, e))?;
         let sweep = frame.sweep();
         if sweep > std::f64::consts::PI {
-            return Err(RoadError::Winds(target_id, sweep.to_degrees()));
+            return Err(RoadError::Winds(frame_id, sweep.to_degrees()));
         }
-
-        let (mut wire, mut lane_of) = Self::main_lanes(target, ramp_lane, &frame, &by_id)?;
-        let centre_0 = wire[0].center_d_m;
-        let ramp_centre = mean_d(&frame, &ramp_line);
-        let start = ramp_line.points()[0];
-        let end = *ramp_line.points().last().expect("two points at least");
-        let ramp_width = centre_0 - ramp_centre;
-        wire.push(Lane {
-            id: RAMP_LANE,
-            kind: LaneKind::Ramp.code(),
-            merges_into: 0,
-            center_d_m: ramp_centre,
-            width_m: if ramp_width.is_finite() && ramp_width > 0.5 { ramp_width } else { DEFAULT_WIDTH_M },
-            start_s_m: frame.project(start).s.min(frame.project(end).s),
-            end_s_m: frame.project(end).s,
-            ..Lane::default()
-        });
-        let ramp_index = wire.len() - 1;
-        // The ramp, and the lanes that lead into it (unless they are main).
-        lane_of.insert(ramp_id, ramp_index);
-        let mut upstream = paired(ramp_lane, false);
-        let mut seen = vec![ramp_id];
-        while let Some(i) = upstream.pop() {
-            if seen.contains(&i) {
-                continue;
-            }
-            seen.push(i);
-            lane_of.entry(i).or_insert(ramp_index);
-            if let Some(l) = by_id.get(&i) {
-                upstream.extend(paired(l, false));
-            }
-        }
-        Ok(Self { frame, lanes: wire, lane_of })
+        Ok(frame)
     }
 
-    /// The main lanes: the target lane, then its left neighbours in turn,
-    /// as wire lanes 0, 1, ..., and the OSI lanes of each one's chain.
+    /// The main lanes: `rightmost`, then its left neighbours in turn, as
+    /// wire lanes 0, 1, ..., and the OSI lanes of each one's chain.
     fn main_lanes(
-        target: &osi::Lane,
-        ramp_lane: &osi::Lane,
+        rightmost: &osi::Lane,
+        ramp_line: &Polyline,
         frame: &Polyline,
         by_id: &HashMap<u64, &osi::Lane>,
     ) -> Result<(Vec<Lane>, HashMap<u64, usize>), RoadError> {
-        let mut mains = vec![target];
+        let mut mains = vec![rightmost];
         while let Some(left) = mains
             .last()
-            .and_then(|l| l.classification.as_ref())
-            .and_then(|c| c.left_adjacent_lane_id.first())
-            .and_then(|i| i.value)
-            .and_then(|i| by_id.get(&i).copied())
-            .filter(|l| is_driving(l) && !mains.iter().any(|m| m.id == l.id))
+            .and_then(|l| neighbour(l, true, by_id))
+            .filter(|l| is_driving(l) && !is_ramp(l) && !mains.iter().any(|m| m.id == l.id))
         {
             mains.push(left);
         }
@@ -262,25 +336,17 @@ impl Road {
         for m in &mains {
             centres.push(centre(m)?);
         }
-        let ramp_centre = centre(ramp_lane)?;
+        let ramp_centre = beside(frame, ramp_line).0;
         let mut wire = Vec::new();
         let mut lane_of = HashMap::new();
         for (k, m) in mains.iter().enumerate() {
             let width = match (k.checked_sub(1).map(|j| centres[j]), centres.get(k + 1)) {
                 (Some(right), _) => centres[k] - right,
                 (None, Some(left)) => left - centres[k],
-                (None, None) => centres[k] - ramp_centre,
+                (None, None) => (centres[k] - ramp_centre).abs(),
             };
             let width = if width.is_finite() && width > 0.5 { width } else { DEFAULT_WIDTH_M };
-            wire.push(Lane {
-                id: k as i32,
-                kind: LaneKind::Main.code(),
-                merges_into: -1,
-                center_d_m: centres[k],
-                width_m: width,
-                end_s_m: f64::INFINITY,
-                ..Lane::default()
-            });
+            wire.push(Lane::main(k as i32, centres[k], width));
             for l in Self::chain(m, by_id) {
                 if let Some(i) = id(&l.id) {
                     lane_of.entry(i).or_insert(k);
@@ -290,8 +356,8 @@ impl Road {
         Ok((wire, lane_of))
     }
 
-    /// The ramp's target lane: its left neighbour if it names one, else the
-    /// driving lane nearest to the left of its end.
+    /// The ramp's target lane: its left neighbour if it names one, else its
+    /// right neighbour, else the driving lane nearest beside its end.
     fn target_lane<'a>(
         ramp: &osi::Lane,
         ramp_line: &Polyline,
@@ -299,13 +365,8 @@ impl Road {
         by_id: &HashMap<u64, &'a osi::Lane>,
     ) -> Result<&'a osi::Lane, RoadError> {
         let ramp_id = id(&ramp.id).unwrap_or(0);
-        let named = ramp
-            .classification
-            .as_ref()
-            .and_then(|c| c.left_adjacent_lane_id.first())
-            .and_then(|i| i.value)
-            .and_then(|i| by_id.get(&i).copied());
-        if let Some(l) = named {
+        let named = |left| neighbour(ramp, left, by_id).filter(|l| is_driving(l) && !is_ramp(l));
+        if let Some(l) = named(true).or_else(|| named(false)) {
             return Ok(l);
         }
         let end = *ramp_line.points().last().expect("two points at least");
@@ -316,8 +377,8 @@ impl Road {
             .filter_map(|l| {
                 let line = centre_line(l).ok()?;
                 let p = line.project(end);
-                // To the ramp's left: the ramp's end lies to the lane's right.
-                (p.d < 0.0 && p.d > -2.0 * DEFAULT_WIDTH_M && (p.heading - probe.heading).cos() > 0.5)
+                // Beside the ramp's end, within two lane widths, heading alike.
+                (p.d != 0.0 && p.d.abs() < 2.0 * DEFAULT_WIDTH_M && (p.heading - probe.heading).cos() > 0.5)
                     .then_some((p.d.abs(), l))
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -428,8 +489,18 @@ mod tests {
         assert_eq!(Road::from_lanes(&mains, None).unwrap_err(), RoadError::NoRamp);
         let two =
             [mains[0].clone(), lane(8, -3.5, 0.0, 200.0, Entry, Some(1)), lane(9, -3.5, 300.0, 400.0, Onramp, Some(1))];
-        assert!(matches!(Road::from_lanes(&two, None), Err(RoadError::SeveralRamps(2, _))));
+        // Both ramps are served, in order along the road; one when named.
+        let both = Road::from_lanes(&two, None).unwrap();
+        assert_eq!(both.lanes.iter().map(|l| l.id).collect::<Vec<_>>(), [0, RAMP_LANE, RAMP_LANE + 1]);
+        assert_eq!((both.wire_lane(8).map(|l| l.id), both.wire_lane(9).map(|l| l.id)), (Some(100), Some(101)));
         assert_eq!(Road::from_lanes(&two, Some(9)).unwrap().lanes.len(), 2);
+        // Two ramps beside the same lane, on the same side, that overlap.
+        let mut overlapping = two.clone();
+        overlapping[2] = lane(9, -3.5, 100.0, 400.0, Onramp, Some(1));
+        assert!(matches!(
+            Road::from_lanes(&overlapping, None),
+            Err(RoadError::Wire(mrldm_road::RoadError::Overlap { id: 101, other: 100, .. }))
+        ));
         assert_eq!(Road::from_lanes(&two, Some(7)).unwrap_err(), RoadError::UnknownRamp(7));
         let alone = [lane(9, -3.5, 0.0, 200.0, Entry, None)];
         assert_eq!(Road::from_lanes(&alone, None).unwrap_err(), RoadError::NoTargetLane(9));

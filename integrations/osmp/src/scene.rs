@@ -95,7 +95,7 @@ pub fn observe(
         match place(o, road) {
             Ok(p) => {
                 let controlled = driven.binary_search(&p.id).is_ok();
-                let ramp = road.lanes.iter().any(|l| l.id == p.lane && l.kind == LaneKind::Ramp.code());
+                let ramp = road.lanes.iter().any(|l| l.id == p.lane && l.lane_kind().is_some_and(LaneKind::merges));
                 let mut flags = AgentFlags::empty();
                 if controlled {
                     flags |= AgentFlags::CONTROLLED;
