@@ -23,8 +23,8 @@
 use rustc_hash::{FxHashMap, FxHashSet};
 
 use mrldm_wire::{
-    AgentCommand, AgentFlags, AgentState, AgentStatus, Decision, ResponseHeader, SnapshotHeader, SnapshotStatus,
-    AGENT_STATUS_COUNT, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
+    AgentCommand, AgentFlags, AgentState, AgentStatus, Decision, Lane, ResponseHeader, SnapshotHeader, SnapshotStatus,
+    AGENT_STATUS_COUNT, MAX_LANES, NO_MERGER, PROTOCOL_VERSION, RESERVED_ID,
 };
 
 use crate::pool::Pool;
@@ -32,7 +32,7 @@ use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, Foll
 use mrldm_model::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
 use mrldm_model::profile::{member_of, Profile, ProfileError, ProfileSpec};
 use mrldm_road::scene::{Road, Scene, NONE};
-use mrldm_road::{RoadError, SoundRoad};
+use mrldm_road::{lane_bytes, LaneIndex, RoadError, SoundRoad};
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -115,6 +115,39 @@ impl Default for LagUpdate {
     }
 }
 
+/// The last road description checked, by its bytes, and its result.
+#[derive(Debug, Clone, Copy)]
+struct RoadCache {
+    count: u32,
+    lanes: [Lane; MAX_LANES],
+    road: SoundRoad,
+    /// The sound lanes by id.
+    index: LaneIndex,
+}
+
+impl Default for RoadCache {
+    fn default() -> Self {
+        let road = SoundRoad::new(&[], 0);
+        Self { count: 0, lanes: [Lane::default(); MAX_LANES], road, index: LaneIndex::new(road.lanes()) }
+    }
+}
+
+impl RoadCache {
+    /// `header`'s road checked: from the cache when its lanes are, byte for
+    /// byte, those checked last.
+    fn check(&mut self, header: &SnapshotHeader) -> &SoundRoad {
+        let n = (header.lane_count as usize).min(MAX_LANES);
+        let same = header.lane_count == self.count && lane_bytes(&header.lanes[..n]) == lane_bytes(&self.lanes[..n]);
+        if !same {
+            self.count = header.lane_count;
+            self.lanes[..n].copy_from_slice(&header.lanes[..n]);
+            self.road = SoundRoad::of_header(header);
+            self.index = LaneIndex::new(self.road.lanes());
+        }
+        &self.road
+    }
+}
+
 /// What the header check decided.
 struct HeaderCheck {
     /// Snapshot status bits so far.
@@ -123,8 +156,6 @@ struct HeaderCheck {
     advance: bool,
     /// Held only for jumping more than [`MAX_TIME_JUMP_S`] forward.
     jumped: bool,
-    /// The sound lanes and the road's first broken rule.
-    road: SoundRoad,
 }
 
 /// The service's logic and per-agent memory.
@@ -166,6 +197,11 @@ pub struct Stepper {
     /// The worker threads of the decision phase (None: the caller alone).
     pool: Option<Pool>,
     scene: Scene,
+    /// The last road description checked and what it came to: hosts send
+    /// the same road every step, so it is checked again only when it
+    /// changes (a byte-wise compare of its lanes).
+    /// (Boxed, so that a step takes it out and puts it back without a copy.)
+    road_cache: Option<Box<RoadCache>>,
     status: Vec<AgentStatus>,
     commands: Vec<AgentCommand>,
     // Committed references of the session.
@@ -418,6 +454,7 @@ impl Stepper {
             lag_updates: Vec::with_capacity(capacity),
             pool: None,
             scene: Scene::with_capacity(capacity),
+            road_cache: Some(Box::default()),
             status: Vec::with_capacity(capacity),
             commands: Vec::with_capacity(capacity),
             session: None,
@@ -533,8 +570,10 @@ impl Stepper {
         if response.dropped_agents > 0 {
             check.bits |= SnapshotStatus::OVER_CAPACITY;
         }
-        let road = Road { lanes: check.road.lanes() };
-        self.validate_agents(header.session, &road, agents, &mut faults);
+        // The road, out of the stepper for the step (put back below).
+        let cache = self.road_cache.take().unwrap_or_default();
+        let road = Road { lanes: cache.road.lanes() };
+        self.validate_agents(header.session, &road, &cache.index, agents, &mut faults);
 
         // 2. The scene, among the agents the model serves.
         self.scene.build_in_lanes(&road, agents, &self.lane_slot);
@@ -556,25 +595,25 @@ impl Stepper {
         response.status = check.bits.bits();
         response.agent_count = self.commands.len() as u32;
         faults.snapshot = check.bits.bits();
-        faults.road = check.road.error();
+        faults.road = cache.road.error();
+        self.road_cache = Some(cache);
         (response, &self.commands, faults)
     }
 
     /// Phase 1a: the header. Compares with the committed references of the
     /// same session (a new session has none) and a forward jump it refused,
     /// reads nothing else, writes nothing.
-    fn check_header(&self, header: &SnapshotHeader) -> HeaderCheck {
+    fn check_header(&mut self, header: &SnapshotHeader) -> HeaderCheck {
         let mut bits = SnapshotStatus::empty();
         let same_session = self.session == Some(header.session);
         let (last_sequence, last_time_s) =
             if same_session { (self.last_sequence, self.last_time_s) } else { (None, None) };
 
         // The road: its sound lanes, and the first rule it breaks.
-        let road = SoundRoad::of_header(header);
-        if road.error().is_some() {
+        let road_ok = self.road_cache.get_or_insert_with(Box::default).check(header).error().is_none();
+        if !road_ok {
             bits |= SnapshotStatus::INVALID_ROAD;
         }
-        let road_ok = road.error().is_none();
 
         let dt_ok = header.dt_s.is_finite() && header.dt_s > 0.0;
         let time_sound = header.time_s.is_finite() && header.time_s.abs() <= MAX_TIME_S;
@@ -598,12 +637,19 @@ impl Stepper {
             | SnapshotStatus::INVALID_ROAD;
         let advance = !bits.intersects(held);
         let jumped = jump && road_ok && dt_ok && !bits.intersects(held - SnapshotStatus::INVALID_HEADER);
-        HeaderCheck { bits, advance, jumped, road }
+        HeaderCheck { bits, advance, jumped }
     }
 
     /// Phase 1b: each agent's status, which agent claims each id, and the
     /// remembered slot of each claimed id (looked up, never created).
-    fn validate_agents(&mut self, session: u64, road: &Road<'_>, agents: &[AgentState], faults: &mut StepFaults) {
+    fn validate_agents(
+        &mut self,
+        session: u64,
+        road: &Road<'_>,
+        index: &LaneIndex,
+        agents: &[AgentState],
+        faults: &mut StepFaults,
+    ) {
         let remembered = self.session == Some(session);
         self.status.clear();
         std::mem::swap(&mut self.slot_of, &mut self.last_slot_of);
@@ -634,7 +680,7 @@ impl Stepper {
                     Some(k) => std::mem::replace(&mut self.marks[k as usize], stamp) != stamp,
                     None => self.new_ids.insert(a.id),
                 };
-            let lane = road.slot_of(a.lane);
+            let lane = index.slot(a.lane);
             let status = if !finite {
                 AgentStatus::NonFinite
             } else if a.v_mps < 0.0 {
@@ -820,7 +866,6 @@ mod tests {
     use super::*;
     use crate::ServiceConfig;
     use mrldm_model::lag::MrLdmParams;
-    use mrldm_wire::Lane;
 
     fn road() -> SnapshotHeader {
         let mut h = SnapshotHeader {

@@ -108,6 +108,12 @@ pub struct Scene {
     own_entry: Vec<u32>,
     /// The agents that lag a merger this step, each once.
     lags: Vec<u32>,
+    /// The road the lateral order below was made for (its lanes).
+    lanes_seen: Vec<Lane>,
+    /// Lane slots by lateral centre, and the widest half width: a merging
+    /// vehicle is checked against the lanes near it only.
+    by_d: Vec<(f64, u32)>,
+    max_half_width: f64,
 }
 
 /// The road of a snapshot: its valid lanes.
@@ -115,6 +121,71 @@ pub struct Scene {
 pub struct Road<'a> {
     /// The lanes; at most [`MAX_LANES`].
     pub lanes: &'a [Lane],
+}
+
+/// The bytes of `lanes`, to tell two road descriptions apart by a memory
+/// compare (two lanes whose fields are equal, NaN included, are the same
+/// bytes).
+pub fn lane_bytes(lanes: &[Lane]) -> &[u8] {
+    // SAFETY: Lane is repr(C) of integers and floats with explicit padding
+    // fields (wire/src/lib.rs checks its layout): every byte is initialised.
+    unsafe { std::slice::from_raw_parts(lanes.as_ptr().cast::<u8>(), std::mem::size_of_val(lanes)) }
+}
+
+/// A road's lanes by id, for a lookup in one probe instead of a scan: the
+/// service looks every agent's lane up once per step. Ids are placed in a
+/// direct table by their low bits; ids that share a place are found by
+/// binary search instead.
+#[derive(Debug, Clone, Copy)]
+pub struct LaneIndex {
+    /// (id, slot), sorted by id.
+    by_id: [(i32, u32); MAX_LANES],
+    len: usize,
+    /// Per low byte of an id: (id, slot), or `EMPTY` / `SHARED` as the slot.
+    direct: [(i32, u32); DIRECT],
+}
+
+/// Places in [`LaneIndex`]'s direct table.
+const DIRECT: usize = 256;
+/// No id has this place.
+const EMPTY: u32 = u32::MAX;
+/// Several ids have this place.
+const SHARED: u32 = u32::MAX - 1;
+
+impl LaneIndex {
+    /// The index of `lanes` (the first [`MAX_LANES`]; the first of a
+    /// repeated id wins, as in [`Road::slot_of`]).
+    pub fn new(lanes: &[Lane]) -> Self {
+        let mut by_id = [(0, 0); MAX_LANES];
+        let mut len = 0;
+        for (slot, l) in lanes.iter().take(MAX_LANES).enumerate() {
+            if !by_id[..len].iter().any(|&(id, _)| id == l.id) {
+                by_id[len] = (l.id, slot as u32);
+                len += 1;
+            }
+        }
+        by_id[..len].sort_unstable();
+        let mut direct = [(0, EMPTY); DIRECT];
+        for &(id, slot) in &by_id[..len] {
+            let place = &mut direct[id as u32 as usize % DIRECT];
+            place.1 = if place.1 == EMPTY { slot } else { SHARED };
+            place.0 = id;
+        }
+        Self { by_id, len, direct }
+    }
+
+    /// The slot of lane `id`, if the road has it.
+    #[inline]
+    pub fn slot(&self, id: i32) -> Option<usize> {
+        match self.direct[id as u32 as usize % DIRECT] {
+            (_, EMPTY) => None,
+            (_, SHARED) => {
+                let ids = &self.by_id[..self.len];
+                ids.binary_search_by_key(&id, |&(i, _)| i).ok().map(|k| ids[k].1 as usize)
+            }
+            (known, slot) => (known == id).then_some(slot as usize),
+        }
+    }
 }
 
 impl Road<'_> {
@@ -188,6 +259,9 @@ impl Scene {
             candidate_start: [0; MAX_LANES + 1],
             own_entry: Vec::with_capacity(capacity),
             lags: Vec::with_capacity(capacity),
+            lanes_seen: Vec::with_capacity(MAX_LANES),
+            by_d: Vec::with_capacity(MAX_LANES),
+            max_half_width: 0.0,
         }
     }
 
@@ -210,7 +284,21 @@ impl Scene {
         self.build_from_slots(road, agents);
     }
 
+    /// The lanes in lateral order, made again when the road changed.
+    fn lateral_order(&mut self, road: &Road<'_>) {
+        if lane_bytes(&self.lanes_seen) == lane_bytes(road.lanes) {
+            return;
+        }
+        self.lanes_seen.clear();
+        self.lanes_seen.extend_from_slice(road.lanes);
+        self.by_d.clear();
+        self.by_d.extend(road.lanes.iter().enumerate().map(|(k, l)| (l.center_d_m, k as u32)));
+        self.by_d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        self.max_half_width = road.lanes.iter().map(|l| 0.5 * l.width_m).fold(0.0, f64::max);
+    }
+
     fn build_from_slots(&mut self, road: &Road<'_>, agents: &[AgentState]) {
+        self.lateral_order(road);
         self.keys.clear();
         self.relations.clear();
         self.relations.resize(agents.len(), Relations::default());
@@ -221,10 +309,16 @@ impl Scene {
             }
             self.keys.push(sort_key(slot as usize, a.s_m, i));
             if a.agent_flags().contains(AgentFlags::MERGING) {
-                // A merging vehicle also occupies every other lane it overlaps.
-                for other in 0..road.lanes.len() {
-                    if other != slot as usize && road.overlaps(other, a) {
-                        self.keys.push(sort_key(other, a.s_m, i));
+                // A merging vehicle also occupies every other lane it
+                // overlaps; only lanes whose centre is within reach can.
+                let reach = 0.5 * a.width_m + self.max_half_width;
+                let first = self.by_d.partition_point(|&(c, _)| c < a.d_m - reach);
+                for &(c, other) in &self.by_d[first..] {
+                    if c > a.d_m + reach {
+                        break;
+                    }
+                    if other != slot && road.overlaps(other as usize, a) {
+                        self.keys.push(sort_key(other as usize, a.s_m, i));
                     }
                 }
             }
@@ -490,6 +584,25 @@ mod tests {
             (None, Some(1600.0), Some(1600.0))
         );
         assert_eq!((road.stop_at(0, true), road.target_of(3), road.target_of(4)), (None, Some(0), Some(1)));
+    }
+
+    #[test]
+    fn the_lane_index_finds_what_a_scan_finds() {
+        let lanes = corridor();
+        let road = Road { lanes: &lanes };
+        let index = LaneIndex::new(&lanes);
+        for id in [-1, 0, 1, 2, 99, 100, 101, 102, 103, i32::MIN, i32::MAX] {
+            assert_eq!(index.slot(id), road.slot_of(id), "{id}");
+        }
+        let repeated = [Lane::main(5, 0.0, 3.5), Lane::main(5, 3.5, 3.5)];
+        assert_eq!(LaneIndex::new(&repeated).slot(5), Some(0));
+        // Ids that share a place in the direct table, and negative ones.
+        let shared = [Lane::main(7, 0.0, 3.5), Lane::main(7 + 256, 3.5, 3.5), Lane::main(-249, 7.0, 3.5)];
+        let index = LaneIndex::new(&shared);
+        for (k, l) in shared.iter().enumerate() {
+            assert_eq!(index.slot(l.id), Some(k), "{}", l.id);
+        }
+        assert_eq!((index.slot(7 + 512), index.slot(8)), (None, None));
     }
 
     #[test]

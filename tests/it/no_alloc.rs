@@ -111,16 +111,18 @@ fn decision_execution_and_idm_do_not_allocate() {
 }
 
 /// The stepper's memory per agent of capacity (docs/SERVICE.md quotes it):
-/// what `Stepper::new` and 300 steps of the synthetic scene leave allocated,
-/// the same at every size, and nothing added by the steps.
+/// what `Stepper::new` and 300 steps of the synthetic scene leave allocated
+/// grows by the same bytes per agent from size to size (a few KB are fixed:
+/// the road's cache), and the steps add nothing.
 #[test]
 fn a_steppers_memory_is_linear_in_its_capacity() {
     use mrldm::bench::synthetic::SyntheticScene;
     use mrldm::service::{ServiceConfig, Stepper};
 
     let config = ServiceConfig::default();
-    let mut per_agent = Vec::new();
-    for n in [1000usize, 4000, 16000] {
+    let mut created_at = Vec::new();
+    let sizes = [1000usize, 4000, 16000];
+    for n in sizes {
         let mut scene = SyntheticScene::new(n);
         let before = NET_BYTES.with(|b| b.get());
         let (stepper, _) = counted(|| Stepper::new(n, &config.profiles, 1).unwrap());
@@ -136,12 +138,17 @@ fn a_steppers_memory_is_linear_in_its_capacity() {
         });
         assert!(lags > 300 * n / 20, "{n} agents: the scene should have lags ({lags} lag steps)");
         assert_eq!(allocations, 0, "{n} agents: 300 steps allocated {allocations} times");
-        per_agent.push(created as f64 / n as f64);
+        created_at.push(created as f64);
     }
-    println!("stepper memory per agent of capacity at 1000, 4000, 16000: {per_agent:.0?} bytes");
+    // Bytes per agent between consecutive sizes, and what is left fixed.
+    let per_agent: Vec<f64> =
+        (1..sizes.len()).map(|k| (created_at[k] - created_at[k - 1]) / (sizes[k] - sizes[k - 1]) as f64).collect();
+    let fixed = created_at[0] - per_agent[0] * sizes[0] as f64;
+    println!("stepper memory per agent of capacity from 1000 to 4000 to 16000: {per_agent:.0?} bytes, fixed {fixed:.0}");
     for b in &per_agent {
         assert!((b - per_agent[0]).abs() < 8.0 && *b < 750.0, "bytes per agent: {per_agent:?}");
     }
+    assert!(fixed.abs() < 64.0 * 1024.0, "fixed bytes: {fixed}");
 }
 
 #[test]

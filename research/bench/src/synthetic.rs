@@ -1,6 +1,7 @@
 //! A dense merge scene of any size, for benchmarks: three main lanes and an
-//! acceleration lane, vehicles at constant speeds, one merger in ten.
-//! Cheap to advance, so that a benchmark measures the service, not the host.
+//! acceleration lane (or a corridor of many ramps on both sides), vehicles
+//! at constant speeds, one merger in ten. Cheap to advance, so that a
+//! benchmark measures the service, not the host.
 
 use mrldm_wire::{AgentFlags, AgentState, Lane, SnapshotHeader, MAX_LANES, PROTOCOL_VERSION};
 
@@ -60,6 +61,30 @@ impl SyntheticScene {
         Self { header, agents }
     }
 
+    /// The same agents on a corridor of `ramps` ramps (at most
+    /// `MAX_LANES - 3`) instead of one: the road cut into as many stretches,
+    /// each with a ramp over its first four fifths, on the right (into lane
+    /// 0) and the left (into lane 2) in turn; each merger on the ramp of
+    /// its stretch, at that ramp's side.
+    pub fn corridor(n: usize, ramps: usize) -> Self {
+        let ramps = ramps.clamp(1, MAX_LANES - 3);
+        let mut scene = Self::new(n);
+        let road_m = scene.header.lanes[3].end_s_m;
+        let stretch = road_m / ramps as f64;
+        for k in 0..ramps {
+            let (target, d) = if k % 2 == 0 { (0, -3.5) } else { (2, 10.5) };
+            let start = k as f64 * stretch;
+            scene.header.lanes[3 + k] = Lane::ramp(10 + k as i32, target, d, 3.5, start, start + stretch);
+        }
+        scene.header.lane_count = 3 + ramps as u32;
+        for a in scene.agents.iter_mut().filter(|a| a.agent_flags().contains(AgentFlags::MERGING)) {
+            let k = ((a.s_m / stretch) as usize).min(ramps - 1);
+            a.lane = 10 + k as i32;
+            a.d_m = if k % 2 == 0 { -3.5 } else { 10.5 };
+        }
+        scene
+    }
+
     /// Moves every agent on at its speed by one step and advances the clock.
     pub fn advance(&mut self) {
         let dt = self.header.dt_s;
@@ -84,5 +109,20 @@ mod tests {
         ids.sort_unstable();
         ids.dedup();
         assert_eq!(ids.len(), 1000);
+    }
+
+    #[test]
+    fn a_corridor_is_a_sound_road_with_mergers_on_every_ramp() {
+        let s = SyntheticScene::corridor(1000, 24);
+        let lanes = &s.header.lanes[..s.header.lane_count as usize];
+        assert_eq!(lanes.len(), MAX_LANES - 5);
+        for (k, l) in lanes[3..].iter().enumerate() {
+            let on = s.agents.iter().filter(|a| a.lane == l.id).count();
+            assert!(on >= 3, "ramp {k}: {on} mergers");
+        }
+        let mut st = mrldm_engine::Stepper::new(1000, &mrldm_engine::ServiceConfig::default().profiles, 1).unwrap();
+        let (rh, cmds, _) = st.step(&s.header, &s.agents);
+        assert_eq!(rh.status, 0, "a sound road, every agent served");
+        assert!(cmds.iter().filter(|c| c.merger_id != mrldm_wire::NO_MERGER).count() >= 24);
     }
 }
