@@ -124,6 +124,22 @@ fn a_corridor_pairs_every_ramp_in_one_run_and_keeps_sumos_throughput() {
     assert_eq!(shm_files(&prefix), Vec::<String>::new(), "shared memory left behind");
 }
 
+/// The host's lag rule (exports, metrics, plots) names the lag the service
+/// names, on constructed rows sent to a real service.
+#[test]
+#[ignore = "integration tier: cargo test --workspace -- --ignored"]
+fn the_sumo_hosts_lag_is_the_services_on_constructed_rows() {
+    let prefix = format!("mrldmtest_sumo_lags_{}", std::process::id());
+    let o = python_cmd().arg(root().join("integrations/sumo/tests/lag_check.py")).arg(&prefix).output().unwrap();
+    let text = ok(&o);
+    let rows: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(rows.len(), 7, "{text}");
+    assert!(rows.iter().all(|r| r["ok"] == true), "{text}");
+    let one = rows.iter().find(|r| r["scene"] == "one lag for two").unwrap();
+    assert_eq!(one["service"], serde_json::json!({"near": "l"}), "{text}");
+    assert_eq!(shm_files(&prefix), Vec::<String>::new());
+}
+
 #[test]
 #[ignore = "integration tier: cargo test --workspace -- --ignored"]
 fn the_frame_mapping_matches_sumo_geometry() {
