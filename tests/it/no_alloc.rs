@@ -144,7 +144,9 @@ fn a_steppers_memory_is_linear_in_its_capacity() {
     let per_agent: Vec<f64> =
         (1..sizes.len()).map(|k| (created_at[k] - created_at[k - 1]) / (sizes[k] - sizes[k - 1]) as f64).collect();
     let fixed = created_at[0] - per_agent[0] * sizes[0] as f64;
-    println!("stepper memory per agent of capacity from 1000 to 4000 to 16000: {per_agent:.0?} bytes, fixed {fixed:.0}");
+    println!(
+        "stepper memory per agent of capacity from 1000 to 4000 to 16000: {per_agent:.0?} bytes, fixed {fixed:.0}"
+    );
     for b in &per_agent {
         assert!((b - per_agent[0]).abs() < 8.0 && *b < 750.0, "bytes per agent: {per_agent:?}");
     }

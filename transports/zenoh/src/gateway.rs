@@ -22,12 +22,15 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use zenoh::bytes::ZBytes;
+use zenoh::pubsub::Publisher;
 use zenoh::sample::Sample;
 use zenoh::{Config, Wait};
 
 use crate::{decode, encode, keys, zenoh_error};
 use mrldm_shm::{ClientOptions, HostClient, IpcError};
-use mrldm_wire::{AgentState, SnapshotHeader, StepError, TransportError, PROTOCOL_VERSION};
+use mrldm_wire::{
+    AgentState, ResponseHeader, SnapshotHeader, SnapshotStatus, StepError, TransportError, PROTOCOL_VERSION,
+};
 
 /// Sessions whose newest snapshot the gateway keeps at once; a snapshot of
 /// one more session displaces the session heard from longest ago.
@@ -101,6 +104,19 @@ impl Refused {
             Self::count(&self.oversized);
             return None;
         }
+        // Another protocol's snapshot (of another size): its version,
+        // session and sequence lie where every version has them, so that it
+        // is answered PROTOCOL_MISMATCH.
+        let mut prefix = [0u8; MISMATCH_PREFIX];
+        if len >= MISMATCH_PREFIX && payload.reader().read_exact(&mut prefix).is_ok() {
+            let version = u32::from_le_bytes(prefix[0..4].try_into().expect("4 bytes"));
+            if version != PROTOCOL_VERSION {
+                Self::count(&self.wrong_protocol);
+                let session = u64::from_le_bytes(prefix[8..16].try_into().expect("8 bytes"));
+                let sequence = u64::from_le_bytes(prefix[16..24].try_into().expect("8 bytes"));
+                return Some(SnapshotHeader { protocol_version: version, session, sequence, ..Default::default() });
+            }
+        }
         let mut bytes = [0u8; size_of::<SnapshotHeader>()];
         if len < h || (len - h) % a != 0 || payload.reader().read_exact(&mut bytes).is_err() {
             Self::count(&self.malformed);
@@ -109,10 +125,6 @@ impl Refused {
         // SAFETY: every bit pattern is a valid SnapshotHeader (integers and
         // floats); the read is unaligned, within `bytes`.
         let header = unsafe { std::ptr::read_unaligned(bytes.as_ptr() as *const SnapshotHeader) };
-        if header.protocol_version != PROTOCOL_VERSION {
-            Self::count(&self.wrong_protocol);
-            return None;
-        }
         Some(header)
     }
 
@@ -174,6 +186,38 @@ impl Inbox {
             Some(payload)
         })
     }
+}
+
+/// The bytes every protocol's snapshot starts with: version, lane count,
+/// session, sequence.
+const MISMATCH_PREFIX: usize = 24;
+
+/// The answer to a snapshot of another protocol: this one's version, the
+/// status, the snapshot's session and sequence, no commands.
+fn mismatch(bytes: &[u8]) -> Option<ResponseHeader> {
+    let field = |at: usize| Some(u64::from_le_bytes(bytes.get(at..at + 8)?.try_into().ok()?));
+    Some(ResponseHeader {
+        protocol_version: PROTOCOL_VERSION,
+        status: SnapshotStatus::PROTOCOL_MISMATCH.bits(),
+        session: field(8)?,
+        sequence: field(16)?,
+        ..Default::default()
+    })
+}
+
+/// Answers a snapshot of another protocol (refused, never forwarded);
+/// false when `bytes` are this protocol's.
+fn refuse_other_protocol(bytes: &[u8], responses: &Publisher<'_>, out: &mut Vec<u8>) -> Result<bool, IpcError> {
+    let version = bytes.get(0..4).map(|v| u32::from_le_bytes(v.try_into().expect("4 bytes")));
+    if version.is_none_or(|v| v == PROTOCOL_VERSION) {
+        return Ok(false);
+    }
+    if let Some(answer) = mismatch(bytes) {
+        out.clear();
+        encode(out, std::slice::from_ref(&answer));
+        responses.put(out.as_slice()).wait().map_err(zenoh_error("sending a response"))?;
+    }
+    Ok(true)
 }
 
 /// The largest payload a snapshot of `max_agents` agents takes.
@@ -255,6 +299,9 @@ pub fn run(
             }
         };
         let bytes = payload.to_bytes();
+        if refuse_other_protocol(&bytes, &responses, &mut out)? {
+            continue;
+        }
         // Its size was checked when it arrived.
         let Some(header) = decode::<SnapshotHeader, AgentState>(&bytes, &mut agents) else { continue };
         match client.forward(&header, &agents, Instant::now() + options.deadline) {

@@ -163,6 +163,50 @@ fn a_gateway_killed_mid_run_times_steps_out_and_a_new_one_resumes() {
     assert!(service.stop().success(), "the service ran through it all");
 }
 
+/// A host of protocol 1 (a 360-byte header) is answered PROTOCOL_MISMATCH
+/// for its own session and sequence, in the response layout every
+/// version shares, and never forwarded; the gateway serves on.
+#[test]
+fn a_host_of_another_protocol_is_answered_protocol_mismatch() {
+    use zenoh::Wait;
+    let service = common::Served::start("remoteold");
+    let endpoint = format!("tcp/127.0.0.1:{}", port(7));
+    let _gateway = Gateway::start(&service.prefix, &endpoint);
+    let (snapshot_key, response_key, _) = remote::keys(&service.prefix);
+    let z = zenoh::open(remote::config(&[], std::slice::from_ref(&endpoint)).unwrap()).wait().unwrap();
+    let responses = z.declare_subscriber(response_key).wait().unwrap();
+    let publisher = z.declare_publisher(snapshot_key).wait().unwrap();
+    // Protocol 1: version, lane count, session, sequence, time, dt, 8 lanes of 40 bytes; one agent.
+    let mut old = vec![0u8; 360 + 72];
+    old[0..4].copy_from_slice(&1u32.to_le_bytes());
+    old[8..16].copy_from_slice(&77u64.to_le_bytes());
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut answered = None;
+    let mut sequence = 0u64;
+    while answered.is_none() && Instant::now() < deadline {
+        sequence += 1;
+        old[16..24].copy_from_slice(&sequence.to_le_bytes());
+        publisher.put(old.clone()).wait().unwrap();
+        if let Ok(Some(sample)) = responses.recv_timeout(Duration::from_millis(200)) {
+            answered = Some(sample.payload().to_bytes().to_vec());
+        }
+    }
+    let bytes = answered.expect("an answer to the old host");
+    assert_eq!(bytes.len(), 48, "a response header and no commands");
+    let mut none: Vec<mrldm_wire::AgentCommand> = Vec::new();
+    let h: mrldm_wire::ResponseHeader = remote::decode(&bytes, &mut none).unwrap();
+    assert_eq!((h.protocol_version, h.status), (mrldm_wire::PROTOCOL_VERSION, 1 << 4), "{h:?}");
+    assert_eq!((h.session, h.agent_count), (77, 0));
+    assert!(h.sequence >= 1 && h.sequence <= sequence);
+    // A host of this protocol is served as before.
+    let mut client = RemoteClient::connect(&service.prefix, remote::config(&[], &[endpoint]).unwrap()).unwrap();
+    client.wait_for_service(Duration::from_secs(20)).unwrap();
+    let (mut header, agents) = scene();
+    header.sequence = 1;
+    let r = client.step(&header, &agents, Instant::now() + Duration::from_secs(5)).expect("answered");
+    assert_eq!(r.agents().len(), 2);
+}
+
 #[test]
 fn stale_and_duplicated_responses_over_the_network_are_dropped() {
     use zenoh::Wait;
