@@ -32,7 +32,8 @@ use mrldm_model::dynamics::{ramp_end_accel, Body, ExecutionState, Executor, Foll
 use mrldm_model::lag::{GameState, Kinematics, LagAction, LagDecision, MergerSpacing, MrLdm};
 use mrldm_model::profile::{member_of, Profile, ProfileError, ProfileSpec};
 use mrldm_road::scene::{Road, Scene, NONE};
-use mrldm_road::{lane_bytes, LaneIndex, RoadError, SoundRoad};
+use mrldm_road::{LaneIndex, RoadError, SoundRoad};
+use mrldm_wire::bytes::as_bytes;
 
 /// Largest accepted |`time_s`|, s (about 31 years): beyond it a value is a
 /// glitch, and taking it as the session's time would hold every later snapshot.
@@ -137,7 +138,7 @@ impl RoadCache {
     /// byte, those checked last.
     fn check(&mut self, header: &SnapshotHeader) -> &SoundRoad {
         let n = (header.lane_count as usize).min(MAX_LANES);
-        let same = header.lane_count == self.count && lane_bytes(&header.lanes[..n]) == lane_bytes(&self.lanes[..n]);
+        let same = header.lane_count == self.count && as_bytes(&header.lanes[..n]) == as_bytes(&self.lanes[..n]);
         if !same {
             self.count = header.lane_count;
             self.lanes[..n].copy_from_slice(&header.lanes[..n]);

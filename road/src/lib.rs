@@ -27,4 +27,4 @@ pub mod frame;
 pub mod scene;
 
 pub use check::{check_road, RoadError, SoundRoad};
-pub use scene::{lane_bytes, LaneIndex, Road, Scene};
+pub use scene::{LaneIndex, Road, Scene};

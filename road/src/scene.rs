@@ -6,6 +6,7 @@
 //! them merge. The buffers are reused,
 //! so after warm-up a step allocates nothing. Pure: no I/O, no clock.
 
+use mrldm_wire::bytes::as_bytes;
 use mrldm_wire::{AgentFlags, AgentState, Lane, LaneKind, MAX_LANES};
 
 /// No agent.
@@ -121,15 +122,6 @@ pub struct Scene {
 pub struct Road<'a> {
     /// The lanes; at most [`MAX_LANES`].
     pub lanes: &'a [Lane],
-}
-
-/// The bytes of `lanes`, to tell two road descriptions apart by a memory
-/// compare (two lanes whose fields are equal, NaN included, are the same
-/// bytes).
-pub fn lane_bytes(lanes: &[Lane]) -> &[u8] {
-    // SAFETY: Lane is repr(C) of integers and floats with explicit padding
-    // fields (wire/src/lib.rs checks its layout): every byte is initialised.
-    unsafe { std::slice::from_raw_parts(lanes.as_ptr().cast::<u8>(), std::mem::size_of_val(lanes)) }
 }
 
 /// A road's lanes by id, for a lookup in one probe instead of a scan: the
@@ -286,7 +278,7 @@ impl Scene {
 
     /// The lanes in lateral order, made again when the road changed.
     fn lateral_order(&mut self, road: &Road<'_>) {
-        if lane_bytes(&self.lanes_seen) == lane_bytes(road.lanes) {
+        if as_bytes(&self.lanes_seen) == as_bytes(road.lanes) {
             return;
         }
         self.lanes_seen.clear();

@@ -3,9 +3,11 @@
 //! and [`Transport`], what a host needs of its connection whatever carries
 //! it. `wire/README.md` documents every field.
 //!
-//! This crate is the contract only: no transport, no I/O, no model. It may
-//! depend on small crates for bit sets, enums and errors; the transports
-//! (`mrldm-shm`, `mrldm-zenoh`) and the engine build on it.
+//! This crate is the contract only: no transport, no I/O, no model; its
+//! structs as bytes ([`bytes`]: the one encoding, which zenoh carries and
+//! the engine compares roads by). It may depend on small crates for bit
+//! sets, enums and errors; the transports (`mrldm-shm`, `mrldm-zenoh`) and
+//! the engine build on it.
 //!
 //! ```
 //! // A host refuses a service that speaks another protocol.
@@ -15,6 +17,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bytes;
 mod error;
 mod meet;
 pub mod transport;

@@ -47,10 +47,11 @@ fn rust_fmi_imports_the_fmu_and_steps_it_like_the_stepper() {
     lanes[0] = Lane::main(0, 0.0, 3.5);
     lanes[1] = Lane::ramp(1, 0, -3.5, 3.5, 0.0, 250.0);
     inst.set_uint32(&[vr::LANE_COUNT], &[2]).unwrap();
-    inst.set_int32(&[vr::LANE_ID, vr::LANE_MERGES_INTO], &[0, 1, 0, 0, 0, 0, 0, 0, -1, 0, -1, -1, -1, -1, -1, -1])
-        .unwrap();
-    inst.set_int64(&[vr::LANE_KIND], &[0, 1, 0, 0, 0, 0, 0, 0]).unwrap();
+    inst.set_int32(&[vr::LANE_ID], &lanes.map(|l| l.id)).unwrap();
+    inst.set_int32(&[vr::LANE_MERGES_INTO], &lanes.map(|l| l.merges_into)).unwrap();
+    inst.set_int64(&[vr::LANE_KIND], &lanes.map(|l| i64::from(l.kind))).unwrap();
     inst.set_float64(&[vr::LANE_CENTER_D], &lanes.map(|l| l.center_d_m)).unwrap();
+    inst.set_float64(&[vr::LANE_START_S], &lanes.map(|l| l.start_s_m)).unwrap();
     inst.set_float64(&[vr::LANE_END_S], &lanes.map(|l| l.end_s_m)).unwrap();
     inst.set_float64(&[vr::LANE_WIDTH], &[3.5; MAX_LANES]).unwrap();
 

@@ -100,53 +100,7 @@ pub(crate) fn zenoh_error(what: &str) -> impl FnOnce(zenoh::Error) -> TransportE
     move |e| TransportError::new(what, ZenohError(e.to_string()))
 }
 
-/// The wire structs, whose bytes cross the network as they lie in memory
-/// (every one is `#[repr(C)]` of integers and floats without padding).
-pub trait Plain: Copy + Default + private::Sealed {}
-
-mod private {
-    pub trait Sealed {}
-    impl Sealed for super::SnapshotHeader {}
-    impl Sealed for super::AgentState {}
-    impl Sealed for super::ResponseHeader {}
-    impl Sealed for super::AgentCommand {}
-}
-impl Plain for SnapshotHeader {}
-impl Plain for AgentState {}
-impl Plain for ResponseHeader {}
-impl Plain for AgentCommand {}
-
-const _: () = {
-    assert!(std::mem::size_of::<SnapshotHeader>() == 40 + 48 * mrldm_wire::MAX_LANES);
-    assert!(std::mem::size_of::<AgentState>() == 72);
-    assert!(std::mem::size_of::<ResponseHeader>() == 48);
-    assert!(std::mem::size_of::<AgentCommand>() == 64);
-};
-
-/// Appends the bytes of `items` to `out`: a payload is the header's bytes
-/// followed by the items' (wire/README.md, "Over zenoh").
-pub fn encode<T: Plain>(out: &mut Vec<u8>, items: &[T]) {
-    // SAFETY: `T` is plain old data without padding (the size asserts above).
-    let bytes = unsafe { std::slice::from_raw_parts(items.as_ptr() as *const u8, std::mem::size_of_val(items)) };
-    out.extend_from_slice(bytes);
-}
-
-/// A header of type `H` followed by `T`s, read from a payload into `items`:
-/// `None` when the length is not a header plus a whole number of items.
-pub fn decode<H: Plain, T: Plain>(bytes: &[u8], items: &mut Vec<T>) -> Option<H> {
-    let (h, t) = (std::mem::size_of::<H>(), std::mem::size_of::<T>());
-    if bytes.len() < h || (bytes.len() - h) % t != 0 {
-        return None;
-    }
-    // SAFETY: every bit pattern is a valid `H` and `T` (integers and floats),
-    // and the reads are unaligned reads within `bytes`.
-    let header = unsafe { std::ptr::read_unaligned(bytes.as_ptr() as *const H) };
-    items.clear();
-    for chunk in bytes[h..].chunks_exact(t) {
-        items.push(unsafe { std::ptr::read_unaligned(chunk.as_ptr() as *const T) });
-    }
-    Some(header)
-}
+pub use mrldm_wire::bytes::{decode, encode, Plain};
 
 /// A response that arrived over the network (a copy).
 #[derive(Debug, Clone, Default)]
@@ -291,28 +245,5 @@ impl Transport for RemoteClient {
                 Err(e) => return Err(StepError::Transport(zenoh_error("receiving a response")(e))),
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn payloads_round_trip_and_bad_lengths_are_refused() {
-        let h = SnapshotHeader { lane_count: 2, session: 7, sequence: 9, time_s: 1.5, ..Default::default() };
-        let agents = [
-            AgentState { id: 3, s_m: 12.5, ..Default::default() },
-            AgentState { id: 4, v_mps: 3.0, ..Default::default() },
-        ];
-        let mut bytes = Vec::new();
-        encode(&mut bytes, &[h]);
-        encode(&mut bytes, &agents);
-        assert_eq!(bytes.len(), 1576 + 2 * 72);
-        let mut back = Vec::new();
-        assert_eq!(decode::<SnapshotHeader, AgentState>(&bytes, &mut back), Some(h));
-        assert_eq!(back, agents);
-        assert_eq!(decode::<SnapshotHeader, AgentState>(&bytes[..bytes.len() - 1], &mut back), None);
-        assert_eq!(decode::<SnapshotHeader, AgentState>(&bytes[..100], &mut back), None);
     }
 }
