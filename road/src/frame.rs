@@ -2,6 +2,13 @@
 //! heading) turned into arc length `s` along it and signed distance `d`
 //! from it, positive to the left of the direction of travel, and back.
 //!
+//! Across a segment the frame's normal turns smoothly from the bisector at
+//! one point to the bisector at the next (interpolated normals), so that
+//! `s` and `d` of a point off the line are continuous where the line bends
+//! and match the curve the points were sampled from: a point 3.5 m off a
+//! 400 m arc sampled every metre is placed within 0.01 mm, where the nearest
+//! point on a chord would be up to 4 mm off along it.
+//!
 //! A projection looks up the line's segments in a grid of cells around the
 //! point, so it costs a few segments however long the line is; a point far
 //! from the line falls back to every segment.
@@ -49,6 +56,9 @@ pub struct Polyline {
     s: Vec<f64>,
     /// Each segment's unit direction and length.
     segments: Vec<([f64; 2], f64)>,
+    /// The frame's unit normal (left) at each point: the bisector of its
+    /// segments' normals, a segment's own at the ends.
+    normals: Vec<[f64; 2]>,
     /// The segments by grid cell (the cells their bounding boxes touch).
     grid: HashMap<(i64, i64), Vec<u32>>,
     /// The grid's cell size, m.
@@ -126,7 +136,27 @@ impl Polyline {
                 }
             }
         }
-        Ok(Self { points: pts, s, segments, grid, cell })
+        let left = |k: usize| {
+            let ([ux, uy], _) = segments[k];
+            [-uy, ux]
+        };
+        let normals = (0..pts.len())
+            .map(|k| {
+                if k == 0 || k == segments.len() {
+                    return left(k.min(segments.len() - 1));
+                }
+                let (a, b) = (left(k - 1), left(k));
+                let (x, y) = (a[0] + b[0], a[1] + b[1]);
+                let n = x.hypot(y);
+                // A line that turns right back on itself: the later segment's.
+                if n < 1e-9 {
+                    b
+                } else {
+                    [x / n, y / n]
+                }
+            })
+            .collect();
+        Ok(Self { points: pts, s, segments, normals, grid, cell })
     }
 
     /// Its length, m.
@@ -196,10 +226,80 @@ impl Polyline {
             }
         }
         let (_, i, t) = best;
+        self.frame_point(i, t, p)
+    }
+
+    /// `p` in the frame, `t` along segment `i` being its nearest point on
+    /// the line: the interpolated-normal foot on that segment, or on its
+    /// neighbour when the foot lies beyond it (the point faces a bend), else
+    /// (no foot within either) the nearest point.
+    fn frame_point(&self, i: usize, t: f64, p: [f64; 2]) -> FramePoint {
+        let last = self.segments.len() - 1;
+        let near = [Some(i), if t <= 0.0 { i.checked_sub(1) } else { Some(i + 1).filter(|&k| k <= last) }];
+        for k in near.into_iter().flatten() {
+            if let Some(f) = self.foot(k, p) {
+                return f;
+            }
+        }
         let ([ux, uy], _) = self.segments[i];
         let a = self.points[i];
         let d = ux * (p[1] - a[1]) - uy * (p[0] - a[0]);
         FramePoint { s: self.s[i] + t, d, heading: uy.atan2(ux) }
+    }
+
+    /// The frame's normal (unit, left) at `f` of the way along segment `i`.
+    fn normal(&self, i: usize, f: f64) -> [f64; 2] {
+        let (a, b) = (self.normals[i], self.normals[i + 1]);
+        let (x, y) = (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]));
+        let n = x.hypot(y);
+        if n < 1e-12 {
+            a
+        } else {
+            [x / n, y / n]
+        }
+    }
+
+    /// `p` in the frame by segment `i`: the point of the segment whose
+    /// interpolated normal passes through `p`, if it lies within the segment
+    /// (or beyond the line's ends along its end segments).
+    fn foot(&self, i: usize, p: [f64; 2]) -> Option<FramePoint> {
+        let ([ux, uy], len) = self.segments[i];
+        let a = self.points[i];
+        let (wx, wy) = (p[0] - a[0], p[1] - a[1]);
+        let (vx, vy) = (ux * len, uy * len);
+        let (na, nb) = (self.normals[i], self.normals[i + 1]);
+        let (mx, my) = (nb[0] - na[0], nb[1] - na[1]);
+        let cross = |ax: f64, ay: f64, bx: f64, by: f64| ax * by - ay * bx;
+        // (w - f v) x (na + f m) = 0: a quadratic in the fraction f.
+        let qa = -cross(vx, vy, mx, my);
+        let qb = cross(wx, wy, mx, my) - cross(vx, vy, na[0], na[1]);
+        let qc = cross(wx, wy, na[0], na[1]);
+        let linear = if qb.abs() > 0.0 { -qc / qb } else { f64::NAN };
+        let f = if qa.abs() <= 1e-12 * qb.abs() {
+            linear
+        } else {
+            let disc = qb * qb - 4.0 * qa * qc;
+            if disc < 0.0 {
+                return None;
+            }
+            let q = -0.5 * (qb + qb.signum() * disc.sqrt());
+            let (r1, r2) = (q / qa, if q != 0.0 { qc / q } else { f64::NAN });
+            // The root nearer the straight segment's answer.
+            if (r1 - linear).abs() <= (r2 - linear).abs() || r2.is_nan() {
+                r1
+            } else {
+                r2
+            }
+        };
+        let last = self.segments.len() - 1;
+        let (lo, hi) = (if i == 0 { f64::NEG_INFINITY } else { 0.0 }, if i == last { f64::INFINITY } else { 1.0 });
+        if !(f >= lo && f <= hi) {
+            return None;
+        }
+        // Beyond an end, the end segment's own normal.
+        let n = self.normal(i, f.clamp(0.0, 1.0));
+        let d = (wx - f * vx) * n[0] + (wy - f * vy) * n[1];
+        Some(FramePoint { s: self.s[i] + f * len, d, heading: (-n[0]).atan2(n[1]) })
     }
 
     /// How far its heading sweeps, rad: the largest difference between two
@@ -223,11 +323,11 @@ impl Polyline {
     pub fn at(&self, s: f64, d: f64) -> ([f64; 2], f64) {
         // The last point at or before `s` (the first segment before the line).
         let i = self.s.partition_point(|&x| x <= s).saturating_sub(1).min(self.points.len() - 2);
-        let ([ux, uy], _) = self.segments[i];
-        let heading = uy.atan2(ux);
+        let ([ux, uy], len) = self.segments[i];
         let t = s - self.s[i];
+        let n = self.normal(i, (t / len).clamp(0.0, 1.0));
         let a = self.points[i];
-        ([a[0] + ux * t - uy * d, a[1] + uy * t + ux * d], heading)
+        ([a[0] + ux * t + n[0] * d, a[1] + uy * t + n[1] * d], (-n[0]).atan2(n[1]))
     }
 }
 
@@ -258,6 +358,49 @@ mod tests {
         assert!((straight.project([-5.0, 0.0]).s + 5.0).abs() < 1e-12);
     }
 
+    /// Against geometry worked out independently: a straight line and a
+    /// circular arc (sampled every metre) at headings all round the
+    /// compass and far from the origin, where `s` and `d` have closed forms
+    /// (along and across for the line; the angle swept times the radius and
+    /// the radius minus the distance from the centre for the arc), to 1 mm.
+    #[test]
+    fn straight_and_curved_lines_of_any_heading_match_their_closed_forms() {
+        for k in 0..24 {
+            let heading = f64::from(k) * std::f64::consts::TAU / 24.0 + 0.1;
+            let (ux, uy) = (heading.cos(), heading.sin());
+            let origin = [3.0e5 + 17.0 * f64::from(k), -4.0e6 + 5.0 * f64::from(k)];
+            // The line: 800 m long.
+            let line = Polyline::new((0..=8).map(|i| {
+                let t = 100.0 * f64::from(i);
+                [origin[0] + ux * t, origin[1] + uy * t]
+            }))
+            .unwrap();
+            for (s, d) in [(0.0, 0.0), (123.4, 3.5), (640.0, -7.25), (799.0, 1.0)] {
+                // Left of the heading is (-uy, ux).
+                let p = [origin[0] + ux * s - uy * d, origin[1] + uy * s + ux * d];
+                let f = line.project(p);
+                assert!((f.s - s).abs() < 1e-3 && (f.d - d).abs() < 1e-3, "line {k}: {f:?} for {s} {d}");
+            }
+            // The arc: radius 400 m turning left, 90 degrees, a point a metre.
+            let radius = 400.0;
+            let centre = [origin[0] - uy * radius, origin[1] + ux * radius];
+            let start = heading - std::f64::consts::FRAC_PI_2;
+            let n = (radius * std::f64::consts::FRAC_PI_2) as usize;
+            let arc = Polyline::new((0..=n).map(|i| {
+                let a = start + i as f64 / radius;
+                [centre[0] + radius * a.cos(), centre[1] + radius * a.sin()]
+            }))
+            .unwrap();
+            for (s, d) in [(10.0, 0.0), (200.0, 3.5), (400.0, -3.5), (600.0, 1.75)] {
+                let a = start + s / radius;
+                let r = radius - d;
+                let p = [centre[0] + r * a.cos(), centre[1] + r * a.sin()];
+                let f = arc.project(p);
+                assert!((f.s - s).abs() < 1e-3 && (f.d - d).abs() < 1e-3, "arc {k}: {f:?} for {s} {d}");
+            }
+        }
+    }
+
     #[test]
     fn the_grid_finds_the_segment_every_segment_would() {
         // A wiggly line of uneven segments, and points near it and far.
@@ -283,8 +426,8 @@ mod tests {
                 .min_by(|a, b| a.0 .0.total_cmp(&b.0 .0).then(a.1.cmp(&b.1)))
                 .unwrap();
             let ((_, t), i) = brute;
-            let got = line.project(p);
-            assert!((got.s - (line.s[i] + t)).abs() < 1e-9, "{p:?}: {} vs {}", got.s, line.s[i] + t);
+            let (got, want) = (line.project(p), line.frame_point(i, t, p));
+            assert!((got.s - want.s).abs() < 1e-9, "{p:?}: {} vs {}", got.s, want.s);
         }
     }
 
