@@ -87,7 +87,7 @@ fn the_c_example_host_drives_a_real_service() {
     let text = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(status.success(), "mrldm serve exited with {status}");
-    // "answered N timeouts T lag_decisions D protocol 1"
+    // "answered N timeouts T lag_decisions D protocol 2"
     let field = |name: &str| -> u64 {
         let words: Vec<&str> = text.split_whitespace().collect();
         let i = words.iter().position(|w| *w == name).unwrap_or_else(|| panic!("no {name} in {text:?}"));

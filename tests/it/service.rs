@@ -402,19 +402,27 @@ fn a_new_service_cleans_up_after_a_crashed_one() {
     assert_eq!(rig.shm_files(), Vec::<String>::new());
 }
 
+/// `mrldm demo ARGS --out DIR`, which must succeed; its standard output.
+fn demo(args: &[&str], dir: &std::path::Path) -> String {
+    let out = Command::new(BIN)
+        .arg("demo")
+        .args(args)
+        .arg("--out")
+        .arg(dir)
+        .stdin(Stdio::null())
+        .output()
+        .expect("mrldm demo runs");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    text
+}
+
 /// The corridor: every ramp's mergers meet lags that decide, on the left
 /// and in the weave too, and the weave's exit is used.
 #[test]
 fn the_demo_corridor_serves_every_ramp_at_once() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(BIN)
-        .args(["demo", "--scene", "corridor", "--steps", "1500", "--seed", "3", "--out"])
-        .arg(dir.path())
-        .stdin(Stdio::null())
-        .output()
-        .expect("mrldm demo runs");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let text = demo(&["--scene", "corridor", "--steps", "1500", "--seed", "3"], dir.path());
     assert!(text.contains("merged by ramp: ramp 100: "), "{text}");
     let s = summary(&dir.path().join("demo_summary.json"));
     assert_eq!(n(&s, "collisions"), 0, "{s}");
@@ -448,14 +456,7 @@ fn the_demo_corridor_serves_every_ramp_at_once() {
 #[test]
 fn demo_runs_a_service_and_a_host_and_writes_its_files() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(BIN)
-        .args(["demo", "--steps", "400", "--out"])
-        .arg(dir.path())
-        .stdin(Stdio::null())
-        .output()
-        .expect("mrldm demo runs");
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let text = demo(&["--steps", "400"], dir.path());
     assert!(text.contains("started mrldm serve under prefix"), "{text}");
     let prefix = text.split_whitespace().skip_while(|w| *w != "prefix").nth(1).unwrap().to_string();
     let png = std::fs::read(dir.path().join("demo.png")).unwrap();

@@ -431,7 +431,7 @@ def _corridor(
             break
         s_edge = min(road.lane_map[lane.getID()][1] for lane in newly)
         edge, mapped_main = nxt, newly
-    _map_upstream(road, net, mains, upstream_m, base_s)
+    _map_upstream(road, net, mains, base_s - upstream_m)
     # Every lane of the corridor is sent from upstream_m before its start
     # to downstream_m after its last ramp.
     lo, hi = base_s - upstream_m, last_end + downstream_m
@@ -495,30 +495,13 @@ def _add_ramp(road: Road, net: SumoObject, c: _Candidate, upstream_m: float) -> 
     else:
         road.lane_map[c.ramp.getID()] = (idx, start)
     # The ramp's own road upstream, to upstream_m before its start.
-    frontier = [c.ramp]
-    while frontier:
-        nxt = []
-        for lane in frontier:
-            k, off = road.lane_map[lane.getID()]
-            for src in lane.getIncoming():
-                if src.getEdge().getFunction() == "internal" or src.getID() in road.lane_map:
-                    continue
-                conns = [x for x in src.getOutgoing() if x.getToLane() == lane]
-                at = off
-                for v in reversed(_via_chain(conns[0], net) if conns else []):
-                    at -= v.getLength()
-                    road.lane_map[v.getID()] = (k, at)
-                at -= src.getLength()
-                road.lane_map[src.getID()] = (k, at)
-                if at + src.getLength() > start - upstream_m:
-                    nxt.append(src)
-        frontier = nxt
+    _map_upstream(road, net, [c.ramp], start - upstream_m)
 
 
-def _map_upstream(road: Road, net: SumoObject, mains: list[SumoObject], upstream_m: float, base_s: float) -> None:
-    """Maps the lanes that lead into the corridor's first main lanes, to
-    ``upstream_m`` before its start, onto the main lane they lead into."""
-    frontier = list(mains)
+def _map_upstream(road: Road, net: SumoObject, lanes: list[SumoObject], until_s: float) -> None:
+    """Maps the lanes that lead into ``lanes`` (mapped already), back to
+    ``until_s``, onto the logical lane they lead into."""
+    frontier = list(lanes)
     while frontier:
         nxt = []
         for lane in frontier:
@@ -533,6 +516,6 @@ def _map_upstream(road: Road, net: SumoObject, mains: list[SumoObject], upstream
                     road.lane_map[v.getID()] = (k, start)
                 start -= src.getLength()
                 road.lane_map[src.getID()] = (k, start)
-                if start + src.getLength() > base_s - upstream_m:
+                if start + src.getLength() > until_s:
                     nxt.append(src)
         frontier = nxt

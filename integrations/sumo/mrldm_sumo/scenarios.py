@@ -149,26 +149,7 @@ def write(
         if weave:
             f.write('  <connection from="merge" to="exit" fromLane="0" toLane="0"/>\n')
         f.write("</connections>\n")
-    subprocess.run(
-        [
-            netconvert or tool("netconvert"),
-            "-n",
-            f"{name}.nod.xml",
-            "-e",
-            f"{name}.edg.xml",
-            "-x",
-            f"{name}.con.xml",
-            "-o",
-            f"{name}.net.xml",
-            "--no-warnings",
-            "true",
-            "--offset.disable-normalization",
-            "true",
-        ],
-        cwd=out_dir,
-        check=True,
-        stdout=subprocess.DEVNULL,
-    )
+    _netconvert(name, out_dir, netconvert)
     share = 1.0 / len(VTYPES)
     with open(os.path.join(out_dir, f"{name}.rou.xml"), "w") as f:
         f.write("<routes>\n")
