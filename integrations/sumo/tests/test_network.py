@@ -125,3 +125,46 @@ def test_ramp_lane_flags_restrict_and_name_what_is_not_a_merge(tmp_path: Path) -
         find_road(path, ["nope"])
     with pytest.raises(NetworkError, match="--main-lane pairs one --ramp-lane"):
         find_road(path, None, main_lane="acc1_1")
+
+
+def two_directions(tmp_path: Path) -> str:
+    """Both directions of a freeway, each with an on-ramp's acceleration
+    lane: eastbound at y = 0, westbound at y = 20 running the other way."""
+    nodes = [("A", -1000, 0), ("J1", 0, 0), ("J2", 250, 0), ("B", 1500, 0), ("R", -400, -60)]
+    nodes += [("C", 1500, 20), ("K1", 500, 20), ("K2", 250, 20), ("D", -1000, 20), ("S", 900, 80)]
+    edges = [("e_in", "A", "J1", 2), ("e_acc", "J1", "J2", 3), ("e_out", "J2", "B", 2), ("e_ramp", "R", "J1", 1)]
+    edges += [("w_in", "C", "K1", 2), ("w_acc", "K1", "K2", 3), ("w_out", "K2", "D", 2), ("w_ramp", "S", "K1", 1)]
+    cons = [("e_ramp", "e_acc", 0, 0), ("w_ramp", "w_acc", 0, 0)]
+    for d in ("e", "w"):
+        for i in range(2):
+            cons += [(f"{d}_in", f"{d}_acc", i, i + 1), (f"{d}_acc", f"{d}_out", i + 1, i)]
+    (tmp_path / "t.nod.xml").write_text(
+        "<nodes>" + "".join(f'<node id="{n}" x="{x}" y="{y}"/>' for n, x, y in nodes) + "</nodes>"
+    )
+    (tmp_path / "t.edg.xml").write_text(
+        "<edges>"
+        + "".join(f'<edge id="{e}" from="{a}" to="{b}" numLanes="{n}" speed="33.33"/>' for e, a, b, n in edges)
+        + "</edges>"
+    )
+    (tmp_path / "t.con.xml").write_text(
+        "<connections>"
+        + "".join(f'<connection from="{a}" to="{b}" fromLane="{f}" toLane="{t}"/>' for a, b, f, t in cons)
+        + "</connections>"
+    )
+    netconvert = scenarios.tool("netconvert")
+    args = ["-n", "t.nod.xml", "-e", "t.edg.xml", "-x", "t.con.xml", "-o", "t.net.xml", "--no-warnings", "true"]
+    subprocess.run([netconvert, *args], cwd=tmp_path, check=True, stdout=subprocess.DEVNULL)
+    return str(tmp_path / "t.net.xml")
+
+
+def test_each_direction_of_a_freeway_gets_a_corridor_of_its_own(tmp_path: Path) -> None:
+    road = find_road(two_directions(tmp_path))
+    assert sorted((r.ramp_lane, r.target) for r in road.ramps) == [("e_acc_0", 0), ("w_acc_0", 10)]
+    mains = sorted(lane.id for lane in road.lanes if lane.kind == "main")
+    assert mains == [0, 1, 10, 11]
+    # The second corridor lies 1,000 km on, so no vehicle of one is near one of the other.
+    second = next(r for r in road.ramps if r.target == 10)
+    assert second.start_s == 1e6 and road.lane_map["w_in_0"][1] < 1e6 < road.lane_map["w_out_0"][1]
+    assert road.lanes[road.lane_map["e_out_1"][0]].id == 1 and road.lanes[road.lane_map["w_out_1"][0]].id == 11
+    zones = {road.zone[road.lane_map[n][0]] for n in ("e_acc_1", "w_acc_1")}
+    assert len(zones) == 2
