@@ -80,6 +80,11 @@ def histograms(path: str, runs: dict[str, tuple[dict[str, Any], SumoHost]]) -> N
     plt.close(fig)
 
 
+def _shares(shares: dict[str, float]) -> str:
+    """Decision shares as text, "-" for none."""
+    return ", ".join(f"{k} {v:.0%}" for k, v in shares.items()) or "-"
+
+
 ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
     ("ramp vehicles", lambda s: s["ramp_vehicles"]),
     ("merges completed", lambda s: s["merges"]),
@@ -94,7 +99,7 @@ ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
     ("lag min TTC p50 (s)", lambda s: s["min_ttc_s"]["p50"]),
     ("merge position p50 (m)", lambda s: s["merge_position_m"]["p50"]),
     ("throughput past the merge (veh/h)", lambda s: s["throughput_veh_per_h"]),
-    ("lag decisions", lambda s: ", ".join(f"{k} {v:.0%}" for k, v in s["decision_share"].items()) or "-"),
+    ("lag decisions", lambda s: _shares(s["decision_share"])),
     ("steps without an answer", lambda s: s["timeouts"]),
     ("SUMO step p50 (ms)", lambda s: s["step_ms"]["sumo"]["p50"]),
     ("host read+write p50 (ms)", lambda s: s["step_ms"]["host"]["p50"]),
@@ -110,7 +115,7 @@ RAMP_ROWS: list[tuple[str, Callable[[dict[str, Any]], Any]]] = [
     ("left by the exit", lambda r: r["leaving_by_exit"]),
     ("lag min time gap p50 (s)", lambda r: r["min_time_gap_s"]["p50"]),
     ("throughput past it (veh/h)", lambda r: r["throughput_veh_per_h"]),
-    ("lag decisions", lambda r: ", ".join(f"{k} {v:.0%}" for k, v in r["decision_share"].items()) or "-"),
+    ("lag decisions", lambda r: _shares(r["decision_share"])),
 ]
 
 
@@ -120,6 +125,18 @@ def _fmt(x: object) -> str:
     if isinstance(x, float):
         return f"{x:.3g}" if abs(x) < 1000 else f"{x:.0f}"
     return str(x)
+
+
+def _cells(get: Callable[[dict[str, Any]], Any], summaries: list[dict[str, Any]]) -> list[str]:
+    """One table cell per run's summary: ``get`` of it, "-" where it has
+    no such value."""
+    cells = []
+    for s in summaries:
+        try:
+            cells.append(_fmt(get(s)))
+        except (KeyError, TypeError, IndexError):
+            cells.append("-")
+    return cells
 
 
 def write(out_dir: str, scenario: str, runs: dict[str, tuple[dict[str, Any], SumoHost]]) -> str:
@@ -136,24 +153,13 @@ def write(out_dir: str, scenario: str, runs: dict[str, tuple[dict[str, Any], Sum
     )
     lines += ["", "| | " + " | ".join(names) + " |", "| --- |" + " ---: |" * len(names)]
     for label, get in ROWS:
-        vals = []
-        for n in names:
-            try:
-                vals.append(_fmt(get(runs[n][0])))
-            except (KeyError, TypeError):
-                vals.append("-")
-        lines.append(f"| {label} | " + " | ".join(vals) + " |")
+        lines.append(f"| {label} | " + " | ".join(_cells(get, [runs[n][0] for n in names])) + " |")
     lines += ["", "Per ramp:", ""]
     lines += ["| ramp | kind, side | SUMO lane into | | " + " | ".join(names) + " |"]
     lines += ["| --- | --- | --- | --- |" + " ---: |" * len(names)]
     for k, r in enumerate(ramps):
         for label, get in RAMP_ROWS:
-            vals = []
-            for n in names:
-                try:
-                    vals.append(_fmt(get(runs[n][0]["ramps"][k])))
-                except (KeyError, TypeError, IndexError):
-                    vals.append("-")
+            vals = _cells(get, [runs[n][0]["ramps"][k] if k < len(runs[n][0]["ramps"]) else {} for n in names])
             lines.append(
                 f"| {r['lane_id']} | {r['kind']}, {r['side']} | `{r['ramp_lane']}` into `{r['main_lane']}` "
                 f"| {label} | " + " | ".join(vals) + " |"
